@@ -7,12 +7,22 @@ signals and the Kalman filter are computed as arrays from the current sample to 
 the current c_r, the next coasting interval is found by array work, and at its end the median
 test and the mass update happen; then the pass continues from there with the filter state
 carried over. Full-power samples before that event use the mass estimate of the time.
+
+The pass runs either as numpy array work with the events in Python (the reference, always
+available) or, when numba is installed (the ``fast`` extra), as the compiled loops of
+:mod:`vahead_cli.fused` — passes, events and per-sample outputs in one kernel per track,
+tested equal to the numpy path. The environment variable
+``VAHEAD_JIT=0`` (read once, at the first estimate) keeps the numpy path; ``estimate_track``'s
+``compiled`` argument chooses per call.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
+from types import ModuleType
 
 import numpy as np
 import numpy.typing as npt
@@ -29,6 +39,7 @@ from vahead_cli.detect import (
     intervals,
     running_maximum,
 )
+from vahead_cli.errors import MissingExtraError
 from vahead_cli.estimate import (
     EstimatorSettings,
     MassEstimator,
@@ -36,10 +47,17 @@ from vahead_cli.estimate import (
     RobustSettings,
     measured_critical_grade_pct,
 )
-from vahead_cli.filters import CvState, KalmanSettings, initial_states, kalman_filter_pair
+from vahead_cli.filters import (
+    CvState,
+    KalmanSettings,
+    _gain_table,
+    initial_states,
+    kalman_filter_pair,
+)
 from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.frame.normalise import NormaliseSettings, Track, own_track, target_tracks
 from vahead_cli.model import (
+    HIGHWAY_SPEED_MPS,
     VehicleParams,
     critical_grade_pct,
     grade_to_rad,
@@ -333,8 +351,50 @@ def _compute_pass(
     )
 
 
-def estimate_track(track: Track, settings: AnalysisSettings) -> TrackResult:
-    """The thesis method on one track (figures 4.3 and 5.1)."""
+#: ``VAHEAD_JIT=0`` in the environment keeps the numpy path even where numba is installed.
+JIT_ENV = "VAHEAD_JIT"
+
+
+@lru_cache(maxsize=1)
+def _jit_default() -> bool:
+    """Whether the compiled kernels are wanted by default (``VAHEAD_JIT``, read once)."""
+    return os.environ.get(JIT_ENV, "1").strip() != "0"
+
+
+@lru_cache(maxsize=1)
+def _fused_module() -> ModuleType | None:
+    """:mod:`vahead_cli.fused` when numba imports, else None (imported on first use)."""
+    try:
+        from vahead_cli import fused
+    except ImportError:
+        return None
+    return fused
+
+
+def jit_available() -> bool:
+    """True when the compiled kernels can run (numba is installed)."""
+    return _fused_module() is not None
+
+
+def _kernels(compiled: bool | None) -> ModuleType | None:
+    """The kernels module the pass uses, or None for the numpy path."""
+    if compiled is False or (compiled is None and not _jit_default()):
+        return None
+    fused = _fused_module()
+    if fused is None and compiled:
+        raise MissingExtraError("fast", "numba", "the compiled batch pass (compiled=True)")
+    return fused
+
+
+def estimate_track(
+    track: Track, settings: AnalysisSettings, *, compiled: bool | None = None
+) -> TrackResult:
+    """The thesis method on one track (figures 4.3 and 5.1).
+
+    ``compiled`` chooses the kernels: True the compiled loops of :mod:`vahead_cli.fused`
+    (numba), False the numpy array passes, None (default) the compiled ones when numba is
+    installed and ``VAHEAD_JIT`` is not ``0``. Both give the same results up to rounding.
+    """
     n = track.n
     if not track.estimated or n < 2:
         out = _empty_samples(n)
@@ -345,6 +405,9 @@ def estimate_track(track: Track, settings: AnalysisSettings) -> TrackResult:
         out["full_power"] = np.zeros(n)
         return TrackResult(track=track, samples=out, coasting_intervals=(), full_power_intervals=())
 
+    fused = _kernels(compiled)
+    if fused is not None:
+        return _estimate_track_fused(fused, track, settings)
     veh, est = settings.vehicle, settings.estimator
     kalman = _kalman_for(track, settings.kalman)
     v, a, g, valid = track.speed_mps, track.accel_mps2, track.grade_pct, track.valid
@@ -461,6 +524,106 @@ def estimate_track(track: Track, settings: AnalysisSettings) -> TrackResult:
     )
 
 
+#: The per-sample columns :func:`vahead_cli.fused.thesis_track` writes, in its order.
+_KERNEL_COLUMNS = (
+    "kappa",
+    "kappa_filtered",
+    "kappa_rate",
+    "f_nominal_n",
+    "coasting",
+    "full_power",
+    "mass_kg",
+    "max_force_n",
+    "max_power_w",
+    "critical_grade_pct_estimated",
+    "critical_grade_pct_measured",
+)
+
+
+def _estimate_track_fused(
+    fused: ModuleType, track: Track, settings: AnalysisSettings
+) -> TrackResult:
+    """:func:`estimate_track` through the compiled kernel :func:`vahead_cli.fused.thesis_track`.
+
+    Every threshold goes in as a plain float from the settings; the kernel returns the
+    per-sample columns and one row per interval, which become the result's dataclasses here.
+    """
+    veh, est = settings.vehicle, settings.estimator
+    cs, fs = settings.coasting, settings.full_power
+    t = np.ascontiguousarray(track.t_s, dtype=np.float64)
+    kalman = _kalman_with_step(fused.sample_time_s(t), settings.kalman)
+    dt = kalman.sample_time_s
+    n = track.n
+    cols = {c: np.empty(n) for c in _KERNEL_COLUMNS}
+    # Contiguous float64 and bool, the types the kernel is compiled for (no copy if so).
+    signals = (
+        np.ascontiguousarray(track.speed_mps, dtype=np.float64),
+        np.ascontiguousarray(track.accel_mps2, dtype=np.float64),
+        np.ascontiguousarray(track.grade_pct, dtype=np.float64),
+        np.ascontiguousarray(track.valid, dtype=np.bool_),
+    )
+    coasts, fulls = fused.thesis_track(
+        *signals,
+        _gain_table(kalman.block(0))[0],
+        _gain_table(kalman.block(1))[0],
+        np.array(kalman.x0, dtype=np.float64),
+        dt,
+        veh.g_mps2,
+        veh.half_rho_cda_kg_m,
+        veh.cr_light,
+        veh.cr_heavy,
+        veh.heavy_mass_kg,
+        HIGHWAY_SPEED_MPS,
+        veh.half_rho_cda_kg_m * HIGHWAY_SPEED_MPS**2,
+        est.nominal_mass_kg,
+        est.mass_initial_kg,
+        est.mass_p0,
+        est.force_initial_n,
+        est.force_p0,
+        est.measured_min_speed_mps,
+        cs.max_grade_pct,
+        cs.min_accel_mps2,
+        cs.min_speed_mps,
+        cs.kappa_min_per_m,
+        cs.kappa_max_per_m,
+        cs.max_abs_kappa_rate_per_m_s,
+        max(int(np.ceil(cs.min_duration_s / dt)), 1),
+        cs.accept_rel_tol,
+        fs.min_grade_pct,
+        fs.min_speed_mps,
+        fs.running_max_rel_tol,
+        fs.max_abs_force_rate_n_s,
+        max(int(np.ceil(fs.min_duration_s / dt)), 1),
+        *cols.values(),
+    )
+    samples = {
+        "target_speed_mps": track.speed_mps.copy(),
+        "target_accel_mps2": track.accel_mps2.copy(),
+        "target_grade_pct": track.grade_pct.copy(),
+        **cols,
+    }
+    return TrackResult(
+        track=track,
+        samples={c: samples[c] for c in SAMPLE_COLUMNS},
+        coasting_intervals=tuple(
+            CoastingInterval(
+                t_start_s=float(t[int(lo)]),
+                t_end_s=float(t[int(hi) - 1]),
+                kappa_mean=kappa_mean,
+                accepted=accepted == 1.0,
+                mass_kg=mass_kg,
+            )
+            for lo, hi, kappa_mean, accepted, mass_kg in coasts.tolist()
+        ),
+        full_power_intervals=tuple(
+            FullPowerInterval(
+                t_start_s=float(t[int(lo)]), t_end_s=float(t[int(hi) - 1]), max_force_n=force_n
+            )
+            for lo, hi, force_n in fulls.tolist()
+        ),
+    )
+
+
 def _copy_pass_outputs(out: dict[str, FloatArray], cur: _Pass, stop: int) -> None:
     """Per-sample κ, κ̂, κ̂̇ and F̂_nom of a pass from its start up to ``stop``."""
     k = stop - cur.start
@@ -473,7 +636,11 @@ def _copy_pass_outputs(out: dict[str, FloatArray], cur: _Pass, stop: int) -> Non
 
 def _kalman_for(track: Track, kalman: KalmanSettings) -> KalmanSettings:
     """The Kalman settings with T = the track's clock step."""
-    dt = track.sample_time_s
+    return _kalman_with_step(track.sample_time_s, kalman)
+
+
+def _kalman_with_step(dt: float, kalman: KalmanSettings) -> KalmanSettings:
+    """The Kalman settings with T = ``dt`` [s] when that is a valid step other than theirs."""
     if np.isfinite(dt) and dt > 0 and abs(dt - kalman.sample_time_s) > 1e-9:
         return replace(kalman, sample_time_s=dt)
     return kalman
