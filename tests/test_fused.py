@@ -304,16 +304,21 @@ def test_random_tracks_hold_events() -> None:
     ),
     start=st.sampled_from([0.0, 1e3, 1.7e9]),
 )
-def test_sample_time_is_the_median_step(steps: list[float], start: float) -> None:
+def test_uniform_step_is_the_median_step(steps: list[float], start: float) -> None:
     t = start + np.concatenate([[0.0], np.cumsum(steps)])
-    want = float(np.median(np.diff(t))) if t.size > 1 else math.nan
-    got = fused.sample_time_s(t)
-    assert got == want or (math.isnan(got) and math.isnan(want))
+    counted, got = fused.uniform_step_s(t)
+    if t.size < 2 or np.unique(np.diff(t)).size > 4:
+        assert not counted
+        return
+    assert counted
+    assert got == float(np.median(np.diff(t)))
 
 
-def test_sample_time_nan_as_numpy() -> None:
+def test_uniform_step_nan_as_numpy() -> None:
     t = np.array([0.0, 0.05, np.nan, 0.15])
-    assert math.isnan(fused.sample_time_s(t))
+    counted, got = fused.uniform_step_s(t)
+    assert counted
+    assert math.isnan(got)
     assert math.isnan(float(np.median(np.diff(t))))
 
 

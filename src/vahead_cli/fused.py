@@ -61,44 +61,51 @@ def _jit(fn: _F) -> _F:
 
 
 @_jit
-def sample_time_s(t_s: FloatArray) -> float:
-    """The clock step [s]: the median of the time differences, as ``Track.sample_time_s``.
+def uniform_step_s(t_s: FloatArray) -> tuple[bool, float]:
+    """The median of the time differences [s] when they take at most four distinct values.
 
     The differences of a uniform clock take a few values (the rounding of one step), so
-    they are counted instead of sorted; with more than four distinct values the median is
-    :func:`numpy.median`'s. NaN for fewer than two samples or when a difference is NaN (as
-    :func:`numpy.median`).
+    they are counted instead of sorted. Returns (True, median) — NaN when a difference is
+    NaN, as :func:`numpy.median` — or (False, NaN) for fewer than two samples or more than
+    four distinct differences (the caller then takes :func:`numpy.median`).
     """
     m = t_s.size - 1
     if m < 1:
-        return np.nan
+        return False, np.nan
     values = np.empty(4)
     counts = np.zeros(4, dtype=np.int64)
     k = 0
     for i in range(m):
         step = t_s[i + 1] - t_s[i]
         if math.isnan(step):
-            return np.nan
+            return True, np.nan
         j = 0
         while j < k and values[j] != step:
             j += 1
         if j == k:
             if k == values.size:
-                return float(np.median(t_s[1:] - t_s[:-1]))
+                return False, np.nan
             values[k] = step
             k += 1
         counts[j] += 1
-    order = np.argsort(values[:k])
-    # The sample at rank m // 2 and, for an even count, the one before it.
+    # Sort the distinct values (with their counts) by insertion.
+    for j in range(1, k):
+        value, count = values[j], counts[j]
+        i = j - 1
+        while i >= 0 and values[i] > value:
+            values[i + 1], counts[i + 1] = values[i], counts[i]
+            i -= 1
+        values[i + 1], counts[i + 1] = value, count
+    # The difference of rank m // 2 and, for an even count, the one before it.
     lower = upper = np.nan
     seen = 0
-    for j in order:
+    for j in range(k):
         if seen <= (m - 1) // 2 < seen + counts[j]:
             lower = values[j]
         if seen <= m // 2 < seen + counts[j]:
             upper = values[j]
         seen += counts[j]
-    return upper if m % 2 == 1 else (lower + upper) / 2
+    return True, upper if m % 2 == 1 else (lower + upper) / 2
 
 
 @_jit
@@ -131,7 +138,9 @@ def _signals(
 def _grow(records: FloatArray) -> FloatArray:
     """The same records in an array of twice the rows."""
     out = np.empty((2 * records.shape[0], records.shape[1]))
-    out[: records.shape[0]] = records
+    for i in range(records.shape[0]):
+        for j in range(records.shape[1]):
+            out[i, j] = records[i, j]
     return out
 
 
@@ -261,13 +270,13 @@ def thesis_track(
     coast_count = np.empty(cap, dtype=np.int64)
     coast_rmax = np.empty(cap)
     full_lo = np.empty(n // full_min_samples + 1, dtype=np.int64)
-    full_hi = np.empty_like(full_lo)
+    full_hi = np.empty(full_lo.size, dtype=np.int64)
     # Finished coasting intervals never overlap, so there are at most ``cap`` of them.
     coasts = np.empty((cap, 5))
     fulls = np.empty((8, 3))
     n_coasts = 0
     n_fulls = 0
-    stored = np.empty(cap)  # the κ means of finished intervals, for the median test
+    stored = np.empty(cap)  # the κ means of finished intervals, sorted, for the median test
     n_stored = 0
     # Mass RLS (4.7): y = κ, φ = −½ρC_dA, θ = 1/m; max-force RLS (5.8): φ = 1, θ = F_w,max.
     phi_m = -half_rho_cda_kg_m
@@ -378,7 +387,8 @@ def thesis_track(
         while i < n:
             event = next_c < n_c
             stop = coast_hi[next_c] if event else n  # the end of the next coasting interval
-            mass_out[i:stop] = mass
+            for j in range(i, stop):
+                mass_out[j] = mass
             # Full-power intervals before it, with the mass of the time.
             while next_f < n_f and full_lo[next_f] < stop:
                 lo, hi = full_lo[next_f], full_hi[next_f]
@@ -447,10 +457,17 @@ def thesis_track(
             elif n_stored == 0:
                 accepted = True
             else:
-                med = np.median(stored[:n_stored])
+                # The median as statistics.median forms it.
+                half = n_stored // 2
+                pair = (stored[half - 1] + stored[half]) / 2 if n_stored > 1 else stored[0]
+                med = stored[half] if n_stored % 2 == 1 else pair
                 accepted = abs(kappa_mean - med) <= coast_accept_rel_tol * abs(med)
             if math.isfinite(kappa_mean):
-                stored[n_stored] = kappa_mean
+                j = n_stored
+                while j > 0 and stored[j - 1] > kappa_mean:
+                    stored[j] = stored[j - 1]
+                    j -= 1
+                stored[j] = kappa_mean
                 n_stored += 1
             if accepted:
                 # The mass RLS over the interval's finite κ (closed form, cumsum order).

@@ -551,7 +551,10 @@ def _estimate_track_fused(
     veh, est = settings.vehicle, settings.estimator
     cs, fs = settings.coasting, settings.full_power
     t = np.ascontiguousarray(track.t_s, dtype=np.float64)
-    kalman = _kalman_with_step(fused.sample_time_s(t), settings.kalman)
+    counted, dt = fused.uniform_step_s(t)
+    if not counted:
+        dt = track.sample_time_s
+    kalman = _kalman_with_step(dt, settings.kalman)
     dt = kalman.sample_time_s
     n = track.n
     cols = {c: np.empty(n) for c in _KERNEL_COLUMNS}
