@@ -14,7 +14,9 @@ memory, ``ru_maxrss``, is its own, imports included):
 * read+decode: ``read_drive`` (decode the mapped topics, field paths, merge, align);
 * normalise: ``target_tracks`` (target speed, acceleration, grade, segments);
 * estimate: the thesis pass ``estimate_track`` over every track (filters, detectors,
-  estimators);
+  estimators), through the compiled kernels of ``vahead_cli.fused`` (numba, the ``fast``
+  extra; skipped when numba is not installed) and through the numpy path
+  (``compiled=False``, what ``VAHEAD_JIT=0`` selects);
 * report: ``write_results`` + ``render_run`` (results.json, estimates.csv, figures, HTML);
 * analyze: the whole ``analyze_log`` job, end to end;
 
@@ -27,7 +29,13 @@ same run:
     with ``mcap_ros2``'s ``DecoderFactory``) — the floor of a reader built on the library;
 (b) the reference per-sample Python pass (``benchmarks/reference.py``, tested equal in
     results by ``tests/test_reference_equal.py``) / the batch pass ``estimate_track``, on the
-    same tracks: how many times faster the batch pass is.
+    same tracks: how many times faster the batch pass is — for the compiled and for the
+    numpy path, both timed in turns with the reference.
+
+Once per run, also the one-off cost of the compiled path: ``import numba`` and the first
+``estimate_track`` of a fresh interpreter, with an empty numba cache (compiling the kernels)
+and again with the cache that run left (loading them); each in its own subprocess with
+``NUMBA_CACHE_DIR`` pointing to a temporary folder, so the project's own cache is untouched.
 
 Numbers go into docs/performance.md.
 """
@@ -55,6 +63,7 @@ MAPPED_TOPICS = ("/vehicle/ego", "/radar/target", "/camera/target", "/map/grade"
 #: Length of one simulated piece of the long drive [s] (the simulator's limit is 6 h).
 PIECE_S = 5 * 3600.0
 STAGES = (
+    "jit",
     "read",
     "normalise",
     "estimate",
@@ -239,21 +248,30 @@ def run_stage(stage: str, log: Path, repeat: int) -> dict[str, float]:
         out["peak_mb"] = _rss_mb()
         _dump(target_tracks(frame, settings.normalise), _pickle_path(log, "tracks"))
     elif stage == "estimate":
-        # The batch pass and the per-sample reference on the same tracks, in turns, so that
-        # both see the same load of the machine (ratio b).
+        # The batch pass (compiled kernels and numpy path) and the per-sample reference on
+        # the same tracks, in turns, so that all see the same load of the machine (ratio b).
         sys.path.insert(0, str(HERE))
         from reference import reference_track
-        from vahead_cli.pipeline import DriveResult, estimate_track
+        from vahead_cli.pipeline import DriveResult, estimate_track, jit_available
 
         tracks = _load(_pickle_path(log, "tracks"))
-        [estimate_track(t, settings) for t in tracks]  # warm the gain tables, as a long run has
+        paths = {"compiled": True, "numpy": False} if jit_available() else {"numpy": False}
+        for compiled in paths.values():
+            # Warm the gain tables (and load or compile the kernels), as a long run has.
+            [estimate_track(t, settings, compiled=compiled) for t in tracks]
         out["before_mb"] = _rss_mb()
-        out["s"] = out["reference_s"] = float("inf")
+        out["reference_s"] = float("inf")
+        for name in paths:
+            out[f"{name}_s"] = float("inf")
         for _ in range(max(repeat, 3)):
-            fast = _best_of(1, lambda: [estimate_track(t, settings) for t in tracks])
-            out["s"] = min(out["s"], fast)
+            for name, compiled in paths.items():
+                took = _best_of(
+                    1, lambda c=compiled: [estimate_track(t, settings, compiled=c) for t in tracks]
+                )
+                out[f"{name}_s"] = min(out[f"{name}_s"], took)
             slow = _best_of(1, lambda: [reference_track(t, settings) for t in tracks])
             out["reference_s"] = min(out["reference_s"], slow)
+        out["s"] = out["compiled_s"] if "compiled_s" in out else out["numpy_s"]
         out["peak_mb"] = _rss_mb()
         frame = _load(_pickle_path(log, "frame"))
         results = tuple(estimate_track(t, settings) for t in tracks)
@@ -261,6 +279,35 @@ def run_stage(stage: str, log: Path, repeat: int) -> dict[str, float]:
             DriveResult(frame=frame, settings=settings, tracks=results),
             _pickle_path(log, "result"),
         )
+    elif stage == "jit":
+        # The one-off cost of the compiled path in this fresh interpreter: import numba, then
+        # the first compiled estimate_track (compile, or load from NUMBA_CACHE_DIR). The
+        # numpy path runs first, so the gain tables both paths share are already computed.
+        from vahead_cli.frame.normalise import Track
+        from vahead_cli.pipeline import estimate_track
+
+        n = 1000
+        track = Track(
+            target_id="1",
+            vehicle_class="truck",
+            estimated=True,
+            start=0,
+            stop=n,
+            t_s=np.arange(n) * 0.05,
+            speed_mps=np.full(n, 22.0),
+            accel_mps2=np.zeros(n),
+            grade_pct=np.zeros(n),
+            valid=np.ones(n, dtype=np.bool_),
+        )
+        estimate_track(track, settings, compiled=False)
+        t0 = time.perf_counter()
+        import numba  # noqa: F401
+
+        out["import_s"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        estimate_track(track, settings, compiled=True)
+        out["s"] = time.perf_counter() - t0
+        out["before_mb"] = 0.0
     elif stage == "report":
         import shutil
 
@@ -302,12 +349,37 @@ def run_stage(stage: str, log: Path, repeat: int) -> dict[str, float]:
     return out
 
 
-def stage_in_subprocess(stage: str, log: Path, repeat: int) -> dict[str, float]:
+def stage_in_subprocess(
+    stage: str, log: Path, repeat: int, env: dict[str, str] | None = None
+) -> dict[str, float]:
     """Run a stage in a fresh interpreter (its own peak RSS) and parse its JSON line."""
     cmd = [sys.executable, str(Path(__file__).resolve()), "--stage", stage, "--log", str(log)]
     cmd += ["--repeat", str(repeat)]
-    done = subprocess.run(cmd, check=True, capture_output=True, text=True)
+    done = subprocess.run(
+        cmd, check=True, capture_output=True, text=True, env={**os.environ, **(env or {})}
+    )
     return dict(json.loads(done.stdout.strip().splitlines()[-1]))
+
+
+def bench_jit() -> dict[str, float]:
+    """The compiled path's one-off cost: a fresh interpreter's first call, without and with
+    the numba cache (a temporary NUMBA_CACHE_DIR, empty for the first run); prints it."""
+    import importlib.util
+    import tempfile
+
+    if importlib.util.find_spec("numba") is None:
+        print("compiled path: numba is not installed (pip install 'vahead_cli[fast]')")
+        return {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = {"NUMBA_CACHE_DIR": cache}
+        cold = stage_in_subprocess("jit", WORK, 1, env)
+        warm = stage_in_subprocess("jit", WORK, 1, env)
+    print(
+        f"compiled path, once per process: import numba {warm['import_s']:.2f} s; first "
+        f"estimate_track {cold['s']:.2f} s compiling (empty cache), {warm['s']:.2f} s "
+        "loading the cache"
+    )
+    return {"import_s": warm["import_s"], "compile_s": cold["s"], "cache_load_s": warm["s"]}
 
 
 # ----------------------------------------------------------------------------- report
@@ -323,9 +395,15 @@ def machine() -> str:
                 break
     except OSError:
         pass
+    try:
+        from importlib.metadata import version
+
+        numba = f", numba {version('numba')}"
+    except ImportError:
+        numba = ", no numba"
     return (
         f"nproc {os.cpu_count()}, {model}, Python {platform.python_version()}, "
-        f"numpy {np.__version__}"
+        f"numpy {np.__version__}{numba}"
     )
 
 
@@ -342,18 +420,25 @@ def bench_log(log: Path, repeat: int) -> dict[str, dict[str, float]]:
         figures[name] = stage_in_subprocess(name, log, repeat)
     est = figures["estimate"]
     figures["reference"] = {**est, "s": est["reference_s"]}
-    names.insert(names.index("estimate") + 1, "reference")
+    figures["estimate:numpy"] = {**est, "s": est["numpy_s"]}
+    at = names.index("estimate")
+    if "compiled_s" in est:
+        figures["estimate"] = {**est, "s": est["compiled_s"]}
+        names[at + 1 : at + 1] = ["estimate:numpy", "reference"]
+    else:
+        names[at : at + 1] = ["estimate:numpy", "reference"]
     samples = figures["read"]["samples"]
     size_mb = log.stat().st_size / 1e6
     print(
         f"\n{log.name}: {size_mb:.0f} MB, {units} {'messages' if is_mcap else 'rows'} read, "
         f"{samples:.0f} clock samples (20 Hz)"
     )
-    print(f"{'stage':38} {'s':>8} {'per s':>12} {'peak MB':>8} {'+MB':>7}")
+    print(f"{'stage':42} {'s':>8} {'per s':>12} {'peak MB':>8} {'+MB':>7}")
     labels = {
         "read": ("read+decode (read_drive)", units, "msg" if is_mcap else "rows"),
         "normalise": ("normalise (target_tracks)", samples, "smp"),
-        "estimate": ("filters+detectors+estimators", samples, "smp"),
+        "estimate": ("filters+detectors+estimators, compiled", samples, "smp"),
+        "estimate:numpy": ("filters+detectors+estimators, numpy", samples, "smp"),
         "reference": ("  per-sample Python reference", samples, "smp"),
         "report": ("report (results + render_run)", samples, "smp"),
         "analyze": ("analyze end to end (--method vahead)", units, "msg" if is_mcap else "rows"),
@@ -369,11 +454,17 @@ def bench_log(log: Path, repeat: int) -> dict[str, dict[str, float]]:
         label, count, unit = labels[name]
         f = figures[name]
         print(
-            f"{label:38} {f['s']:8.3f} {count / f['s']:9.0f} {unit:3} {f['peak_mb']:7.0f} "
+            f"{label:42} {f['s']:8.3f} {count / f['s']:9.0f} {unit:3} {f['peak_mb']:7.0f} "
             f"{f['peak_mb'] - f['before_mb']:+7.0f}"
         )
-    ratio_b = figures["reference"]["s"] / figures["estimate"]["s"]
-    print(f"ratio (b) per-sample reference / batch pass: {ratio_b:.0f}x faster")
+    reference_s = figures["reference"]["s"]
+    for key, path in (("compiled_s", "compiled (numba)"), ("numpy_s", "numpy (VAHEAD_JIT=0)")):
+        if key in est:
+            print(
+                f"ratio (b) per-sample reference / batch pass, {path}: "
+                f"{reference_s / est[key]:.0f}x faster ({est[key] / samples * 1e9:.0f} ns per "
+                f"sample, reference {reference_s / samples * 1e9:.0f} ns)"
+            )
     if is_mcap:
         for key in ("analyze", "analyze:thesis", "analyze:noreport"):
             ratio_a = figures[key]["s"] / figures["bare"]["s"]
@@ -396,7 +487,7 @@ def main() -> None:
         print(json.dumps(run_stage(args.stage, args.log, args.repeat)))
         return
     print(f"machine: {machine()}")
-    everything: dict[str, Any] = {"machine": machine()}
+    everything: dict[str, Any] = {"machine": machine(), "jit": bench_jit()}
     for hours in args.hours:
         paths = make_inputs(hours, regenerate=args.regenerate)
         for fmt in args.format:
