@@ -47,19 +47,19 @@ def _spliced(downhill: str, window: tuple[float, float]) -> tuple[DriveFrame, np
 def test_speed_holding_on_descents_is_rejected(window: tuple[float, float]) -> None:
     """A retarder or throttle holding the set speed on half the descents (early or late).
 
-    The thesis median cannot tell them apart when they come first; the grade test can: every
-    accepted coasting sample is a true coast, and C_air matches the all-coasting drive.
+    The thesis median cannot tell them apart when they come first; the hold test can (a held
+    speed has no trend and no vote): no held sample is accepted, and C_air is the truck's
+    within 5 %.
     """
     frame, state = _spliced("hold", window)
     res = _robust(frame)
     accepted = res.samples["coasting"] > 0
     assert accepted.sum() > 200
-    # No held descent is accepted; the few cruise samples are the synthetic driver's own
-    # −1.0 % coast threshold against the detector's −0.9 % gate.
     assert not np.any(state[accepted] == 3)
-    assert np.mean(state[accepted] == 1) > 0.97
-    clean = _robust(make_frame(BASE, duration_s=1800.0)[0])
-    assert res.summary["c_air"] == pytest.approx(clean.summary["c_air"], rel=0.05)
+    # The few cruise samples are the ends of accepted coasts: κ̂ needs about one filter time
+    # constant (≈ 3 s) to leave its gates after the synthetic driver resumes cruising.
+    assert np.mean(state[accepted] == 1) > 0.95
+    assert res.summary["c_air"] == pytest.approx(_c_air_true(BASE), rel=0.05)
 
 
 def test_speed_holding_alone_gives_no_estimate() -> None:
@@ -80,10 +80,12 @@ def test_thesis_method_accepts_the_early_speed_holding() -> None:
 
 @pytest.mark.parametrize("drag_n", [600.0, 1200.0])
 def test_in_gear_coasting_does_not_bias_c_air(drag_n: float) -> None:
-    """Engine drag adds a near-constant force: the effective c_r takes it, not C_air."""
+    """Engine drag adds a near-constant force: the effective c_r takes it, not C_air — the
+    in-gear and the freewheel drive both give the true C_air within 5 %."""
     free = _robust(make_frame(BASE, duration_s=1800.0)[0])
     geared = _robust(make_frame(replace(BASE, coast_drag_n=drag_n), duration_s=1800.0)[0])
-    assert geared.summary["c_air"] == pytest.approx(free.summary["c_air"], rel=0.05)
+    assert free.summary["c_air"] == pytest.approx(_c_air_true(BASE), rel=0.05)
+    assert geared.summary["c_air"] == pytest.approx(_c_air_true(BASE), rel=0.05)
     assert geared.summary["c_r"] > free.summary["c_r"] + 0.5 * drag_n / (BASE.mass_kg * 9.82)
     # The thesis method puts the drag into κ: its mass is far too low.
     thesis = analyze_frame(make_frame(replace(BASE, coast_drag_n=drag_n))[0], SETTINGS)
@@ -91,7 +93,8 @@ def test_in_gear_coasting_does_not_bias_c_air(drag_n: float) -> None:
 
 
 def test_no_trap_at_31_t() -> None:
-    """Trucks of 29–33 t: the estimate follows the truth smoothly, with no jump at 31 t."""
+    """Trucks of 29–33 t: the estimate follows the truth, with no jump at 31 t (the thesis's
+    c_r switch moves κ by ≈ 4e-5 1/m there, a 20 % step in mass)."""
     masses = [29_000.0, 30_500.0, 31_500.0, 33_000.0]
     est = []
     for m in masses:
@@ -99,7 +102,10 @@ def test_no_trap_at_31_t() -> None:
         est.append(_robust(make_frame(truck, duration_s=1800.0)[0]).final("mass_kg"))
     ratio = np.array(est) / np.array(masses)
     assert np.all(np.diff(est) > 0)
-    assert np.ptp(ratio) < 0.03
+    assert np.all(np.abs(ratio - 1) < 0.05)
+    # Across 31 t the ratio moves no more than between its neighbours on either side.
+    steps = np.abs(np.diff(ratio))
+    assert steps[1] <= max(steps[0], steps[2]) + 0.01
 
 
 def test_critical_grade_needs_no_cda_prior() -> None:

@@ -188,23 +188,36 @@ class RobustSettings:
     cda_range_m2
         Range of C_d·A for the mass interval [m²]: 0.64 · 9 = 5.76 to 1.1 · 12 = 13.2, the
         limits of Table 7.2.
-    grade_slope_max
-        Largest slope of y = a + g sin α against g sin α inside a coasting interval [-]: 0.5.
-        In a true coast y = −C_air v² − g c_r cos α does not depend on the grade (slope 0);
-        braking or throttling to hold the speed makes a ≈ 0, so y ≈ g sin α (slope 1). The
-        midpoint between the two hypotheses decides; on simulated drives coasts gave slopes
-        of −0.8…+1.1 (most within ±0.5) and speed-holding retarder or throttle 0.65–4.
-    min_grade_span_pct
-        The slope test needs the grade to change by at least this within the interval [%]:
-        0.1 — over less the slope is noise (map resolution 0.01 %, noise ≈ 0.03 %).
+    hold_max_accel_mps2
+        An interval whose speed trend (least-squares slope of v over t) stays within ± this
+        [m/s²] is speed-held, not informative: 0.01. A retarder or cruise controller holds the
+        speed whatever the grade, while a free coast only keeps its speed where the grade
+        equals the vehicle's equilibrium coasting grade; |a| < 0.01 m/s² needs the grade
+        within ±0.1 % of it (g · 0.001 ≈ 0.01 m/s²), the map's own resolution-level noise. On
+        such an interval coast and hold give the same κ = a + g sin α ≈ g sin α, so it tells
+        nothing about the vehicle either way. Measured on the simulated set's candidates:
+        retarder-held intervals 0.000–0.024 (90 % below 0.010), coasts 0.000–0.098 (median
+        0.020).
+    coast_max_grade_pct
+        Grade gate of the coasting candidates [%]: 3.0, replacing the thesis's −0.9 % (a
+        downhill). The thesis needs a downhill because its κ-only acceptance cannot tell a
+        decelerating coast from a braking or throttled one; here the hold test and the
+        least-negative consensus do. A coast on a flat road or a climb decelerates through
+        80–70 km/h, the speed range that separates C_air v² from g c_r (on the simulated set
+        mass MAE 40 → 36 %, C_air MAE 41 → 32 %); above ≈ 2.5 % a coasting truck decelerates
+        faster than the −0.35 m/s² acceleration gate, so a higher limit changes nothing.
     consensus_rel_tol
         Width of a κ̄ cluster, relative: 0.25 (as the thesis method's "close enough", see
         detect.CoastingSettings.accept_rel_tol).
     consensus_min_share
         The coast is the least negative κ̄ cluster holding at least this share of the
-        plausible candidates' duration: 0.2. Braking only ever makes κ more negative than
-        the coast, so on drives where retarder intervals outnumber true coasts the median
-        would pick the braking value; a fifth keeps a single short outlier from deciding.
+        plausible candidates' vote: 0.2. Each candidate votes with its speed change |Δv|
+        [m/s] (least-squares trend × duration), not its duration: a held speed carries no
+        evidence of a coast, a free coast on any grade but the equilibrium one changes its
+        speed (measured on the simulated candidates: precision of the accepted set 0.64 with
+        duration votes, 0.74 with |Δv|). Braking only ever makes κ more negative than the
+        coast, so on drives where retarder intervals outnumber true coasts the median would
+        pick the braking value; a fifth keeps a single short outlier from deciding.
         Re-decided at every interval end over all candidates so far.
     plausible_mass_kg
         Implied mass range [kg] (through the prior C_dA and ρ) for an interval to count at
@@ -217,6 +230,11 @@ class RobustSettings:
         truck's weight), which the data then show. Coasts span a narrow speed range, so C_air
         and c_r trade off along C_air v̄² + g c_r = const; the prior keeps that trade-off
         physical (measured: sd 0.003 gave a C_air MAE of 78 %, 0.0015 73 %, docs/accuracy.md).
+    known_cr_prior_sd
+        Standard deviation of the c_r prior when the vehicle file gives the truck's own c_r
+        (``vahead validate``): 0.0005. A measured tyre c_r still moves by ≈ ±7 % with tyre
+        temperature and speed (c_r(v) rises ≈ 10 % from 70 to 90 km/h), and an in-gear coast
+        adds the engine's drag on top.
     inertia_prior, inertia_prior_sd
         Prior of δ, the rotational-inertia share of the mass (m_eff = m (1 + δ)): 0.03 ±
         0.015. Wheels and axles of a truck reflect ≈ 0.7–1 t of equivalent mass (12 wheels ×
@@ -224,12 +242,13 @@ class RobustSettings:
         ≈ 0.015 at 60 t. Coasting accelerations are small and correlate with v², so a free δ
         would trade off with C_air; its physical range is narrow.
     fit_tail_trim_s
-        Seconds dropped from the end of an accepted interval before the fit, when the interval
-        ended because κ̂ left its gates while grade, speed and acceleration still passed: 0 (off).
-        Such an interval ends about one filter time constant (3 s) after the situation changed;
-        on eq.-(3.7) drives with an overspeed retarder, 3 s removed a +24 % C_air bias, but on the
-        simulated set it cost more coast data than it removed (mass MAE 43 → 53 %,
-        docs/accuracy.md), so it stays available for study, off by default.
+        Seconds dropped from the end of an accepted interval, for the fit and the coasting
+        flags, when the interval ended because κ̂ left its gates while speed and acceleration
+        still passed: 3. Such an interval ends about one filter time constant (3 s) after the
+        situation changed — the samples after a cruise controller resumes are not a coast.
+        Without a downhill gate (``coast_max_grade_pct``) this is how most coasts end; on the
+        constructed drives of tests/test_robust.py it removes a +3 % C_air bias, on the
+        simulated set it is neutral (mass MAE 27.4 / 28.2 % without / with, seed 1).
     noise_correlation_s
         Residuals within this time [s] count as one observation in the covariance: 2 s, half
         the acceleration smoothing window (its noise is correlated over that time).
@@ -249,16 +268,17 @@ class RobustSettings:
     rho_kg_m3: float = 1.225
     rho_range_kg_m3: tuple[float, float] = (1.14, 1.34)
     cda_range_m2: tuple[float, float] = (5.76, 13.2)
-    grade_slope_max: float = 0.5
-    min_grade_span_pct: float = 0.1
+    hold_max_accel_mps2: float = 0.01
+    coast_max_grade_pct: float = 3.0
     consensus_rel_tol: float = 0.25
     consensus_min_share: float = 0.2
     plausible_mass_kg: tuple[float, float] = (3_500.0, 80_000.0)
     cr_prior: float = 0.0075
     cr_prior_sd: float = 0.0015
+    known_cr_prior_sd: float = 0.0005
     inertia_prior: float = 0.03
     inertia_prior_sd: float = 0.015
-    fit_tail_trim_s: float = 0.0
+    fit_tail_trim_s: float = 3.0
     noise_correlation_s: float = 2.0
     trusted_rel_halfwidth: float = 0.15
     full_power_min_grade_pct: float = 0.4
@@ -325,32 +345,3 @@ def fit_road_load(
         covariance=np.asarray(cov, dtype=np.float64),
         n_samples=int(ok.sum()),
     )
-
-
-def grade_slope(
-    accel_mps2: FloatArray, grade_pct: FloatArray, speed_mps: FloatArray, g_mps2: float
-) -> tuple[float, float, float]:
-    """Slope of y = a + g sin α against g sin α within an interval, its s.e., grade span [%].
-
-    Regressors [g sin α, v², 1]: a true coast has slope 0 whatever its speed; braking or
-    throttling to hold the speed has slope ≈ 1.
-    """
-    alpha = np.arctan(np.asarray(grade_pct, dtype=np.float64) / 100.0)
-    ok = np.isfinite(alpha) & np.isfinite(accel_mps2) & np.isfinite(speed_mps)
-    if ok.sum() < 10:
-        return float("nan"), float("inf"), 0.0
-    gs = g_mps2 * np.sin(alpha[ok])
-    y = np.asarray(accel_mps2, dtype=np.float64)[ok] + gs
-    v2 = np.asarray(speed_mps, dtype=np.float64)[ok] ** 2
-    x = np.column_stack([gs, v2 - v2.mean(), np.ones_like(gs)])
-    theta, *_ = np.linalg.lstsq(x, y, rcond=None)
-    resid = y - x @ theta
-    dof = max(int(ok.sum()) - 3, 1)
-    sigma2 = float(resid @ resid) / dof
-    try:
-        cov = np.linalg.inv(x.T @ x) * sigma2
-        se = float(np.sqrt(max(cov[0, 0], 0.0)))
-    except np.linalg.LinAlgError:
-        se = float("inf")
-    span = float(np.ptp(np.asarray(grade_pct)[ok]))
-    return float(theta[0]), se, span

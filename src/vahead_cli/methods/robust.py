@@ -11,12 +11,15 @@ What the physics identifies when the target's force is unknown (docs/accuracy.md
 The pass, per target:
 
 1. coasting candidates from the thesis gates (detect.coasting_candidates on the thesis
-   Kalman filter), with c_r fixed at its light value — no 31 t switch, no trap;
-2. per interval, physics tests: the implied mass must be plausible, and y = a + g sin α must
-   not co-vary with the grade (braking or throttling to hold the speed does);
-3. consensus: at every interval end, all plausible intervals so far vote with their duration
-   on the median κ̄; those within the tolerance are the accepted coasts (an early wrong run is
-   voted out once real coasts outnumber it);
+   Kalman filter) without the thesis's downhill gate (a coast on a flat road or a climb
+   decelerates: the speed range that separates C_air from c_r), with c_r fixed at its light
+   value — no 31 t switch, no trap;
+2. per interval, physics tests: the implied mass must be plausible, and the speed must not be
+   held (a retarder or cruise control holds it whatever the grade; a free coast changes it);
+3. consensus: at every interval end, all plausible intervals so far vote with their speed
+   change |Δv| — the evidence an interval carries against speed holding — and the least
+   negative κ̄ cluster with enough of the vote holds the accepted coasts (braking only makes
+   κ more negative);
 4. joint Bayesian fit of (C_air, c_r, δ) on the accepted coasts' samples;
 5. full power on the specific-power envelope p = v (a (1+δ) + g sin α + g c_r cos α + C_air v²),
    P/m the median of p over the samples near its running maximum;
@@ -27,13 +30,13 @@ Every estimate at time t uses only data up to t.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import numpy.typing as npt
 
 from vahead_cli.detect import coasting_candidates, intervals
-from vahead_cli.estimate import RoadLoadFit, RobustSettings, fit_road_load, grade_slope
+from vahead_cli.estimate import RoadLoadFit, RobustSettings, fit_road_load
 from vahead_cli.filters import initial_states, kalman_filter_batch
 from vahead_cli.frame.normalise import Track
 from vahead_cli.model import HIGHWAY_SPEED_MPS, kappa_per_m, wheel_force_n
@@ -58,7 +61,8 @@ class _Candidate:
     fit_hi: int
     kappa_mean: float
     plausible: bool
-    duration_s: float
+    #: Its vote in the consensus: the speed change over the interval [m/s], |trend| × duration.
+    weight_mps: float
 
 
 def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResult:
@@ -92,6 +96,7 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
     x, _ = kalman_filter_batch(kalman, np.column_stack([kappa, fnom]), initial_states(kalman))
     out["kappa"], out["kappa_filtered"], out["kappa_rate"] = kappa, x[:, 0], x[:, 1]
     out["f_nominal_n"] = x[:, 2]
+    coast_gates = replace(settings.coasting, max_grade_pct=rs.coast_max_grade_pct)
     mask = coasting_candidates(
         speed_mps=v,
         accel_mps2=a,
@@ -99,7 +104,7 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
         kappa_filtered_per_m=x[:, 0],
         kappa_rate_per_m_s=x[:, 1],
         valid=valid,
-        settings=settings.coasting,
+        settings=coast_gates,
     )
     min_len = int(np.ceil(settings.coasting.min_duration_s / dt))
     half_rho_cda = 0.5 * rs.rho_kg_m3 * veh.drag_area_m2
@@ -109,7 +114,7 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
     with np.errstate(invalid="ignore"):
         outer = (
             valid
-            & (g < settings.coasting.max_grade_pct)
+            & (g < coast_gates.max_grade_pct)
             & (a > settings.coasting.min_accel_mps2)
             & (v > settings.coasting.min_speed_mps)
         )
@@ -117,13 +122,9 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
     cands: list[_Candidate] = []
     for lo, hi in intervals(mask, min_len):
         k_mean = float(np.nanmean(kappa[lo:hi]))
-        slope, _, grade_span = grade_slope(a[lo:hi], g[lo:hi], v[lo:hi], veh.g_mps2)
-        holds_speed = bool(
-            np.isfinite(slope)
-            and grade_span >= rs.min_grade_span_pct
-            and slope > rs.grade_slope_max
-        )
-        plausible = bool(lo_k <= k_mean <= hi_k) and not holds_speed
+        trend = _speed_trend_mps2(t[lo:hi], v[lo:hi])
+        held = abs(trend) < rs.hold_max_accel_mps2
+        plausible = bool(lo_k <= k_mean <= hi_k) and not held
         fit_hi = hi - trim if hi < n and outer[hi] else hi
         cands.append(
             _Candidate(
@@ -132,7 +133,7 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
                 fit_hi=max(fit_hi, lo + 1),
                 kappa_mean=k_mean,
                 plausible=plausible,
-                duration_s=(hi - lo) * dt,
+                weight_mps=abs(trend) * (hi - lo) * dt,
             )
         )
 
@@ -153,7 +154,7 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
     for j, c in enumerate(cands):
         acc = j in final_accepted
         if acc:
-            out["coasting"][c.lo : c.hi] = 1.0
+            out["coasting"][c.lo : c.fit_hi] = 1.0
         coasts.append(
             CoastingInterval(
                 t_start_s=float(t[c.lo]),
@@ -215,20 +216,29 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
     )
 
 
+def _speed_trend_mps2(t_s: FloatArray, speed_mps: FloatArray) -> float:
+    """Least-squares slope of speed over time [m/s²] (NaN samples ignored)."""
+    ok = np.isfinite(t_s) & np.isfinite(speed_mps)
+    if ok.sum() < 2:
+        return 0.0
+    tc = t_s[ok] - t_s[ok].mean()
+    return float(tc @ (speed_mps[ok] - speed_mps[ok].mean()) / (tc @ tc))
+
+
 def _consensus(cands: list[_Candidate], rel_tol: float, min_share: float) -> list[int]:
     """Indices of the accepted coasts among the candidates so far.
 
-    Plausible candidates are clustered by κ̄ (within ``rel_tol`` of a centre). Braking only
-    ever makes κ more negative than the vehicle's coast; throttle that holds the speed has
-    already failed the grade test. So the coast is the *least negative* cluster that carries
-    at least ``min_share`` of the plausible duration — a majority of braking intervals cannot
-    outvote it, as it does the median.
+    Plausible candidates are clustered by κ̄ (within ``rel_tol`` of a centre), each voting
+    with its speed change. Braking only ever makes κ more negative than the vehicle's coast;
+    throttle or brakes that hold the speed have no vote. So the coast is the *least negative*
+    cluster that carries at least ``min_share`` of the vote — a majority of braking intervals
+    cannot outvote it, as it does the median.
     """
     idx = [j for j, c in enumerate(cands) if c.plausible]
     if not idx:
         return []
     k = np.array([cands[j].kappa_mean for j in idx])
-    w = np.array([cands[j].duration_s for j in idx])
+    w = np.array([cands[j].weight_mps for j in idx])
     total = float(w.sum())
     for centre in np.sort(k)[::-1]:  # least negative first
         members = np.abs(k - centre) <= rel_tol * abs(centre)
