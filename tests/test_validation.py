@@ -13,6 +13,7 @@ import pytest
 
 from vahead_cli.cli.main import main
 from vahead_cli.errors import InputFileError
+from vahead_cli.estimate import RobustSettings
 from vahead_cli.evaluate import detector_confusion
 from vahead_cli.frame import DriveFrame, FrameMeta
 from vahead_cli.model import VehicleParams
@@ -25,6 +26,7 @@ from vahead_cli.validation import (
     cumulative_confusion,
     derive_truth,
     full_load_from_drive,
+    known_road_load,
     load_vehicle_file,
     upper_concave_hull,
     validate_frame,
@@ -245,6 +247,19 @@ def test_vehicle_file(tmp_path: Path) -> None:
         load_vehicle_file(tmp_path / "missing.toml")
 
 
+def test_known_road_load_centres_the_robust_priors_on_the_vehicle_file(tmp_path: Path) -> None:
+    robust = RobustSettings()
+    path = tmp_path / "truck.toml"
+    path.write_text("driveline_efficiency = 0.92\nrho_kg_m3 = 1.2466\ncr = 0.0062\n")
+    known = known_road_load(load_vehicle_file(path), robust)
+    assert known.rho_kg_m3 == 1.2466
+    assert known.cr_prior == 0.0062 and known.cr_prior_sd == robust.known_cr_prior_sd
+    # Not in the file: the robust method's own priors, not Table 4.1's nominal ρ = 1.125.
+    path.write_text("driveline_efficiency = 0.92\n")
+    assert known_road_load(load_vehicle_file(path), robust) == robust
+    assert known_road_load(OwnVehicle(), robust) == robust
+
+
 # ------------------------------------------------------------------------------ simulated trucks
 
 SIM_TRUCKS = ("truck-a", "truck-b", "truck-c")
@@ -283,7 +298,7 @@ def _vehicle_toml(path: Path, ego: dict[str, Any], *, body: bool) -> Path:
 def validated(
     sim_logs: dict[str, tuple[Path, dict[str, Any]]], tmp_path_factory: pytest.TempPathFactory
 ) -> dict[tuple[str, bool], dict[str, Any]]:
-    """validation.json of the thesis method per truck, given the truck's own parameters."""
+    """validation.json of the default method per truck, given the truck's own parameters."""
     out = {}
     for name, (log, ego) in sim_logs.items():
         folder = tmp_path_factory.mktemp(name)
@@ -304,25 +319,18 @@ def test_can_truth_matches_the_simulator(
     assert doc["max_power_w"]["true"] == pytest.approx(doc["_ego"]["max_power_w"], rel=0.02)
 
 
-# Where the thesis method misses the targets on these drives (seed 1), and why;
-# docs/validation.md has the numbers. A miss that starts passing fails the test (strict):
-# then move it out of this table.
-DRAG_AND_RETARDER = (
-    "the coasting detector accepts intervals in which the engine drags in gear or the "
-    "retarder holds the speed: kappa stays steady inside the plausible band and the first "
-    "interval is accepted without a reference, so the mass comes out low"
-)
-FIRST_RECORD = (
-    "the full-power detector's first detection is the part-load rise that sets the first "
-    "running maximum of F_nom on the first climb, and P_max uses the low mass"
+# Where the default (robust) method misses the targets on these drives (seed 1), and why;
+# docs/validation.md has the numbers of both methods. A miss that starts passing fails the
+# test (strict): then move it out of this table.
+LIGHT_THROTTLE = (
+    "truck B (15 t) coasts detectably only at 8-13 s; the cruise controller's light-throttle "
+    "intervals (10-13 % torque, the speed still changing by 1-2 km/h) are plausible and less "
+    "negative than the coast, so they form the least-negative kappa cluster: mass too high"
 )
 KNOWN_MISSES: dict[tuple[str, str], str] = {
-    ("truck-a", "mass"): DRAG_AND_RETARDER,
-    ("truck-a", "power"): FIRST_RECORD,
-    ("truck-a", "coasting"): DRAG_AND_RETARDER,
-    ("truck-c", "mass"): DRAG_AND_RETARDER,
-    ("truck-c", "power"): FIRST_RECORD,
-    ("truck-c", "coasting"): DRAG_AND_RETARDER,
+    ("truck-b", "mass"): LIGHT_THROTTLE,
+    ("truck-b", "power"): LIGHT_THROTTLE,
+    ("truck-b", "coasting"): LIGHT_THROTTLE,
 }
 
 
@@ -389,6 +397,23 @@ def test_validate_cli_both_detectors(
     assert top["detector"] == "thesis" and "slettengren" in top["compare"]
     base = json.loads((out / "slettengren" / "results.json").read_text())
     assert base["detector"] == "slettengren" and base["targets"][0]["method"] == "slettengren"
+
+
+def test_validate_all_detectors_default_first(
+    sim_logs: dict[str, tuple[Path, dict[str, Any]]], tmp_path: Path
+) -> None:
+    log, ego = sim_logs["truck-a"]
+    veh = _vehicle_toml(tmp_path / "a.toml", ego, body=True)
+    out = validate_log([log], tmp_path / "out", vehicle_file=veh, detector="all")
+    assert [run.detector for run in out.runs] == ["vahead", "thesis", "slettengren"]
+    assert out.out_dirs == (tmp_path / "out", tmp_path / "out" / "thesis",
+                            tmp_path / "out" / "slettengren")  # fmt: skip
+    top = json.loads((tmp_path / "out" / "validation.json").read_text())
+    assert top["detector"] == "vahead" and set(top["compare"]) == {"thesis", "slettengren"}
+    results = json.loads((tmp_path / "out" / "results.json").read_text())
+    assert results["method"] == "vahead" and results["targets"][0]["c_air"] is not None
+    thesis = json.loads((tmp_path / "out" / "thesis" / "results.json").read_text())
+    assert thesis["method"] == "thesis"
 
 
 def test_validate_frame_scores_what_estimates_csv_holds(

@@ -40,6 +40,7 @@ import numpy.typing as npt
 import pandas as pd
 
 from vahead_cli.errors import InputFileError, VaheadError
+from vahead_cli.estimate import RobustSettings
 from vahead_cli.evaluate import Confusion, detector_confusion, error_pct
 from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.methods import get_estimator
@@ -62,10 +63,12 @@ FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 
 SCHEMA: Final = "vahead.validation/1"
-#: The detectors ``vahead validate --detector`` can score (``both`` runs the two).
-DETECTORS: Final = ("thesis", "slettengren")
-#: Sub-folder of ``--out`` that holds the baseline's run with ``--detector both``.
-BASELINE_DIR: Final = "slettengren"
+#: The detectors ``vahead validate --detector`` can score: the robust method (default, as
+#: ``analyze --method``), the thesis method and the Slettengren 2006 baseline.
+DETECTORS: Final = ("vahead", "thesis", "slettengren")
+#: What ``--detector both`` (section 6.2.1's comparison) and ``--detector all`` run, the first
+#: into ``--out``, each other one into ``--out/<name>``.
+DETECTOR_SETS: Final = {"both": ("thesis", "slettengren"), "all": DETECTORS}
 #: estimates.csv columns a validate run adds (report/load.py VALIDATION_COLUMNS + the power).
 TRUTH_COLUMNS: Final = (
     "true_coasting",
@@ -249,6 +252,8 @@ class OwnVehicle:
     full_load: FullLoadCurve | None = None
     #: The file it came from, or "defaults".
     source: str = "defaults"
+    #: Names of the ``params`` fields the file set (the rest are Table 4.1 defaults).
+    given: frozenset[str] = frozenset()
 
 
 _PARAM_KEYS: Final = frozenset(f.name for f in fields(VehicleParams))
@@ -298,7 +303,12 @@ def parse_vehicle(
         value = doc.get(key)
         if isinstance(value, int | float) and not isinstance(value, bool) and value >= 0.05:
             raise InputFileError(f"{where}: {key} = {value!r}, expected a c_r below 0.05")
-    return OwnVehicle(params=replace(params, **changes), full_load=curve, source=where)
+    return OwnVehicle(
+        params=replace(params, **changes),
+        full_load=curve,
+        source=where,
+        given=frozenset(changes),
+    )
 
 
 def _parse_curve(value: Any, where: str) -> FullLoadCurve:
@@ -525,6 +535,22 @@ class ValidationRun:
     confusion: pd.DataFrame
 
 
+def known_road_load(vehicle: OwnVehicle, robust: RobustSettings) -> RobustSettings:
+    """The robust method's priors where the vehicle file knows the own truck.
+
+    A file that sets ``rho_kg_m3`` gives the mass conversion its density; one that sets ``cr``
+    (or ``cr_light``) centres the c_r prior there with ``known_cr_prior_sd``. The drag area
+    always comes from ``vehicle.params`` (Table 4.1 unless the file sets ``cd`` and
+    ``front_area_m2``).
+    """
+    params = vehicle.params
+    if "rho_kg_m3" in vehicle.given:
+        robust = replace(robust, rho_kg_m3=params.rho_kg_m3)
+    if "cr_light" in vehicle.given:
+        robust = replace(robust, cr_prior=params.cr_light, cr_prior_sd=robust.known_cr_prior_sd)
+    return robust
+
+
 def _estimator_name(detector: str) -> str:
     if detector not in DETECTORS:
         raise VaheadError(f"unknown detector {detector!r}; expected one of {', '.join(DETECTORS)}")
@@ -535,7 +561,7 @@ def validate_frame(
     frame: DriveFrame,
     *,
     vehicle: OwnVehicle | None = None,
-    detector: str = "thesis",
+    detector: str = "vahead",
     settings: AnalysisSettings | None = None,
     truth_settings: TruthSettings | None = None,
     truth: OwnTruth | None = None,
@@ -549,7 +575,7 @@ def validate_frame(
     vehicle
         Vehicle file contents: nominal parameters and η (default: Table 4.1 values, η 0.9).
     detector
-        ``"thesis"`` or ``"slettengren"``.
+        ``"vahead"`` (the robust method), ``"thesis"`` or ``"slettengren"``.
     settings
         Analysis settings; their ``vehicle`` is replaced by ``vehicle.params``.
     truth_settings
@@ -560,9 +586,11 @@ def validate_frame(
     settings = settings or AnalysisSettings()
     vehicle = vehicle or OwnVehicle(params=settings.vehicle)
     settings = replace(settings, vehicle=vehicle.params)
+    settings = replace(settings, robust=known_road_load(vehicle, settings.robust))
     truth = truth or derive_truth(frame, vehicle, truth_settings)
     result = analyze_own(frame, settings, estimator=get_estimator(_estimator_name(detector)))
-    results = results_document(result, method="thesis", detector=detector)
+    method = "vahead" if detector == "vahead" else "thesis"
+    results = results_document(result, method=method, detector=detector)
     results["warnings"] = [*results["warnings"], *truth.warnings]
     table = result.estimates_table()
     table["true_coasting"] = truth.true_coasting
@@ -645,7 +673,7 @@ def _truth_summary(truth: OwnTruth, cfg: TruthSettings) -> dict[str, Any]:
 
 @dataclass(frozen=True, kw_only=True)
 class ValidationOutput:
-    """What :func:`validate_log` wrote: one run folder per detector, the thesis's first."""
+    """What :func:`validate_log` wrote: one run folder per detector, the first in ``--out``."""
 
     runs: tuple[ValidationRun, ...]
     out_dirs: tuple[Path, ...]
@@ -657,7 +685,7 @@ def validate_log(
     *,
     signal_map: Path | None = None,
     vehicle_file: Path | None = None,
-    detector: str = "thesis",
+    detector: str = "vahead",
     settings: AnalysisSettings | None = None,
     truth_settings: TruthSettings | None = None,
     recover: bool = False,
@@ -666,13 +694,14 @@ def validate_log(
 ) -> ValidationOutput:
     """``vahead validate``: read once, estimate the own vehicle, score, write the run folder(s).
 
-    ``detector`` is ``"thesis"``, ``"slettengren"`` or ``"both"``; with ``both`` the thesis run
-    goes to ``out_dir`` (its validation.json gains ``"compare"`` with the baseline's numbers)
-    and the baseline's to ``out_dir/slettengren``. Each folder holds validation.json,
+    ``detector`` is ``"vahead"``, ``"thesis"``, ``"slettengren"``, ``"both"`` (thesis and
+    baseline, section 6.2.1) or ``"all"``; with several the first run goes to ``out_dir`` (its
+    validation.json gains ``"compare"`` with the others' numbers) and each other one to
+    ``out_dir/<detector>``. Each folder holds validation.json,
     results.json, estimates.csv and confusion.csv; the report is drawn by the caller
     (``jobs.render_report``). Nothing is written before every run is computed.
     """
-    names = DETECTORS if detector == "both" else (_estimator_name(detector),)
+    names = DETECTOR_SETS.get(detector) or (_estimator_name(detector),)
     for p in paths:
         if not Path(p).exists():
             raise InputFileError(f"{p}: no such file or folder")
@@ -708,7 +737,7 @@ def validate_log(
             }
             for run in runs[1:]
         }
-    dirs = tuple([out_dir] + [out_dir / BASELINE_DIR for _ in runs[1:]])
+    dirs = tuple([out_dir] + [out_dir / run.detector for run in runs[1:]])
     for run, folder in zip(runs, dirs, strict=True):
         folder.mkdir(parents=True, exist_ok=True)
         write_csv_atomic(folder / "estimates.csv", run.estimates)

@@ -24,11 +24,12 @@ from vahead_cli.cli.common import dbc_option, map_option, progress_enabled, run_
 )
 @click.option(
     "--detector",
-    type=click.Choice(["thesis", "slettengren", "both"]),
-    default="thesis",
+    type=click.Choice(["vahead", "thesis", "slettengren", "both", "all"]),
+    default="vahead",
     show_default=True,
-    help="Situation detector and estimator: the thesis method, the Slettengren 2006 baseline, "
-    "or both side by side (the baseline's run folder goes to OUT/slettengren).",
+    help="Situation detector and estimator: the robust method (as analyze's default), the "
+    "thesis method, the Slettengren 2006 baseline, both thesis and baseline side by side "
+    "(section 6.2.1), or all three; each run after the first goes to OUT/<detector>.",
 )
 @run_options("vahead_validate")
 def command(
