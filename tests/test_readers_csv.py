@@ -16,6 +16,9 @@ from vahead_cli.errors import (
     SignalMapError,
 )
 from vahead_cli.readers import read_drive
+from vahead_cli.readers.collect import FileInventory
+from vahead_cli.readers.csv import CsvSignal, read_csv
+from vahead_cli.readers.signalmap import load_signal_map
 
 
 @pytest.fixture(scope="module")
@@ -206,3 +209,47 @@ def test_compressed_file_that_is_not_csv(tmp_path: Path) -> None:
     broken.write_bytes(gzip.compress(b"t_s,ego_speed_mps\n" * 1000)[:30])
     with pytest.raises(InputFileError, match=r"cut\.csv\.gz"):
         read_drive([broken])
+
+
+def _same_reads(
+    a: tuple[FileInventory, dict[str, CsvSignal]], b: tuple[FileInventory, dict[str, CsvSignal]]
+) -> None:
+    inv_a, sig_a = a
+    inv_b, sig_b = b
+    assert {n: vars(t) for n, t in inv_a.topics.items()} == {
+        n: vars(t) for n, t in inv_b.topics.items()
+    }
+    assert (inv_a.rows, inv_a.start_ns, inv_a.end_ns) == (inv_b.rows, inv_b.start_ns, inv_b.end_ns)
+    assert sig_a.keys() == sig_b.keys()
+    for name, x in sig_a.items():
+        y = sig_b[name]
+        assert (x.problem, x.values.dtype, x.t_s.dtype) == (y.problem, y.values.dtype, y.t_s.dtype)
+        np.testing.assert_array_equal(x.t_s, y.t_s)
+        np.testing.assert_array_equal(x.values, y.values)
+
+
+@pytest.mark.parametrize("chunk_rows", [1, 7, 50])
+def test_a_read_in_chunks_equals_a_read_in_one(
+    table: pd.DataFrame, tmp_path: Path, chunk_rows: int
+) -> None:
+    """Chunk edges fall anywhere: inside runs of empty cells of a sparse column, between a
+    text cell and a flag written as true/false, in a column empty for whole chunks."""
+    quirky = table.copy()
+    quirky["target_id"] = quirky["target_id"].map(lambda v: f" {v} " if isinstance(v, str) else v)
+    brake = quirky["ego_brake_active"].astype(object)
+    brake[brake.notna() & (np.arange(len(brake)) % 5 == 0)] = "true"
+    quirky["ego_brake_active"] = brake
+    quirky.loc[: len(quirky) // 2, "target_range_rate_mps"] = np.nan
+    quirky["unused"] = "x"
+    path = tmp_path / "drive.csv"
+    quirky.to_csv(path, index=False)
+    assert len(quirky) > 10 * chunk_rows
+    smap = load_signal_map(None)
+    for scan_all in (False, True):
+        whole = read_csv(str(path), smap, strict=False, scan_all=scan_all, chunk_rows=10**9)
+        chunked = read_csv(str(path), smap, strict=False, scan_all=scan_all, chunk_rows=chunk_rows)
+        _same_reads(whole, chunked)
+    signals = chunked[1]
+    # the own vehicle's columns share their rows, so they share one time array
+    assert signals["ego_speed_mps"].t_s is signals["ego_engine_speed_rpm"].t_s
+    assert signals["target_id"].values[0] == str(table["target_id"].dropna().iloc[0])

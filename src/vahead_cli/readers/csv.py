@@ -19,7 +19,7 @@ import gzip
 import io
 import lzma
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, Final
 
@@ -34,8 +34,10 @@ from vahead_cli.readers.detect import Compression
 from vahead_cli.readers.progress import Progress
 from vahead_cli.readers.signalmap import SignalMap, SignalSpec
 
-#: Rows per chunk: ~10 columns x 1e6 rows x 8 B = 80 MB at most in flight.
-CHUNK_ROWS: Final = 1_000_000
+#: Rows parsed at a time. The parser holds ~150 B per row and column in flight (text, field
+#: offsets, the chunk's frame): 200 k rows of 12 columns are ~0.2 GB less than 1 M rows,
+#: and cost no time (measured on the simulated 10 h drive, benchmarks/bench_pipeline.py).
+CHUNK_ROWS: Final = 200_000
 _DELIMITERS: Final = (",", ";", "\t")
 _TRUE_FALSE: Final = {"true": 1.0, "false": 0.0}
 
@@ -58,6 +60,7 @@ def read_csv(
     progress: bool = False,
     scan_all: bool = False,
     compression: Compression | None = None,
+    chunk_rows: int = CHUNK_ROWS,
 ) -> tuple[FileInventory, dict[str, CsvSignal]]:
     """Read the mapped columns of one CSV file.
 
@@ -75,6 +78,8 @@ def read_csv(
         Also count the values and first/last time of every column (``inspect``).
     compression
         ``"gzip"``, ``"bz2"``, ``"xz"`` or ``"zstd"`` for a compressed file, else None.
+    chunk_rows
+        Rows parsed at a time (memory of the parse; the result does not depend on it).
 
     Returns
     -------
@@ -120,6 +125,7 @@ def read_csv(
             )
             continue
         wanted[spec.name] = spec
+    wanted_columns = {s.column for s in wanted.values()}
     read_columns = list(
         dict.fromkeys([time_column, *(s.column for s in wanted.values() if s.column)])
     )
@@ -129,62 +135,118 @@ def read_csv(
     inventory = FileInventory(
         path=path, format="csv", library="pandas", compression=compression or "none"
     )
-    parts: dict[str, list[Any]] = {c: [] for c in read_columns}
     stats = {c: TopicInfo(name=c, encoding="csv", count=0) for c in columns if c != time_column}
+    collected = {name: _Collected() for name in wanted}
     bar = Progress(path, total=None, enabled=progress, unit="row")
     rows = 0
+    t_lo, t_hi = np.inf, -np.inf
     with bar:
         text_raw = [r for r, c in zip(raw_names, columns, strict=True) if c in text_columns]
-        for chunk in _chunks(path, sep, read_columns, text_raw, compression):
+        for chunk in _chunks(path, sep, read_columns, text_raw, compression, chunk_rows):
             t = _numbers(chunk[time_column], path, time_column, rows) * signal_map.csv.time_scale
+            finite = t[np.isfinite(t)]
+            if finite.size:
+                t_lo, t_hi = min(t_lo, float(finite.min())), max(t_hi, float(finite.max()))
+            numbers: dict[str, npt.NDArray[np.float64]] = {time_column: t}
+            texts: dict[str, npt.NDArray[np.object_]] = {}
+            present: dict[str, npt.NDArray[np.bool_]] = {}
             for name in read_columns:
                 if name == time_column:
-                    parts[name].append(t)
                     continue
                 column = chunk[name]
                 if name in text_columns:
-                    values: Any = column.to_numpy(dtype=object)
-                    present = ~np.asarray(pd.isna(values), dtype=bool)
-                elif scan_all and name not in {s.column for s in wanted.values()}:
-                    present = column.notna().to_numpy()
-                    values = None
-                    info = stats[name]
-                    info.msgtype = info.msgtype or str(column.dtype)
+                    texts[name] = column.to_numpy(dtype=object)
+                    present[name] = ~np.asarray(pd.isna(texts[name]), dtype=bool)
+                    info_type = "text"
+                elif name in wanted_columns:
+                    numbers[name] = _numbers(column, path, name, rows)
+                    present[name] = ~np.isnan(numbers[name])
+                    info_type = "number"
                 else:
-                    values = _numbers(column, path, name, rows)
-                    present = ~np.isnan(values)
-                if name in stats:
-                    _count(stats[name], t, present)
-                    if not stats[name].msgtype:
-                        stats[name].msgtype = "text" if name in text_columns else "number"
-                if values is not None:
-                    parts[name].append(values)
-            rows += len(chunk)
-            bar.update(len(chunk))
-    t_all = np.concatenate(parts[time_column]) if parts[time_column] else np.zeros(0)
+                    present[name] = column.notna().to_numpy()
+                    info_type = str(column.dtype)
+                info = stats[name]
+                _count(info, t, present[name])
+                info.msgtype = info.msgtype or info_type
+            times = _SharedTimes(t)
+            for name, spec in wanted.items():
+                assert spec.column is not None
+                kept = collected[name]
+                if spec.name in STRING_COLUMNS:
+                    raw = texts.get(spec.column)
+                    if raw is None:
+                        raw = chunk[spec.column].to_numpy(dtype=object)
+                    keep = ~np.asarray(pd.isna(raw), dtype=bool)
+                    stripped = np.empty(int(keep.sum()), dtype=object)
+                    stripped[:] = [str(v).strip() for v in raw[keep]]
+                    kept.values.append(stripped)
+                else:
+                    number = numbers.get(spec.column)
+                    if number is None:
+                        number = _numbers(chunk[spec.column], path, spec.column, rows)
+                    keep = ~np.isnan(number)
+                    kept.values.append(number[keep] * spec.scale + spec.offset)
+                group, t_kept = times.of(keep)
+                kept.groups.append(group)
+                kept.t_s.append(t_kept)
+            del chunk, numbers, texts, present, times
+            rows += len(t)
+            bar.update(len(t))
+    shared: dict[tuple[int, ...], npt.NDArray[np.float64]] = {}
     for name, spec in wanted.items():
-        assert spec.column is not None
-        values_all = np.concatenate(parts[spec.column]) if parts[spec.column] else np.zeros(0)
-        if spec.name in STRING_COLUMNS:
-            keep = ~np.asarray(pd.isna(values_all), dtype=bool)
-            texts = np.empty(int(keep.sum()), dtype=object)
-            texts[:] = [str(v).strip() for v in values_all[keep]]
-            signals[name] = CsvSignal(spec=spec, t_s=t_all[keep], values=texts)
+        kept = collected.pop(name)
+        key = tuple(kept.groups)
+        t_s = shared.get(key)
+        if t_s is None:
+            t_s = np.concatenate(kept.t_s) if kept.t_s else np.zeros(0)
+            shared[key] = t_s
+        kept.t_s.clear()
+        values: npt.NDArray[np.float64] | npt.NDArray[np.object_]
+        if kept.values:
+            values = np.concatenate(kept.values)
+        elif spec.name in STRING_COLUMNS:
+            values = np.empty(0, dtype=object)
         else:
-            numbers = np.asarray(values_all, dtype=np.float64)
-            keep = ~np.isnan(numbers)
-            signals[name] = CsvSignal(
-                spec=spec, t_s=t_all[keep], values=numbers[keep] * spec.scale + spec.offset
-            )
+            values = np.zeros(0)
+        signals[name] = CsvSignal(spec=spec, t_s=t_s, values=values)
     inventory.topics = stats
-    finite = t_all[np.isfinite(t_all)]
-    if finite.size:
-        inventory.start_ns = round(float(finite.min()) * 1e9)
-        inventory.end_ns = round(float(finite.max()) * 1e9)
+    if t_lo <= t_hi:
+        inventory.start_ns = round(t_lo * 1e9)
+        inventory.end_ns = round(t_hi * 1e9)
     inventory.rows = rows
     inventory.relative_time = True
     inventory.notes.append(f"time column {time_column!r} x {signal_map.csv.time_scale:g} s")
     return inventory, signals
+
+
+@dataclass(kw_only=True)
+class _Collected:
+    """One signal's kept samples, chunk by chunk."""
+
+    t_s: list[npt.NDArray[np.float64]] = field(default_factory=list)
+    values: list[Any] = field(default_factory=list)
+    #: Per chunk, which of that chunk's distinct row sets the samples are on.
+    groups: list[int] = field(default_factory=list)
+
+
+class _SharedTimes:
+    """The times of a chunk's rows selected by a mask, one array per distinct mask.
+
+    Signals sampled on the same rows (one sensor's columns) then share one time array.
+    """
+
+    def __init__(self, t_s: npt.NDArray[np.float64]) -> None:
+        self._t_s = t_s
+        self._seen: list[tuple[npt.NDArray[np.bool_], npt.NDArray[np.float64]]] = []
+
+    def of(self, keep: npt.NDArray[np.bool_]) -> tuple[int, npt.NDArray[np.float64]]:
+        """(index of the distinct mask, times of its rows)."""
+        for i, (mask, t_s) in enumerate(self._seen):
+            if np.array_equal(mask, keep):
+                return i, t_s
+        selected = self._t_s if bool(keep.all()) else self._t_s[keep]
+        self._seen.append((keep, selected))
+        return len(self._seen) - 1, selected
 
 
 def _count(info: TopicInfo, t: npt.NDArray[np.float64], present: npt.NDArray[np.bool_]) -> None:
@@ -236,6 +298,7 @@ def _chunks(
     columns: list[str],
     text_columns: list[str],
     compression: Compression | None,
+    chunk_rows: int,
 ) -> Iterator[pd.DataFrame]:
     """The chunks of the wanted columns; text columns as raw strings (ids keep leading
     zeros), the others as pandas parses them (fast C float parsing; anything else falls
@@ -248,7 +311,7 @@ def _chunks(
             usecols=lambda c: str(c).strip() in columns,
             dtype=dtypes,
             encoding="utf-8-sig",
-            chunksize=CHUNK_ROWS,
+            chunksize=chunk_rows,
             skipinitialspace=True,
             compression=compression,
         )
