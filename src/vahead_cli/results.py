@@ -11,12 +11,15 @@ import math
 import os
 import tempfile
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, BinaryIO
 
 import numpy as np
+import pandas as pd
 
 from vahead_cli import __version__
+from vahead_cli.csvtext import FloatArray, write_csv
 from vahead_cli.pipeline import DriveResult, TrackResult
 
 SCHEMA = "vahead.results/1"
@@ -133,26 +136,36 @@ def results_document(
 def write_json_atomic(path: Path, doc: Mapping[str, Any]) -> None:
     """Write JSON through a temporary file and rename, so no half-written file remains."""
     text = json.dumps(_jsonable(doc), indent=2, ensure_ascii=False, allow_nan=False)
-    _write_atomic(path, text)
+    _write_atomic(path, text.encode("utf-8"))
 
 
-def write_csv_atomic(path: Path, frame: Any) -> None:
-    """Write a DataFrame as CSV atomically (NaN as empty fields).
+def write_csv_atomic(path: Path, frame: pd.DataFrame) -> dict[str, FloatArray]:
+    """Write a DataFrame as CSV atomically (floats as ``%.10g``, NaN as empty fields).
 
-    Streamed into the temporary file in chunks: a 10 h table as one string would be 130 MB.
+    The bytes of ``frame.to_csv(index=False, float_format="%.10g")``, formatted with numpy
+    in blocks (:mod:`vahead_cli.csvtext`): pandas' per-value formatting took 11 s for a 10 h
+    estimates.csv.
+
+    Returns
+    -------
+    dict
+        Float column name -> its values as the file holds them (ten significant digits).
     """
-    _write_atomic(
-        path,
-        lambda fh: frame.to_csv(fh, index=False, float_format="%.10g", chunksize=50_000),
-    )
+    written: dict[str, FloatArray] = {}
+
+    def write(handle: BinaryIO) -> None:
+        written.update(write_csv(handle, frame))
+
+    _write_atomic(path, write)
+    return written
 
 
-def _write_atomic(path: Path, content: str | Callable[[TextIO], object]) -> None:
+def _write_atomic(path: Path, content: bytes | Callable[[BinaryIO], object]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            if isinstance(content, str):
+        with os.fdopen(fd, "wb") as fh:
+            if isinstance(content, bytes):
                 fh.write(content)
             else:
                 content(fh)
@@ -178,6 +191,41 @@ def _jsonable(x: Any) -> Any:
     return x
 
 
+@dataclass(frozen=True, kw_only=True)
+class WrittenRun:
+    """What :func:`write_run` wrote, for drawing the report without reading it back."""
+
+    #: The results.json document.
+    document: dict[str, Any]
+    #: estimates.csv's table with every float as the file holds it (ten significant digits).
+    estimates: pd.DataFrame
+
+
+def write_run(
+    out_dir: Path,
+    result: DriveResult,
+    *,
+    method: str,
+    detector: str = "thesis",
+    truth: Mapping[str, Any] | None = None,
+) -> WrittenRun:
+    """Write results.json and estimates.csv into ``out_dir``.
+
+    Returns
+    -------
+    WrittenRun
+        The document and the table as written (floats as they read back from the file).
+    """
+    doc = results_document(result, method=method, detector=detector, truth=truth)
+    table = result.estimates_table()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = write_csv_atomic(out_dir / "estimates.csv", table)
+    write_json_atomic(out_dir / "results.json", doc)
+    columns = {str(name): written.get(str(name), table[name]) for name in table.columns}
+    del table
+    return WrittenRun(document=doc, estimates=pd.DataFrame(columns, copy=False))
+
+
 def write_results(
     out_dir: Path,
     result: DriveResult,
@@ -187,9 +235,4 @@ def write_results(
     truth: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Write results.json and estimates.csv into ``out_dir``; returns the results document."""
-    doc = results_document(result, method=method, detector=detector, truth=truth)
-    table = result.estimates_table()
-    out_dir.mkdir(parents=True, exist_ok=True)
-    write_csv_atomic(out_dir / "estimates.csv", table)
-    write_json_atomic(out_dir / "results.json", doc)
-    return doc
+    return write_run(out_dir, result, method=method, detector=detector, truth=truth).document
