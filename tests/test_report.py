@@ -20,9 +20,14 @@ from matplotlib.figure import Figure
 from PIL import Image
 
 from vahead_cli.errors import ResultsError
+from vahead_cli.jobs import analyze_log
+from vahead_cli.pipeline import SAMPLE_COLUMNS
 from vahead_cli.report import figures as figs
 from vahead_cli.report import load_run, render_run
+from vahead_cli.report.load import estimates_as_read, read_estimates
 from vahead_cli.report.tables import NA, error_tables, errors_csv, run_warnings
+from vahead_cli.results import write_csv_atomic
+from vahead_cli.simulate import load_scenario, simulate, write_drive
 
 RATE_HZ = 10.0
 DURATION_S = 600.0
@@ -793,3 +798,95 @@ def test_outputs_follow_the_umask(tmp_path: Path) -> None:
         os.umask(old)
     assert {p.stat().st_mode & 0o777 for p in result.paths} == {0o644}
     assert not list((tmp_path / "run").rglob("*.tmp"))
+
+
+# --------------------------------------------------------------------------- from memory
+
+
+def _as_written(table: pd.DataFrame, path: Path) -> pd.DataFrame:
+    """Write ``table`` as estimates.csv; the table with its floats as the file holds them."""
+    floats = write_csv_atomic(path, table)
+    return table.assign(**floats)
+
+
+def test_estimates_from_memory_equal_the_file_read(tmp_path: Path) -> None:
+    table = make_estimates(validation=True)
+    ids = np.array(["", " 17 ", "NA", "x,y", "nan", None, "23"], dtype=object)
+    table["target_id"] = ids[np.arange(len(table)) % ids.size]
+    path = tmp_path / "estimates.csv"
+    written = _as_written(table, path)
+    from_file = read_estimates(path)
+    pd.testing.assert_frame_equal(estimates_as_read(written, path), from_file, check_exact=True)
+    unrounded = estimates_as_read(table, path)["kappa"]
+    assert not unrounded.equals(from_file["kappa"])  # the floats must be those of the file
+    assert set(read_estimates(path)["target_id"]) == {"", "17", "x,y", "23"}
+
+
+@pytest.mark.parametrize("case", ["missing column", "flag not 0/1", "text in a number column"])
+def test_estimates_from_memory_are_checked_as_the_file(tmp_path: Path, case: str) -> None:
+    path = tmp_path / "estimates.csv"
+    table = make_estimates()
+    broken = {
+        "missing column": lambda f: f.drop(columns=["kappa_filtered"]),
+        "flag not 0/1": lambda f: f.assign(coasting=2),
+        "text in a number column": lambda f: f.assign(mass_kg="heavy"),
+    }[case](table)
+    written = _as_written(broken, path)
+    with pytest.raises(ResultsError) as from_file:
+        read_estimates(path)
+    with pytest.raises(ResultsError) as from_memory:
+        estimates_as_read(written, path)
+    assert str(from_memory.value) == str(from_file.value)
+
+
+def test_a_run_drawn_from_memory_is_the_run_drawn_from_its_files(tmp_path: Path) -> None:
+    """analyze draws the report from the table it just wrote; ``vahead report`` from the
+    files: every output is the same, byte for byte."""
+    sim = write_drive(simulate(load_scenario("short"), seed=3), tmp_path / "d.mcap")
+    assert sim.truth_json is not None
+    memory = tmp_path / "memory"
+    analyze_log([sim.path], memory, truth=sim.truth_json)
+    disk = tmp_path / "disk"
+    shutil.copytree(memory, disk)
+    for produced in [*disk.glob("figures/*"), disk / "report.html", disk / "errors.md"]:
+        produced.unlink()
+    render_run(disk)
+    files = sorted(p.relative_to(memory) for p in memory.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(disk) for p in disk.rglob("*") if p.is_file())
+    assert Path("figures/kappa.png") in files and Path("errors.md") in files
+    for name in files:
+        a, b = (memory / name).read_bytes(), (disk / name).read_bytes()
+        if name == Path("report.html"):
+            a = a.replace(str(memory).encode(), b"RUN")
+            b = b.replace(str(disk).encode(), b"RUN")
+        assert a == b, name
+
+
+def test_long_lines_are_drawn_decimated_with_their_extremes(tmp_path: Path) -> None:
+    rate_hz, duration_s = 50.0, 900.0
+    t = np.round(np.arange(0.0, duration_s, 1.0 / rate_hz), 6)
+    rng = np.random.default_rng(4)
+    n = t.size
+    table = pd.DataFrame({c: np.nan for c in ("t_s", "target_id", *SAMPLE_COLUMNS)}, index=range(n))
+    table["t_s"] = t
+    table["target_id"] = np.where(t < 700.0, "17", "")
+    table["coasting"], table["full_power"] = 0, 0
+    kappa = -1.5e-4 + np.cumsum(rng.normal(0.0, 2e-6, n))
+    kappa[t >= 700.0] = np.nan
+    kappa[20_000] = 5e-3  # one-sample spike
+    table["kappa"], table["kappa_filtered"] = kappa, kappa
+    table["mass_kg"] = np.where(t > 100.0, 20000.0, np.nan)
+    table["road_grade_pct"] = np.sin(t / 30.0)
+    run_dir = write_run(tmp_path / "run", estimates=table)
+    run = load_run(run_dir)
+    assert n > 2 * figs.DECIMATE_ABOVE
+    fig = figs.kappa_figure(run)
+    lines = [ln for ln in fig.axes[0].get_lines() if len(ln.get_xdata()) > 0]
+    drawn = {str(ln.get_label()): np.asarray(ln.get_ydata(), dtype=float) for ln in lines}
+    raw = drawn["κ measured (eq. 4.1)"]
+    assert raw.size < 5 * figs.LINE_BUCKETS
+    assert np.nanmax(raw) == 5e-3 and np.nanmin(raw) == np.nanmin(kappa)
+    road = figs.road_grade_figure(run).axes[0]
+    full = Figure()
+    full.add_subplot().plot(t, table["road_grade_pct"])
+    assert road.dataLim.bounds == pytest.approx(full.axes[0].dataLim.bounds)

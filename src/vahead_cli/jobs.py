@@ -14,11 +14,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import pandas as pd
+
 from vahead_cli.errors import InputFileError
 from vahead_cli.methods import get_estimator
 from vahead_cli.pipeline import AnalysisSettings, DriveResult, analyze_frame
 from vahead_cli.readers import read_drive
-from vahead_cli.results import write_results
+from vahead_cli.results import write_run
 from vahead_cli.truth import load_truth
 
 
@@ -82,11 +84,15 @@ def analyze_log(
     result = analyze_frame(
         frame, settings, estimator=get_estimator(estimator_name(method, detector))
     )
-    doc = write_results(out_dir, result, method=method, detector=detector, truth=truth_doc)
+    written = write_run(out_dir, result, method=method, detector=detector, truth=truth_doc)
     if truth is not None:
         copy_truth_samples(truth, out_dir)
-    error_text = render_report(out_dir, svg=svg) if report else None
-    return JobOutput(out_dir=out_dir, document=doc, result=result, error_text=error_text)
+    error_text = None
+    if report:
+        error_text = render_report(out_dir, svg=svg, estimates=written.estimates)
+    return JobOutput(
+        out_dir=out_dir, document=written.document, result=result, error_text=error_text
+    )
 
 
 def copy_truth_samples(truth: Path, out_dir: Path) -> None:
@@ -104,10 +110,16 @@ def copy_truth_samples(truth: Path, out_dir: Path) -> None:
             shutil.copyfileobj(src, dst)
 
 
-def render_report(out_dir: Path, *, svg: bool = False) -> str | None:
-    """Draw figures, tables and report.html of a run folder; returns the error-table text."""
+def render_report(
+    out_dir: Path, *, svg: bool = False, estimates: pd.DataFrame | None = None
+) -> str | None:
+    """Draw figures, tables and report.html of a run folder; returns the error-table text.
+
+    ``estimates``: the table just written into its estimates.csv
+    (:attr:`vahead_cli.results.WrittenRun.estimates`), so the file is not read back.
+    """
     from vahead_cli.report import render_run
 
-    rendered = render_run(out_dir, svg=svg)
+    rendered = render_run(out_dir, svg=svg, estimates=estimates)
     text = getattr(rendered, "terminal_text", None)
     return text if isinstance(text, str) and text else None

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
 
+import pandas as pd
+
 from vahead_cli.errors import ResultsError
 from vahead_cli.report.figures import build_figures, figure_bytes
 from vahead_cli.report.html import EmbeddedFigure, render_html
@@ -65,7 +67,9 @@ def _write(path: Path, data: bytes) -> None:
         raise
 
 
-def render_run(run_dir: Path, *, svg: bool = False) -> RenderResult:
+def render_run(
+    run_dir: Path, *, svg: bool = False, estimates: pd.DataFrame | None = None
+) -> RenderResult:
     """Draw and write the report of a run folder.
 
     Parameters
@@ -74,6 +78,10 @@ def render_run(run_dir: Path, *, svg: bool = False) -> RenderResult:
         The run folder (``vahead analyze --out DIR``).
     svg
         Also write every figure as SVG, and embed SVG instead of PNG in report.html.
+    estimates
+        The table just written into the folder's estimates.csv, floats as the file holds
+        them (:attr:`vahead_cli.results.WrittenRun.estimates`); the report is then the same
+        as from the file, without reading it back.
 
     Returns
     -------
@@ -86,7 +94,7 @@ def render_run(run_dir: Path, *, svg: bool = False) -> RenderResult:
         The folder lacks results.json/estimates.csv, a file breaks its schema, or the
         outputs cannot be written.
     """
-    run = load_run(Path(run_dir))
+    run = load_run(Path(run_dir), estimates=estimates)
     specs = build_figures(run)
     outputs: dict[Path, bytes] = {}
     embedded = []

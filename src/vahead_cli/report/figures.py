@@ -22,6 +22,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from vahead_cli.evaluate import TargetResult, truth_for
+from vahead_cli.report.decimate import decimate
 from vahead_cli.report.load import RunData, Sensitivity
 
 FloatArray = npt.NDArray[np.float64]
@@ -36,6 +37,12 @@ HEIGHT_IN: Final = {1: 4.0, 2: 6.5, 4: 11.0}
 HP_W: Final = 735.49875
 #: κ window of a heavy vehicle coasting (thesis section 4.1): −5e-4 < κ < −5e-5 [1/m].
 KAPPA_BAND_PER_M: Final = (-5e-4, -5e-5)
+
+#: Lines of more points are drawn decimated (first, last, min and max per bucket,
+#: :mod:`vahead_cli.report.decimate`): 20 k points is 20 per pixel column, past any detail.
+DECIMATE_ABOVE: Final = 20_000
+#: Buckets across the time axis: two per pixel column of a figure (WIDTH_IN x DPI pixels).
+LINE_BUCKETS: Final = int(2 * WIDTH_IN * DPI)
 
 COASTING_COLOR: Final = "tab:green"
 FULL_POWER_COLOR: Final = "tab:red"
@@ -78,6 +85,24 @@ def _stack(fig: Figure, panels: int) -> list[Axes]:
     return [axes[i, 0] for i in range(panels)]
 
 
+def _line(
+    ax: Axes,
+    x: FloatArray,
+    y: FloatArray,
+    x_range: tuple[float, float],
+    **style: object,
+) -> None:
+    """``ax.plot(x, y, **style)``, decimated on a grid over ``x_range`` when long."""
+    if x.size > DECIMATE_ABOVE:
+        x, y = decimate(x, y, buckets=LINE_BUCKETS, x_range=x_range)
+    ax.plot(x, y, **style)  # type: ignore[arg-type]
+
+
+def _span(t_s: FloatArray) -> tuple[float, float]:
+    """(first, last) time [s] of a run: the bucket grid of its decimated lines."""
+    return (float(t_s[0]), float(t_s[-1])) if t_s.size else (0.0, 1.0)
+
+
 def _column(frame: pd.DataFrame, name: str) -> FloatArray:
     if name not in frame:
         return np.full(len(frame), np.nan)
@@ -93,9 +118,17 @@ def _time(run: RunData) -> FloatArray:
 
 
 def _segment_mask(run: RunData, target: TargetResult) -> BoolArray:
+    """The samples of a target's segment: its id, within its start and end [s].
+
+    The times are increasing, so only the samples between start and end are compared by id
+    (comparing a whole 10 h column of ids per target took 10 ms each).
+    """
     t_s = _time(run)
-    mask: BoolArray = (run.target_ids == target.target_id) & (t_s >= target.t_start_s)
-    return mask & (t_s <= target.t_end_s)
+    first = int(np.searchsorted(t_s, target.t_start_s, side="left"))
+    last = int(np.searchsorted(t_s, target.t_end_s, side="right"))
+    mask = np.zeros(t_s.size, dtype=bool)
+    mask[first:last] = run.target_ids[first:last] == target.target_id
+    return mask
 
 
 def _runs(t_s: FloatArray, mask: BoolArray) -> list[tuple[float, float]]:
@@ -200,9 +233,11 @@ def _plot_segments(
         mask = _segment_mask(run, target)
         if not np.any(np.isfinite(values[mask])):
             continue
-        ax.plot(
+        _line(
+            ax,
             t_s[mask],
             values[mask],
+            _span(t_s),
             color=color,
             linestyle=linestyle,
             linewidth=1.6,
@@ -306,10 +341,11 @@ def _torque_brakes(ax: Axes, run: RunData) -> None:
     brakes = _column(run.estimates, "brake_active")
     drawn = False
     if np.any(np.isfinite(torque)):
-        ax.plot(t_s, torque, color="tab:orange", linewidth=1.0, label="engine torque")
+        _line(ax, t_s, torque, _span(t_s), color="tab:orange", linewidth=1.0, label="engine torque")
         drawn = True
     if np.any(np.isfinite(brakes)):
-        ax.plot(t_s, -100.0 * (brakes > 0.5), color="tab:gray", linewidth=1.0, label="brakes")
+        applied = np.asarray(-100.0 * (brakes > 0.5), dtype=np.float64)
+        _line(ax, t_s, applied, _span(t_s), color="tab:gray", linewidth=1.0, label="brakes")
         drawn = True
     _shade_situations(ax, run, labels=True)
     ax.axhline(0.0, color="0.6", linewidth=0.6)
@@ -345,10 +381,13 @@ def road_grade_figure(run: RunData, *, ax: Axes | None = None) -> Figure:
         _column(run.estimates, "road_grade_pct"),
         _column(run.estimates, "target_grade_pct"),
     )
+    span = _span(t_s)
     if np.any(np.isfinite(own)):
-        ax.plot(t_s, own, color="tab:brown", linewidth=1.2, label="road grade at the own vehicle")
+        label = "road grade at the own vehicle"
+        _line(ax, t_s, own, span, color="tab:brown", linewidth=1.2, label=label)
     if np.any(np.isfinite(target)):
-        ax.plot(t_s, target, color=ESTIMATE_COLOR, linewidth=1.0, label="road grade at the target")
+        label = "road grade at the target"
+        _line(ax, t_s, target, span, color=ESTIMATE_COLOR, linewidth=1.0, label=label)
     if not (np.any(np.isfinite(own)) or np.any(np.isfinite(target))):
         _note(ax, "no road grade in estimates.csv")
     ax.axhline(0.0, color="0.6", linewidth=0.6)
@@ -376,8 +415,9 @@ def _kappa_axes(ax: Axes, run: RunData) -> None:
     t_s = _time(run)
     raw, filtered = _column(run.estimates, "kappa"), _column(run.estimates, "kappa_filtered")
     _shade_situations(ax, run, labels=True)
-    ax.plot(t_s, raw, color="0.7", linewidth=0.6, label="κ measured (eq. 4.1)")
-    ax.plot(t_s, filtered, color=ESTIMATE_COLOR, linewidth=1.2, label="κ̂ Kalman filtered")
+    span = _span(t_s)
+    _line(ax, t_s, raw, span, color="0.7", linewidth=0.6, label="κ measured (eq. 4.1)")
+    _line(ax, t_s, filtered, span, color=ESTIMATE_COLOR, linewidth=1.2, label="κ̂ Kalman filtered")
     values, starts, ends = [], [], []
     for target in run.targets:
         accepted = [
@@ -439,7 +479,9 @@ def _mass_axes(ax: Axes, run: RunData, *, own_truth: bool) -> None:
     drawn = _plot_segments(ax, run, "mass_kg", scale=1e-3, label="estimated mass")
     if own_truth and _has_values(run, "true_mass_kg"):
         true = _column(run.estimates, "true_mass_kg") / 1000.0
-        ax.plot(_time(run), true, color=TRUTH_COLOR, linestyle="--", label="true mass (CAN)")
+        t_s = _time(run)
+        style = {"color": TRUTH_COLOR, "linestyle": "--", "label": "true mass (CAN)"}
+        _line(ax, t_s, true, _span(t_s), **style)
     else:
         _truth_lines(ax, run, _true_mass(run), scale=1e-3, label="true mass")
     _interval_marks(ax, run)
@@ -456,7 +498,9 @@ def _power_axes(ax: Axes, run: RunData, *, own_truth: bool) -> None:
     drawn = _plot_segments(ax, run, "max_power_w", scale=1e-3, label="estimated max power")
     if own_truth and _has_values(run, "true_max_power_w"):
         true = _column(run.estimates, "true_max_power_w") / 1000.0
-        ax.plot(_time(run), true, color=TRUTH_COLOR, linestyle="--", label="true max power (CAN)")
+        t_s = _time(run)
+        style = {"color": TRUTH_COLOR, "linestyle": "--", "label": "true max power (CAN)"}
+        _line(ax, t_s, true, _span(t_s), **style)
     else:
         _truth_lines(ax, run, _true_power(run), scale=1e-3, label="true max power")
     _bounds_marks(ax, run, power=True)
@@ -646,9 +690,11 @@ def sensitivity_figure(run: RunData, *, fig: Figure | None = None) -> Figure:
             nominal = nominal and _close(r.cr, sens.nominal_cr)
             mass_t = sens.mass_kg[label].to_numpy(dtype=np.float64) / 1000.0
             text = f"{label}: C_dA = {r.cd * r.front_area_m2:.2f} m², c_r = {r.cr:.4g}"
-            ax.plot(
+            _line(
+                ax,
                 t_s,
                 mass_t,
+                _span(t_s),
                 color=COASTING_COLOR if nominal else None,
                 linewidth=2.6 if nominal else 1.2,
                 zorder=3 if nominal else 2,

@@ -8,12 +8,13 @@ never skipped: a report must not silently drop what the run produced.
 
 from __future__ import annotations
 
+import io
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Any, Final
+from typing import IO, Any, Final
 
 import numpy as np
 import numpy.typing as npt
@@ -50,6 +51,8 @@ VALIDATION_COLUMNS: Final = (
 )
 #: Columns that hold detected states: 0, 1 or empty.
 FLAG_COLUMNS: Final = ("coasting", "full_power")
+#: estimates.csv columns read as text.
+ESTIMATE_TEXT_COLUMNS: Final = ("target_id",)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -171,13 +174,41 @@ def _read_json(path: Path) -> Any:
         ) from err
 
 
-def _read_csv(path: Path, string_columns: tuple[str, ...]) -> pd.DataFrame:
+#: Rows parsed at a time: the parser's buffers stay small (a 10 h estimates.csv in one go
+#: took +430 MB, in chunks of this size +200 MB).
+READ_CHUNK_ROWS: Final = 200_000
+
+
+def _read_csv(
+    path: Path, string_columns: tuple[str, ...], source: Path | IO[bytes] | None = None
+) -> pd.DataFrame:
+    """A CSV file with its text columns as strings, the others as float64 where they parse.
+
+    Number columns are parsed as float64 straight away, in chunks; a column that does not
+    parse as numbers is read again as text, for :func:`_numeric` to name the bad value.
+    ``source`` replaces the file (``path`` then only names it in messages).
+    """
+    source = path if source is None else source
     try:
-        frame = pd.read_csv(path, dtype={c: "string" for c in string_columns})
+        names = [str(c) for c in pd.read_csv(source, nrows=0).columns]
+        if not isinstance(source, Path):
+            source.seek(0)
+        dtypes: dict[str, Any] = {
+            c: ("string" if c.strip() in string_columns else np.float64) for c in names
+        }
+        try:
+            chunks = list(pd.read_csv(source, dtype=dtypes, chunksize=READ_CHUNK_ROWS))
+        except ValueError:
+            if not isinstance(source, Path):
+                source.seek(0)
+            string_dtypes = {c: "string" for c in names if c.strip() in string_columns}
+            chunks = [pd.read_csv(source, dtype=string_dtypes)]
     except pd.errors.EmptyDataError as err:
         raise ResultsError(f"{path}: empty file, expected a header row and samples") from err
     except (OSError, UnicodeDecodeError, pd.errors.ParserError, ValueError) as err:
         raise ResultsError(f"{path}: cannot be read as CSV ({_first_line(err)})") from err
+    frame = chunks[0] if len(chunks) == 1 else pd.concat(chunks, ignore_index=True)
+    del chunks  # the concatenated copy alone stays
     frame.columns = [str(c).strip() for c in frame.columns]
     return frame
 
@@ -187,16 +218,21 @@ def _first_line(err: Exception) -> str:
 
 
 def _numeric(frame: pd.DataFrame, path: Path, skip: tuple[str, ...]) -> pd.DataFrame:
-    out = frame.copy()
-    for name in out.columns:
-        if name in skip:
+    """Every column but ``skip`` as float64 (float64 columns as they are, not copied)."""
+    columns: dict[int, Any] = {}
+    for i, name in enumerate(frame.columns):
+        column = frame.iloc[:, i]
+        if name in skip or column.dtype == np.float64:
+            columns[i] = column
             continue
         try:
-            out[name] = pd.to_numeric(out[name], errors="raise").astype(np.float64)
+            columns[i] = pd.to_numeric(column, errors="raise").astype(np.float64)
         except (ValueError, TypeError) as err:
             raise ResultsError(
                 f"{path}: column {name!r} holds non-numeric values ({_first_line(err)})"
             ) from err
+    out = pd.DataFrame(columns, copy=False)
+    out.columns = frame.columns
     return out
 
 
@@ -244,14 +280,62 @@ def read_estimates(path: Path) -> pd.DataFrame:
     """
     if not path.is_file():
         raise ResultsError(f"{path}: not found; a run folder holds results.json and estimates.csv")
-    frame = _read_csv(path, ("target_id",))
+    return _checked_estimates(_read_csv(path, ESTIMATE_TEXT_COLUMNS), path)
+
+
+def estimates_as_read(table: pd.DataFrame, path: Path) -> pd.DataFrame:
+    """What :func:`read_estimates` gives for the file ``table`` was written into.
+
+    For drawing the report of a run just written without reading estimates.csv back.
+
+    Parameters
+    ----------
+    table
+        The table as written: float columns with the values the file holds
+        (:attr:`vahead_cli.results.WrittenRun.estimates`), any other columns as they were.
+    path
+        The estimates.csv it was written to (named in messages).
+
+    Returns
+    -------
+    DataFrame
+        The same frame, values, types and checks as reading the file.
+
+    Raises
+    ------
+    ResultsError
+        As :func:`read_estimates`.
+    """
+    columns: dict[int, Any] = {}
+    for i, name in enumerate(table.columns):
+        column = table.iloc[:, i]
+        if column.dtype == np.float64:
+            columns[i] = column.reset_index(drop=True)
+        else:
+            columns[i] = _as_read(column, str(name), path)
+    frame = pd.DataFrame(columns, copy=False)
+    frame.columns = [str(c).strip() for c in table.columns]
+    return _checked_estimates(frame, path)
+
+
+def _as_read(column: pd.Series, name: str, path: Path) -> pd.Series:
+    """A column of few distinct values as the CSV reader gives it: its distinct values are
+    written and read back (text, integers, flags; "NA" read as missing and all)."""
+    codes, uniques = pd.factorize(column.to_numpy(dtype=object), use_na_sentinel=False)
+    tiny = pd.DataFrame({name: pd.Series(uniques, dtype=object), "row": 0})
+    buffer = io.BytesIO(tiny.to_csv(index=False).encode("utf-8"))
+    read = _read_csv(path, ESTIMATE_TEXT_COLUMNS, source=buffer).iloc[:, 0]
+    return pd.Series(read.to_numpy()[codes], dtype=read.dtype)
+
+
+def _checked_estimates(frame: pd.DataFrame, path: Path) -> pd.DataFrame:
     missing = [c for c in ESTIMATE_COLUMNS if c not in frame.columns]
     if missing:
         raise ResultsError(
             f"{path}: column(s) missing: {', '.join(missing)} "
             f"(present: {', '.join(map(str, frame.columns)) or 'none'})"
         )
-    frame = _numeric(frame, path, ("target_id",))
+    frame = _numeric(frame, path, ESTIMATE_TEXT_COLUMNS)
     frame["target_id"] = frame["target_id"].astype("string").fillna("").str.strip()
     _check_time(frame, path)
     for name in FLAG_COLUMNS:
@@ -467,13 +551,17 @@ def _truth_from_validation(validation: Validation) -> dict[str, TargetTruth]:
     }
 
 
-def load_run(run_dir: Path) -> RunData:
+def load_run(run_dir: Path, *, estimates: pd.DataFrame | None = None) -> RunData:
     """Read a run folder.
 
     Parameters
     ----------
     run_dir
         A folder written by ``vahead analyze``/``validate``/``sensitivity --out``.
+    estimates
+        The table just written into its estimates.csv, with floats as the file holds them
+        (:attr:`vahead_cli.results.WrittenRun.estimates`): used instead of reading the file
+        back, with the same result (:func:`estimates_as_read`).
 
     Returns
     -------
@@ -489,7 +577,11 @@ def load_run(run_dir: Path) -> RunData:
     if not run_dir.is_dir():
         raise ResultsError(f"{run_dir}: not a folder; expected a run folder with results.json")
     info, targets, truth = read_results(run_dir / "results.json")
-    estimates = read_estimates(run_dir / "estimates.csv")
+    estimates_path = run_dir / "estimates.csv"
+    if estimates is None:
+        frame = read_estimates(estimates_path)
+    else:
+        frame = estimates_as_read(estimates, estimates_path)
     truth_path = run_dir / "truth_samples.csv"
     truth_samples = read_truth_samples(truth_path) if truth_path.is_file() else None
     validation_path = run_dir / "validation.json"
@@ -503,7 +595,7 @@ def load_run(run_dir: Path) -> RunData:
         info=info,
         targets=targets,
         truth=truth,
-        estimates=estimates,
+        estimates=frame,
         truth_samples=truth_samples,
         validation=validation,
         sensitivity=sensitivity,
