@@ -11,9 +11,8 @@ carried over. Full-power samples before that event use the mass estimate of the 
 The pass runs either as numpy array work with the events in Python (the reference, always
 available) or, when numba is installed (the ``fast`` extra), as the compiled loops of
 :mod:`vahead_cli.fused` — passes, events and per-sample outputs in one kernel per track,
-tested equal to the numpy path. The environment variable
-``VAHEAD_JIT=0`` (read once, at the first estimate) keeps the numpy path; ``estimate_track``'s
-``compiled`` argument chooses per call.
+tested equal to the numpy path. ``VAHEAD_JIT=0`` in the environment (read once, at the first
+estimate) keeps the numpy path; ``estimate_track``'s ``compiled`` argument chooses per call.
 """
 
 from __future__ import annotations
