@@ -322,15 +322,15 @@ def test_can_truth_matches_the_simulator(
 # Where the default (robust) method misses the targets on these drives (seed 1), and why;
 # docs/validation.md has the numbers of both methods. A miss that starts passing fails the
 # test (strict): then move it out of this table.
-LIGHT_THROTTLE = (
-    "truck B (15 t) coasts detectably only at 8-13 s; the cruise controller's light-throttle "
-    "intervals (10-13 % torque, the speed still changing by 1-2 km/h) are plausible and less "
-    "negative than the coast, so they form the least-negative kappa cluster: mass too high"
+BRAKED_DECELERATION = (
+    "truck B (15 t) coasts detectably only at 8-13 s; a 25 s service-brake deceleration "
+    "(650-675 s, 83 -> 79 km/h) is not speed-held and its kappa lies inside the coast's 25 % "
+    "cluster, so both are accepted and the braked samples dominate the fit: mass too low"
 )
 KNOWN_MISSES: dict[tuple[str, str], str] = {
-    ("truck-b", "mass"): LIGHT_THROTTLE,
-    ("truck-b", "power"): LIGHT_THROTTLE,
-    ("truck-b", "coasting"): LIGHT_THROTTLE,
+    ("truck-b", "mass"): BRAKED_DECELERATION,
+    ("truck-b", "power"): BRAKED_DECELERATION,
+    ("truck-b", "coasting"): BRAKED_DECELERATION,
 }
 
 

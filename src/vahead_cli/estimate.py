@@ -211,14 +211,17 @@ class RobustSettings:
         detect.CoastingSettings.accept_rel_tol).
     consensus_min_share
         The coast is the least negative κ̄ cluster holding at least this share of the
-        plausible candidates' vote: 0.2. Each candidate votes with its speed change |Δv|
+        plausible candidates' vote: 0.35. Each candidate votes with its speed change |Δv|
         [m/s] (least-squares trend × duration), not its duration: a held speed carries no
         evidence of a coast, a free coast on any grade but the equilibrium one changes its
         speed (measured on the simulated candidates: precision of the accepted set 0.64 with
         duration votes, 0.74 with |Δv|). Braking only ever makes κ more negative than the
         coast, so on drives where retarder intervals outnumber true coasts the median would
-        pick the braking value; a fifth keeps a single short outlier from deciding.
-        Re-decided at every interval end over all candidates so far.
+        pick the braking value; a light throttle makes κ *less* negative, and one such
+        interval must not decide alone: with a third of the vote (measured with 0.2 / 0.35 /
+        0.5 on the simulated set, seeds 1–3: mass MAE 28–42 / 25–26 / 25–27 %) a single
+        throttle interval no longer outvotes two coasts. Re-decided at every interval end
+        over all candidates so far.
     plausible_mass_kg
         Implied mass range [kg] (through the prior C_dA and ρ) for an interval to count at
         all: 3.5–80 t — from the lightest truck to a heavy combination.
@@ -271,7 +274,7 @@ class RobustSettings:
     hold_max_accel_mps2: float = 0.01
     coast_max_grade_pct: float = 3.0
     consensus_rel_tol: float = 0.25
-    consensus_min_share: float = 0.2
+    consensus_min_share: float = 0.35
     plausible_mass_kg: tuple[float, float] = (3_500.0, 80_000.0)
     cr_prior: float = 0.0075
     cr_prior_sd: float = 0.0015
