@@ -11,8 +11,8 @@ come from Python's own ``"%.9e"`` instead. The text then follows printf's ``%g``
 fixed notation for −4 ≤ X < 10, else scientific, trailing zeros and a bare point dropped;
 NaN is an empty field, infinities ``inf``/``-inf``.
 
-Every field has fixed byte slots (sign, ``0.000`` prefix, ten digits with a point slot
-before each, ``inf``, exponent, separator) and a mask of the slots that are used; a block
+Every field has fixed byte slots (sign, ``0.000`` prefix, ten digits each followed by a
+point slot, ``inf``, exponent, separator) and a mask of the slots that are used; a block
 of rows is written as the masked bytes of its row-major slot matrix, so no Python code runs
 per value. Text columns are formatted once per distinct value with the :mod:`csv` module
 (pandas' writer; same quoting). Columns of any other kind (dates, categories, objects that
@@ -48,7 +48,7 @@ HALF_MARGIN: Final = 1e-3
 #: Magnitudes [1] whose scaling power of ten stays a normal double (else Python's digits).
 FAST_RANGE: Final = (1e-250, 1e250)
 #: Bytes of one block of rows in flight (the slot matrix and its mask each): small enough to
-#: stay in the CPU caches (8 MB blocks took 1.5x the time of 1 MB ones on the 10 h table).
+#: stay in the CPU caches (8 MB blocks took 1.4x the time of 1 MB ones on the 10 h table).
 BLOCK_BYTES: Final = 1 << 20
 
 _POW10: Final = 10.0 ** np.arange(0, 309)
