@@ -200,6 +200,7 @@ def read_drive(
     # The per-file samples are merged into the signals now; free them before alignment.
     for read in merged.files:
         read.messages = {}
+        read.columns = {}
     frame = align_signals(signals, clock_hz=clock_hz, meta=meta)
     warnings = list(meta.warnings)
     for name in GRADE_COLUMNS:
@@ -613,11 +614,13 @@ def _merge_columns(files: list[FileRead], smap: SignalMap) -> dict[str, MergedSi
                 spec=spec, source=source, t_s=np.zeros(0), values=_empty(name), problem=problem
             )
             continue
+        # One file: its arrays as they are (a copy would double the peak of a long drive).
+        one = len(ok) == 1
         out[name] = MergedSignal(
             spec=spec,
             source=source,
-            t_s=np.concatenate([p.t_s for p in ok]),
-            values=np.concatenate([p.values for p in ok]),
+            t_s=ok[0].t_s if one else np.concatenate([p.t_s for p in ok]),
+            values=ok[0].values if one else np.concatenate([p.values for p in ok]),
             messages=sum(len(p.t_s) for p in ok),
             kind="csv",
         )
