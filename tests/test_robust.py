@@ -8,8 +8,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from synth import SynthTruck, make_frame
+from vahead_cli.estimate import RobustSettings
 from vahead_cli.frame import DriveFrame
 from vahead_cli.methods import get_estimator
 from vahead_cli.pipeline import AnalysisSettings, TrackResult, analyze_frame
@@ -161,3 +164,62 @@ def test_intervals_cover_the_truth_on_simulated_drives_at_the_stated_rate(tmp_pa
     assert len(mass) >= 8 and len(power) >= 8
     assert np.mean(mass) >= 0.7
     assert np.mean(power) >= 0.7
+
+
+def _envelope_by_every_point(
+    p: np.ndarray, enabled: np.ndarray, start: int, stop: int, rs: RobustSettings, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The envelope evaluated afresh at every point: what the incremental form must equal."""
+    from vahead_cli.methods.robust import _full_power_mask
+
+    out = np.full(stop - start, np.nan)
+    min_run = int(np.ceil(rs.full_power_min_duration_s / dt))
+    mask = np.zeros(p.size, dtype=bool)
+    step = max(round(1.0 / dt), 1)
+    for s_idx in np.unique(np.append(np.arange(start, stop, step), stop - 1)):
+        m, value = _full_power_mask(p, enabled, s_idx + 1, rs.full_power_rel_tol, min_run)
+        out[s_idx - start :] = value
+        mask = m
+    return out, mask
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(2, 600),
+    start_share=st.floats(0.0, 0.9),
+    enabled_share=st.floats(0.0, 1.0),
+)
+def test_envelope_power_equals_evaluating_every_point(
+    seed: int, n: int, start_share: float, enabled_share: float
+) -> None:
+    from vahead_cli.methods.robust import _envelope_power
+
+    rng = np.random.default_rng(seed)
+    # Plateaus and records: the specific power of pulls at several levels, with noise.
+    p = np.repeat(rng.uniform(-2.0, 12.0, size=n // 60 + 1), 60)[:n] + rng.normal(0, 0.3, n)
+    p[rng.random(n) < 0.02] = np.nan
+    enabled = (rng.random(n) < enabled_share) & np.isfinite(p)
+    rs, dt = RobustSettings(), 0.05
+    start = int(start_share * (n - 1))
+    got = _envelope_power(p, enabled, start, n, rs, dt)
+    want = _envelope_by_every_point(p, enabled, start, n, rs, dt)
+    np.testing.assert_array_equal(got[0], want[0])
+    np.testing.assert_array_equal(got[1], want[1])
+
+
+def test_envelope_power_follows_each_new_record() -> None:
+    """Two pulls, the second stronger: P/m is the first pull's level until the second one has
+    lasted the minimum run, then the second's — as evaluating every point gives."""
+    from vahead_cli.methods.robust import _envelope_power
+
+    dt, rs = 0.05, RobustSettings()
+    p = np.concatenate(
+        [np.full(200, 2.0), np.full(100, 8.0), np.full(200, 3.0), np.full(100, 10.0)]
+    )
+    enabled = np.ones(p.size, dtype=bool)
+    got, mask = _envelope_power(p, enabled, 0, p.size, rs, dt)
+    want, want_mask = _envelope_by_every_point(p, enabled, 0, p.size, rs, dt)
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(mask, want_mask)
+    assert got[280] == 8.0 and got[-1] == 10.0 and mask[-100:].all() and not mask[:500].any()

@@ -292,13 +292,24 @@ def _envelope_power(
     out = np.full(stop - start, np.nan)
     step = max(round(1.0 / dt), 1)
     min_run = int(np.ceil(rs.full_power_min_duration_s / dt))
+    tol = rs.full_power_rel_tol
+    # The mask and P/m at s change only when the maximum of p moves or a sample near it is
+    # added: between two evaluation points without either, the previous value stands.
+    top = np.maximum.accumulate(np.where(enabled, p, -np.inf))
+    with np.errstate(invalid="ignore"):
+        near_now = enabled & (p >= (1 - tol) * top)
+    near_count = np.concatenate([[0], np.cumsum(near_now)])
     mask = np.zeros(p.size, dtype=bool)
+    value = float("nan")
+    last = -1
     points = np.unique(np.append(np.arange(start, stop, step), stop - 1))
     for s_idx in points:
-        m, value = _full_power_mask(p, enabled, s_idx + 1, rs.full_power_rel_tol, min_run)
+        moved = last < 0 or top[s_idx] != top[last]
+        added = last >= 0 and near_count[s_idx + 1] > near_count[last + 1]
+        if moved or added:
+            mask, value = _full_power_mask(p, enabled, s_idx + 1, tol, min_run)
         out[s_idx - start :] = value
-        if s_idx == stop - 1:
-            mask = m
+        last = s_idx
     return out, mask
 
 
