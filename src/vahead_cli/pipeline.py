@@ -523,20 +523,9 @@ def estimate_track(
     )
 
 
-#: The per-sample columns :func:`vahead_cli.fused.thesis_track` writes, in its order.
-_KERNEL_COLUMNS = (
-    "kappa",
-    "kappa_filtered",
-    "kappa_rate",
-    "f_nominal_n",
-    "coasting",
-    "full_power",
-    "mass_kg",
-    "max_force_n",
-    "max_power_w",
-    "critical_grade_pct_estimated",
-    "critical_grade_pct_measured",
-)
+#: The per-sample columns :func:`vahead_cli.fused.thesis_track` writes, in its order: every
+#: column of estimates.csv after the three the track itself gives (speed, accel, grade).
+_KERNEL_COLUMNS = SAMPLE_COLUMNS[3:]
 
 
 def _estimate_track_fused(
