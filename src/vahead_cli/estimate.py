@@ -224,7 +224,9 @@ class RobustSettings:
         over all candidates so far.
     plausible_mass_kg
         Implied mass range [kg] (through the prior C_dA and ρ) for an interval to count at
-        all: 3.5–80 t — from the lightest truck to a heavy combination.
+        all: 3.5–80 t — from the lightest truck to a heavy combination. The mass interval is
+        clipped to it too (where the C_air interval reaches towards 0, its upper bound would
+        otherwise be hundreds of tonnes).
     cr_prior, cr_prior_sd
         Prior of the effective rolling-resistance coefficient: 0.0075 ± 0.0015. Truck tyres
         give 0.005–0.009 at highway speed (a uniform spread over that range has σ ≈ 0.0012;

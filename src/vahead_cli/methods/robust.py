@@ -376,6 +376,10 @@ def _final_summary(
     c_lo, c_hi = max(c - 1.96 * sd, c * 0.05), c + 1.96 * sd
     m_lo = 0.5 * rs.rho_range_kg_m3[0] * rs.cda_range_m2[0] / c_hi
     m_hi = 0.5 * rs.rho_range_kg_m3[1] * rs.cda_range_m2[1] / c_lo
+    # Within the masses the method considers at all (plausible_mass_kg): a C_air interval
+    # reaching towards 0 would otherwise give an upper bound of a thousand tonnes.
+    m_hi = min(m_hi, max(rs.plausible_mass_kg[1], m_lo))
+    m_lo = max(m_lo, min(rs.plausible_mass_kg[0], m_hi))
     finite_p = p_per_m[np.isfinite(p_per_m)]
     p_m = float(finite_p[-1]) if finite_p.size else float("nan")
     with np.errstate(invalid="ignore"):
