@@ -9,8 +9,6 @@ PNG and builds ``fleet.html`` (inline CSS, images as data URIs, every text escap
 from __future__ import annotations
 
 import base64
-import html
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Final
 
@@ -22,7 +20,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from vahead_cli.report.figures import DPI, ESTIMATE_COLOR, HP_W, WIDTH_IN, figure_bytes
-from vahead_cli.report.html import STYLE
+from vahead_cli.report.html import STYLE, escape, html_table
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -234,18 +232,6 @@ def build_fleet_figures(
     }
 
 
-def _e(value: Any) -> str:
-    return html.escape(str(value), quote=True)
-
-
-def _table(headers: Sequence[str], rows: Sequence[Sequence[Any]], css: str = "") -> str:
-    cls = f' class="{_e(css)}"' if css else ""
-    head = "".join(f"<th>{_e(h)}</th>" for h in headers)
-    body = "".join("<tr>" + "".join(f"<td>{_e(c)}</td>" for c in row) + "</tr>" for row in rows)
-    table = f"<table{cls}><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
-    return f'<div class="scroll">{table}</div>'
-
-
 def _spread(values: FloatArray, scale: float, spec: str) -> str:
     if values.size == 0:
         return NA
@@ -295,7 +281,7 @@ def _overview(targets: pd.DataFrame, logs: pd.DataFrame, failures: pd.DataFrame)
         ("max power [kW]: median (10–90 %)", _spread(_values(est, "max_power_w"), 1e-3, ".0f")),
         ("critical grade [%]: median (10–90 %)", _spread(grade, 1.0, ".2f")),
     ]
-    return _table(["quantity", "value"], rows, css="kv")
+    return html_table(["quantity", "value"], rows, css="kv")
 
 
 def _failure_rows(failures: pd.DataFrame) -> list[list[str]]:
@@ -330,7 +316,7 @@ def render_fleet_html(
         A complete HTML5 document.
     """
     head = f"vahead fleet summary — {title}"
-    body = [f"<h1>{_e(head)}</h1>"]
+    body = [f"<h1>{escape(head)}</h1>"]
     body.append(
         '<p class="muted">Tables: <a href="targets.csv">targets.csv</a> (also targets.parquet), '
         '<a href="failures.csv">failures.csv</a>, <a href="logs.csv">logs.csv</a>; one run '
@@ -341,7 +327,7 @@ def render_fleet_html(
     classes = _class_rows(targets)
     if classes:
         body.append(
-            _table(
+            html_table(
                 [
                     "class",
                     "targets",
@@ -362,15 +348,15 @@ def render_fleet_html(
             continue
         data = base64.b64encode(figures[name]).decode("ascii")
         body.append(
-            f'<figure id="fig-{_e(name)}"><img alt="{_e(fig_title)}" '
+            f'<figure id="fig-{escape(name)}"><img alt="{escape(fig_title)}" '
             f'src="data:image/png;base64,{data}">'
-            f"<figcaption><b>{_e(fig_title)}.</b> {_e(caption)}</figcaption></figure>"
+            f"<figcaption><b>{escape(fig_title)}.</b> {escape(caption)}</figcaption></figure>"
         )
     body.append(f"<h2>Failures ({len(failures)})</h2>")
     if failures.empty:
         body.append('<p class="muted">none</p>')
     else:
-        body.append(_table(["log", "error type", "error"], _failure_rows(failures)))
+        body.append(html_table(["log", "error type", "error"], _failure_rows(failures)))
         if len(failures) > MAX_FAILURE_ROWS:
             body.append(
                 f'<p class="muted">first {MAX_FAILURE_ROWS} of {len(failures)}; all are in '
@@ -378,7 +364,7 @@ def render_fleet_html(
             )
     return (
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
-        f"<title>{_e(head)}</title><style>{STYLE}</style></head>"
+        f"<title>{escape(head)}</title><style>{STYLE}</style></head>"
         f"<body>{''.join(body)}</body></html>\n"
     )
 

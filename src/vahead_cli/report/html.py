@@ -62,14 +62,16 @@ figcaption { color: #444; font-size: 0.9em; margin-top: 0.3em; }
 """
 
 
-def _e(value: Any) -> str:
+def escape(value: Any) -> str:
+    """``value`` as HTML text (quotes escaped too)."""
     return html.escape(str(value), quote=True)
 
 
-def _table(headers: Sequence[str], rows: Sequence[Sequence[str]], css: str = "") -> str:
-    cls = f' class="{_e(css)}"' if css else ""
-    head = "".join(f"<th>{_e(h)}</th>" for h in headers)
-    body = "".join("<tr>" + "".join(f"<td>{_e(c)}</td>" for c in row) + "</tr>" for row in rows)
+def html_table(headers: Sequence[str], rows: Sequence[Sequence[Any]], css: str = "") -> str:
+    """A scrollable HTML table of ``rows`` under ``headers``, every cell escaped."""
+    cls = f' class="{escape(css)}"' if css else ""
+    head = "".join(f"<th>{escape(h)}</th>" for h in headers)
+    body = "".join("<tr>" + "".join(f"<td>{escape(c)}</td>" for c in row) + "</tr>" for row in rows)
     table = f"<table{cls}><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
     return f'<div class="scroll">{table}</div>'
 
@@ -115,10 +117,12 @@ def _inputs(run: RunData) -> str:
         ["run folder", str(run.run_dir)],
         ["truth", _truth_text(run)],
     ]
-    out = _table(("input", "value"), rows, "kv")
+    out = html_table(("input", "value"), rows, "kv")
     if info.params:
         params = [[str(k), _value(v)] for k, v in sorted(info.params.items())]
-        out += "<h3>Parameters (nominal values used)</h3>" + _table(("name", "value"), params, "kv")
+        out += "<h3>Parameters (nominal values used)</h3>" + html_table(
+            ("name", "value"), params, "kv"
+        )
     return out
 
 
@@ -135,17 +139,17 @@ def _truth_text(run: RunData) -> str:
 
 
 def _errors(tables: ErrorTables) -> str:
-    out = [f'<p class="muted">Truth: {_e(tables.truth_source)}. Unknown values: {NA}.</p>']
-    out.append("<h3>Summary</h3>" + _table(("metric", "value"), summary_rows(tables), "kv"))
-    out.append("<h3>Per target</h3>" + _table(TARGET_HEADERS, target_rows(tables)))
+    out = [f'<p class="muted">Truth: {escape(tables.truth_source)}. Unknown values: {NA}.</p>']
+    out.append("<h3>Summary</h3>" + html_table(("metric", "value"), summary_rows(tables), "kv"))
+    out.append("<h3>Per target</h3>" + html_table(TARGET_HEADERS, target_rows(tables)))
     if tables.intervals:
         out.append(
-            "<h3>Per coasting interval</h3>" + _table(INTERVAL_HEADERS, interval_rows(tables))
+            "<h3>Per coasting interval</h3>" + html_table(INTERVAL_HEADERS, interval_rows(tables))
         )
     if tables.detectors:
         out.append(
             "<h3>Situation detectors (sample-wise)</h3>"
-            + _table(DETECTOR_HEADERS, detector_rows(tables))
+            + html_table(DETECTOR_HEADERS, detector_rows(tables))
         )
     out.append(
         '<p class="muted">Error = 100·(estimated − true)/true. Critical-grade error = estimated − '
@@ -183,15 +187,15 @@ def _sensitivity(run: RunData) -> str:
         "max power [kW]",
         "crit. grade [%]",
     )
-    return "<h2>Sensitivity runs</h2>" + _table(headers, rows)
+    return "<h2>Sensitivity runs</h2>" + html_table(headers, rows)
 
 
 def _figure(fig: EmbeddedFigure) -> str:
     data = base64.b64encode(fig.data).decode("ascii")
     return (
-        f'<figure id="fig-{_e(fig.name)}"><img alt="{_e(fig.title)}" '
-        f'src="data:{_e(fig.mime)};base64,{data}">'
-        f"<figcaption><b>{_e(fig.title)}.</b> {_e(fig.caption)}</figcaption></figure>"
+        f'<figure id="fig-{escape(fig.name)}"><img alt="{escape(fig.title)}" '
+        f'src="data:{escape(fig.mime)};base64,{data}">'
+        f"<figcaption><b>{escape(fig.title)}.</b> {escape(fig.caption)}</figcaption></figure>"
     )
 
 
@@ -221,21 +225,21 @@ def render_html(
         A complete HTML5 document.
     """
     title = f"vahead report — {run.info.input or run.run_dir.name}"
-    body = [f"<h1>{_e(title)}</h1>"]
+    body = [f"<h1>{escape(title)}</h1>"]
     body.append(
         f'<p class="muted">{len(run.targets)} target segment(s); method '
-        f"{_e(run.info.method or NA)}; vahead {_e(run.info.vahead_version or NA)}.</p>"
+        f"{escape(run.info.method or NA)}; vahead {escape(run.info.vahead_version or NA)}.</p>"
     )
     body.append("<h2>Warnings</h2>")
     if warnings:
-        items = "".join(f"<li>{_e(w)}</li>" for w in warnings)
+        items = "".join(f"<li>{escape(w)}</li>" for w in warnings)
         body.append(f'<ul class="warnings">{items}</ul>')
     else:
         body.append('<p class="muted">none</p>')
     body.append("<h2>Inputs and parameters</h2>" + _inputs(run))
     body.append("<h2>Targets</h2>")
     if run.targets:
-        body.append(_table(SUMMARY_HEADERS, summary_table_rows(run)))
+        body.append(html_table(SUMMARY_HEADERS, summary_table_rows(run)))
     else:
         body.append('<p class="muted">no target in this drive</p>')
     body.append("<h2>Errors against truth</h2>")
@@ -248,6 +252,6 @@ def render_html(
     body += [_figure(f) for f in figures]
     return (
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
-        f"<title>{_e(title)}</title><style>{STYLE}</style></head>"
+        f"<title>{escape(title)}</title><style>{STYLE}</style></head>"
         f"<body>{''.join(body)}</body></html>\n"
     )
