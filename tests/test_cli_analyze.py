@@ -132,3 +132,55 @@ def test_simulated_drive_with_its_truth_scores_the_detectors(tmp_path: Path) -> 
     assert (out / "truth_samples.csv").exists()
     errors = (out / "errors.md").read_text()
     assert "precision" in errors.lower()
+
+
+@pytest.mark.parametrize("method", ["vahead", "thesis"])
+def test_vehicle_file_gives_the_targets_road_load(tmp_path: Path, method: str) -> None:
+    """A truck on tyres of c_r 0.005, below both methods' nominal c_r (0.0075 prior, 0.007):
+    from the nominal values its mass comes out ≈ 25 % high; told its c_r, ρ and C_d·A by a
+    vehicle file, within 3 %, and the robust method's mass interval narrows around it."""
+    frame, _ = make_frame(SynthTruck(cr=0.005), duration_s=900.0, noise=True, seed=3)
+    drive = tmp_path / "drive.csv"
+    frame.data.to_csv(drive, index_label="t_s")
+    vehicle = tmp_path / "truck.toml"
+    vehicle.write_text("cr = 0.005\nrho_kg_m3 = 1.125\ncd = 0.7\nfront_area_m2 = 10.0\n")
+    docs = {}
+    for name, extra in (("nominal", []), ("known", ["--vehicle", str(vehicle)])):
+        out = tmp_path / name
+        args = ("analyze", str(drive), "--method", method, "--no-report", "--out", str(out))
+        res = vahead(*args, *extra, cwd=tmp_path)
+        assert res.returncode == 0, res.stderr
+        docs[name] = json.loads((out / "results.json").read_text())
+    nominal, known = (docs[k]["targets"][0] for k in ("nominal", "known"))
+    assert nominal["mass_kg"] > 1.15 * 21_120
+    assert known["mass_kg"] == pytest.approx(21_120, rel=0.03)
+    assert known["max_power_w"] == pytest.approx(250_000, rel=0.03)
+    params = docs["known"]["params"]
+    assert params["vehicle.cr_light"] == params["vehicle.cr_heavy"] == 0.005
+    if method == "vahead":
+        assert params["robust.cr_prior"] == 0.005 and params["robust.rho_kg_m3"] == 1.125
+        lo, hi = known["mass_kg_interval"]
+        wide_lo, wide_hi = nominal["mass_kg_interval"]
+        assert lo < 21_120 < hi and hi - lo < 0.5 * (wide_hi - wide_lo)
+
+
+@pytest.mark.parametrize(
+    "text, expect",
+    [(None, "vehicle file not found"), ("cr = 'low'\n", "expected a number"),
+     ("mass_kg = 20000\n", "unknown key 'mass_kg'")],
+    ids=["missing", "bad-value", "unknown-key"],
+)  # fmt: skip
+def test_bad_vehicle_file_exits_2_naming_it(
+    drive_csv: Path, tmp_path: Path, text: str | None, expect: str
+) -> None:
+    vehicle = tmp_path / "truck.toml"
+    if text is not None:
+        vehicle.write_text(text)
+    out = tmp_path / "run"
+    res = vahead(
+        "analyze", str(drive_csv), "--vehicle", str(vehicle), "--out", str(out), cwd=tmp_path
+    )
+    assert res.returncode == 2
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and str(vehicle) in lines[0] and expect in lines[0], res.stderr
+    assert not (out / "results.json").exists()

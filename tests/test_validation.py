@@ -253,7 +253,15 @@ def test_known_road_load_centres_the_robust_priors_on_the_vehicle_file(tmp_path:
     path.write_text("driveline_efficiency = 0.92\nrho_kg_m3 = 1.2466\ncr = 0.0062\n")
     known = known_road_load(load_vehicle_file(path), robust)
     assert known.rho_kg_m3 == 1.2466
+    assert known.rho_range_kg_m3 == pytest.approx((1.2466 * 0.965, 1.2466 * 1.035))
     assert known.cr_prior == 0.0062 and known.cr_prior_sd == robust.known_cr_prior_sd
+    assert known.cda_range_m2 == robust.cda_range_m2  # C_d·A not given: Table 7.2's range
+    path.write_text("cd = 0.6\nfront_area_m2 = 10.0\n")
+    known = known_road_load(load_vehicle_file(path), robust)
+    assert known.cda_range_m2 == pytest.approx((5.4, 6.6))
+    assert known.rho_range_kg_m3 == robust.rho_range_kg_m3
+    path.write_text("cd = 0.6\n")  # the area still nominal: the C_d·A is not known
+    assert known_road_load(load_vehicle_file(path), robust).cda_range_m2 == robust.cda_range_m2
     # Not in the file: the robust method's own priors, not Table 4.1's nominal ρ = 1.125.
     path.write_text("driveline_efficiency = 0.92\n")
     assert known_road_load(load_vehicle_file(path), robust) == robust

@@ -188,6 +188,13 @@ class RobustSettings:
     cda_range_m2
         Range of C_d·A for the mass interval [m²]: 0.64 · 9 = 5.76 to 1.1 · 12 = 13.2, the
         limits of Table 7.2.
+    known_rho_rel_tol
+        Where a vehicle file gives ρ: the interval's ρ range is ρ (1 ± this): 0.035, the
+        density change of ±10 K around the given temperature (ρ ∝ 1/T, 10 K / 288 K).
+    known_cda_rel_tol
+        Where a vehicle file gives C_d and A: the interval's C_d·A range is C_d·A (1 ± this):
+        0.10. A data-sheet or wind-tunnel C_d·A holds at zero yaw; a crosswind yaw of 5–10°
+        raises a truck's C_d by about 5–15 %.
     hold_max_accel_mps2
         An interval whose speed trend (least-squares slope of v over t) stays within ± this
         [m/s²] is speed-held, not informative: 0.01. A retarder or cruise controller holds the
@@ -273,6 +280,8 @@ class RobustSettings:
     rho_kg_m3: float = 1.225
     rho_range_kg_m3: tuple[float, float] = (1.14, 1.34)
     cda_range_m2: tuple[float, float] = (5.76, 13.2)
+    known_rho_rel_tol: float = 0.035
+    known_cda_rel_tol: float = 0.10
     hold_max_accel_mps2: float = 0.01
     coast_max_grade_pct: float = 3.0
     consensus_rel_tol: float = 0.25

@@ -22,6 +22,7 @@ from vahead_cli.pipeline import AnalysisSettings, DriveResult, analyze_frame
 from vahead_cli.readers import read_drive
 from vahead_cli.results import write_run
 from vahead_cli.truth import load_truth
+from vahead_cli.validation import load_vehicle_file, with_vehicle
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -64,6 +65,7 @@ def analyze_log(
     method: str = "vahead",
     detector: str = "thesis",
     settings: AnalysisSettings | None = None,
+    vehicle_file: Path | None = None,
     recover: bool = False,
     progress: bool = False,
     report: bool = True,
@@ -72,11 +74,17 @@ def analyze_log(
 ) -> JobOutput:
     """``vahead analyze``: estimate every target of one drive into ``out_dir``.
 
+    ``vehicle_file``: the targets' known parameters (a vehicle file, docs/validation.md):
+    nominal parameters, density and c_r prior instead of Table 4.1 and the robust priors.
     ``dbc``: CAN databases for CAN logs among ``paths`` (before vahead's J1939 DBC).
     """
     for p in paths:
         if not Path(p).exists():
             raise InputFileError(f"{p}: no such file or folder")
+    if vehicle_file is not None:
+        settings = settings or AnalysisSettings()
+        vehicle = load_vehicle_file(vehicle_file, settings.vehicle)
+        settings = with_vehicle(settings, vehicle)
     truth_doc = load_truth(truth) if truth is not None else None
     frame = read_drive(
         list(paths), signal_map=signal_map, recover=recover, progress=progress, dbc=dbc

@@ -538,17 +538,32 @@ class ValidationRun:
 def known_road_load(vehicle: OwnVehicle, robust: RobustSettings) -> RobustSettings:
     """The robust method's priors where the vehicle file knows the own truck.
 
-    A file that sets ``rho_kg_m3`` gives the mass conversion its density; one that sets ``cr``
-    (or ``cr_light``) centres the c_r prior there with ``known_cr_prior_sd``. The drag area
-    always comes from ``vehicle.params`` (Table 4.1 unless the file sets ``cd`` and
-    ``front_area_m2``).
+    A file that sets ``rho_kg_m3`` gives the mass conversion its density (the interval's range
+    ``known_rho_rel_tol`` about it); one that sets ``cr`` (or ``cr_light``) centres the c_r
+    prior there with ``known_cr_prior_sd``. The drag area always comes from
+    ``vehicle.params`` (Table 4.1 unless the file sets ``cd`` and ``front_area_m2``); where
+    the file sets both, the interval's C_d·A range narrows to ``known_cda_rel_tol`` about it.
     """
     params = vehicle.params
     if "rho_kg_m3" in vehicle.given:
-        robust = replace(robust, rho_kg_m3=params.rho_kg_m3)
+        rho, tol = params.rho_kg_m3, robust.known_rho_rel_tol
+        robust = replace(robust, rho_kg_m3=rho, rho_range_kg_m3=(rho * (1 - tol), rho * (1 + tol)))
+    if {"cd", "front_area_m2"} <= vehicle.given:
+        cda, tol = params.drag_area_m2, robust.known_cda_rel_tol
+        robust = replace(robust, cda_range_m2=(cda * (1 - tol), cda * (1 + tol)))
     if "cr_light" in vehicle.given:
         robust = replace(robust, cr_prior=params.cr_light, cr_prior_sd=robust.known_cr_prior_sd)
     return robust
+
+
+def with_vehicle(settings: AnalysisSettings, vehicle: OwnVehicle) -> AnalysisSettings:
+    """``settings`` estimating a vehicle whose parameters a vehicle file gives.
+
+    The file's parameters become the nominal ones (both methods) and, through
+    :func:`known_road_load`, the robust method's density and c_r prior.
+    """
+    settings = replace(settings, vehicle=vehicle.params)
+    return replace(settings, robust=known_road_load(vehicle, settings.robust))
 
 
 def _estimator_name(detector: str) -> str:
@@ -585,8 +600,7 @@ def validate_frame(
     """
     settings = settings or AnalysisSettings()
     vehicle = vehicle or OwnVehicle(params=settings.vehicle)
-    settings = replace(settings, vehicle=vehicle.params)
-    settings = replace(settings, robust=known_road_load(vehicle, settings.robust))
+    settings = with_vehicle(settings, vehicle)
     truth = truth or derive_truth(frame, vehicle, truth_settings)
     result = analyze_own(frame, settings, estimator=get_estimator(_estimator_name(detector)))
     method = "vahead" if detector == "vahead" else "thesis"

@@ -46,6 +46,15 @@ from vahead_cli.cli.common import (
     "(fixed limits, lumped C_air and driving force over mass).",
 )
 @click.option(
+    "--vehicle",
+    "vehicle_file",
+    type=click.Path(path_type=Path, dir_okay=False),
+    default=None,
+    help="What is known of the vehicles ahead (TOML vehicle file, docs/validation.md: cd, "
+    "front_area_m2, rho_kg_m3, cr), e.g. your own fleet's trucks in a platoon. Default: "
+    "Table 4.1 and the robust method's priors.",
+)
+@click.option(
     "--compare",
     is_flag=True,
     help="Also run the Slettengren baseline into OUT/slettengren and print both side by side.",
@@ -58,6 +67,7 @@ def command(
     truth: Path | None,
     method: str,
     detector: str,
+    vehicle_file: Path | None,
     compare: bool,
     recover: bool,
     out_dir: Path,
@@ -83,6 +93,7 @@ def command(
         truth=truth,
         method=method,
         detector=detector,
+        vehicle_file=vehicle_file,
         recover=recover,
         progress=progress_enabled(),
         report=not no_report,
@@ -91,6 +102,8 @@ def command(
     )
     doc = job.document
     click.echo(f"analysed {', '.join(str(p) for p in paths)} ({doc['drive']['duration_s']:.0f} s)")
+    if vehicle_file is not None:
+        click.echo(f"vehicles ahead: parameters of {vehicle_file}")
     print_target_summary(doc["targets"])
     for w in doc["warnings"]:
         click.echo(f"warning: {w}")
@@ -106,6 +119,7 @@ def command(
             truth=truth,
             method=method,
             detector="slettengren",
+            vehicle_file=vehicle_file,
             recover=recover,
             report=not no_report,
             svg=svg,
