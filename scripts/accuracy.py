@@ -7,6 +7,11 @@ scored). Prints a table and, with ``--write``, replaces the generated section of
 docs/accuracy.md.
 
     python scripts/accuracy.py [--drives 10] [--write]
+
+``--given`` runs the information study of docs/accuracy.md instead: the same drives with the
+physics the signals cannot reveal taken away or handed to the robust method (``no-wind``,
+``freewheel`` coasting, the true c_r as its prior ``true-cr``, the true C_dA and ρ
+``true-cda``), which measures what each unknown costs.
 """
 
 from __future__ import annotations
@@ -87,6 +92,30 @@ def scenarios(n: int, seed: int = 2026) -> list[Scenario]:
             )
         )
     return out
+
+
+STUDY_GIVENS = ("no-wind", "freewheel", "true-cr", "true-cda")
+
+
+def given_variant(
+    sc: Scenario, settings: AnalysisSettings, givens: set[str]
+) -> tuple[Scenario, AnalysisSettings]:
+    """The drive and settings of the information study with ``givens`` (STUDY_GIVENS)."""
+    target, robust, vehicle = sc.target, settings.robust, settings.vehicle
+    if "no-wind" in givens:
+        sc = replace(sc, environment=replace(sc.environment, wind_mean_mps=0.0, wind_gust_mps=0.0))
+    if "freewheel" in givens:
+        sc = replace(sc, target=replace(target, coast_mode="freewheel"))
+    if "true-cr" in givens:
+        # c_r(v) at 80 km/h, the speed the simulator's cr is quoted at; sd of a measured tyre
+        cr_80 = target.cr0 * (1 + target.cr_speed_slope_spm * 80 / 3.6)
+        robust = replace(robust, cr_prior=cr_80, cr_prior_sd=robust.known_cr_prior_sd)
+    if "true-cda" in givens:
+        env = sc.environment
+        rho = env.pressure_pa / (R_AIR * (env.temperature_c + 273.15))
+        vehicle = replace(vehicle, cd=target.cd, front_area_m2=target.front_area_m2)
+        robust = replace(robust, rho_kg_m3=rho)
+    return sc, replace(settings, robust=robust, vehicle=vehicle)
 
 
 def _err_pct(est: Any, true: float) -> float:
@@ -229,13 +258,24 @@ def main() -> None:
         metavar="SECTION.NAME=VALUE",
         help="override a setting, e.g. robust.cr_prior_sd=0.0015 (for studies)",
     )
+    ap.add_argument(
+        "--given",
+        action="append",
+        default=[],
+        choices=STUDY_GIVENS,
+        help="information study: take this unknown away or hand it to the robust method",
+    )
     args = ap.parse_args()
     settings = _settings(args.set)
+    givens = set(args.given)
+    if givens and args.write:
+        ap.error("--given is a study; docs/accuracy.md holds the drives as simulated")
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as tmp:
-        for sc in scenarios(args.drives):
-            rows.extend(evaluate(Path(tmp), sc, args.seed, settings))
+        for base in scenarios(args.drives):
+            sc, drive_settings = given_variant(base, settings, givens)
+            rows.extend(evaluate(Path(tmp), sc, args.seed, drive_settings))
             print(f"  {sc.name} done ({time.perf_counter() - t0:.0f} s)", flush=True)
     summary, detail = table(rows), per_drive(rows)
     print(summary)
