@@ -403,6 +403,28 @@ def test_resume_skips_complete_logs_and_redoes_changed_ones(
     assert run_batch([root / "truck1" / "a.csv"], tmp_path / "one", jobs=1).analysed == 1
 
 
+def test_vehicle_file_reaches_every_log_and_its_change_reruns_them(
+    fleet: Path, tmp_path: Path
+) -> None:
+    log = fleet / "truck1" / "a.csv"
+    vehicle = tmp_path / "truck.toml"
+    vehicle.write_text("cr = 0.005\n")
+    options = dataclasses.replace(NO_REPORT, vehicle_file=vehicle)
+    out = tmp_path / "out"
+    first = run_batch([log], out, options=options, jobs=1)
+    direct = analyze_log([log], tmp_path / "direct", vehicle_file=vehicle, report=False)
+    nominal = analyze_log([log], tmp_path / "nominal", report=False)
+    written = json.loads((out / first.records[0]["run"] / "results.json").read_text())
+    assert written["targets"] == json.loads(json.dumps(direct.document["targets"]))
+    assert written["params"]["robust.cr_prior"] == 0.005
+    assert written["targets"][0]["mass_kg"] != nominal.document["targets"][0]["mass_kg"]
+
+    assert run_batch([log], out, options=options, jobs=1, resume=True).analysed == 0
+    vehicle.write_text("cr = 0.006\n")
+    assert run_batch([log], out, options=options, jobs=1, resume=True).analysed == 1
+    assert run_batch([log], out, options=NO_REPORT, jobs=1, resume=True).analysed == 1
+
+
 @pytest.fixture
 def in_fleet(fleet: Path) -> Any:
     cwd = os.getcwd()
@@ -460,6 +482,8 @@ def test_bad_options_fail_before_anything_is_written(fleet: Path, tmp_path: Path
         run_batch([fleet], out, options=BatchOptions(signal_map=tmp_path / "none.toml"))
     with pytest.raises(InputFileError, match="no such file"):
         run_batch([fleet / "missing.mcap"], out)
+    with pytest.raises(InputFileError, match=r"none\.toml: vehicle file not found"):
+        run_batch([fleet], out, options=BatchOptions(vehicle_file=tmp_path / "none.toml"))
     (tmp_path / "file").write_text("x")
     with pytest.raises(InputFileError, match="not a folder"):
         run_batch([fleet], tmp_path / "file")

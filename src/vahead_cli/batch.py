@@ -175,6 +175,8 @@ class BatchOptions:
     truth_beside: bool = True
     #: Read the intact part of truncated MCAP logs instead of failing them.
     recover: bool = False
+    #: Vehicle file of the targets' known parameters (``vahead analyze --vehicle``), or None.
+    vehicle_file: Path | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -222,6 +224,7 @@ class LogTask:
     recover: bool = False
     detector: str = "thesis"
     dbc: tuple[str, ...] = ()
+    vehicle_file: str | None = None
 
     @property
     def log_path(self) -> str:
@@ -495,6 +498,7 @@ def run_log(task: LogTask) -> Record:
             truth=truth,
             method=task.method,
             detector=task.detector,
+            vehicle_file=Path(task.vehicle_file) if task.vehicle_file else None,
             recover=task.recover,
             report=task.report,
             dbc=[Path(p) for p in task.dbc],
@@ -869,6 +873,7 @@ def _options_key(options: BatchOptions) -> dict[str, Any]:
         "detector": options.detector,
         "signal_map_sha256": _sha256(options.signal_map) if options.signal_map else None,
         "dbc_sha256": [_sha256(p) for p in options.dbc],
+        "vehicle_sha256": _sha256(options.vehicle_file) if options.vehicle_file else None,
         "report": options.report,
         "truth_beside": options.truth_beside,
         "recover": options.recover,
@@ -918,7 +923,8 @@ def _resumed_record(
         return None
     if entry.get("parts") != [str(p) for p in log.parts]:
         return None
-    for key in ("method", "detector", "signal_map_sha256", "dbc_sha256", "truth_beside", "recover"):
+    compared = ("method", "detector", "signal_map_sha256", "dbc_sha256", "vehicle_sha256")
+    for key in (*compared, "truth_beside", "recover"):
         if entry.get(key) != options_key[key]:
             return None
     if options_key["report"] and not entry.get("report"):
@@ -1165,6 +1171,7 @@ def run_batch(
     from vahead_cli.jobs import estimator_name
     from vahead_cli.methods import get_estimator
     from vahead_cli.readers import load_signal_map
+    from vahead_cli.validation import load_vehicle_file
 
     out = Path(os.path.abspath(out_dir))
     if out.exists() and not out.is_dir():
@@ -1188,6 +1195,10 @@ def run_batch(
         dbc = tuple(Path(os.path.abspath(p)) for p in options.dbc)
         load_databases(list(dbc))
         options = replace(options, dbc=dbc)
+    if options.vehicle_file is not None:
+        vehicle_file = Path(os.path.abspath(options.vehicle_file))
+        load_vehicle_file(vehicle_file)  # a bad file fails the batch once, not every log
+        options = replace(options, vehicle_file=vehicle_file)
     options_key = _options_key(options)
     logs = discover_logs(paths, exclude=[out], settings=settings)
     if resume:
@@ -1305,6 +1316,7 @@ def _task(log: LogFile, runs_dir: Path, options: BatchOptions) -> LogTask:
         recover=options.recover,
         detector=options.detector,
         dbc=tuple(str(p) for p in options.dbc),
+        vehicle_file=str(options.vehicle_file) if options.vehicle_file else None,
     )
 
 

@@ -34,6 +34,13 @@ from vahead_cli.cli.common import dbc_option, map_option, progress_enabled
     default=None,
     help="Run on the Dask cluster of this scheduler (tcp://host:port) instead of locally.",
 )
+@click.option(
+    "--vehicle",
+    "vehicle_file",
+    type=click.Path(path_type=Path, dir_okay=False),
+    default=None,
+    help="What is known of the vehicles ahead (vehicle file, as vahead analyze --vehicle).",
+)
 @click.option("--resume", is_flag=True, help="Skip logs whose outputs are already complete.")
 @click.option(
     "--method",
@@ -58,6 +65,7 @@ def command(
     dbc: tuple[Path, ...],
     jobs: int | None,
     scheduler: str | None,
+    vehicle_file: Path | None,
     resume: bool,
     method: str,
     detector: str,
@@ -85,6 +93,7 @@ def command(
             dbc=dbc,
             report=not no_report,
             recover=recover,
+            vehicle_file=vehicle_file,
         ),
         jobs=jobs,
         scheduler=scheduler,
