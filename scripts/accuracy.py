@@ -142,6 +142,7 @@ def evaluate(
             if method == "thesis" and tgt["mass_kg"]:
                 c_air = 0.5 * 1.125 * 0.7 * 10.0 / tgt["mass_kg"]  # its implied lumped value
             mi, pi = tgt.get("mass_kg_interval"), tgt.get("max_power_w_interval")
+            ci = tgt.get("c_air_interval")
             rows.append(
                 {
                     "drive": sc.name,
@@ -161,6 +162,7 @@ def evaluate(
                     "c_air_err_pct": _err_pct(c_air, tr["c_air"]),
                     "mass_covered": (mi[0] <= tr["mass_kg"] <= mi[1]) if mi else None,
                     "power_covered": (pi[0] <= tr["max_power_w"] <= pi[1]) if pi else None,
+                    "c_air_covered": (ci[0] <= tr["c_air"] <= ci[1]) if ci else None,
                     "trusted_from_s": tgt.get("trusted_from_s"),
                     "first_mass_s": tgt.get("time_to_first_mass_s"),
                 }
@@ -186,14 +188,16 @@ def table(rows: list[dict[str, Any]]) -> str:
     lines = [
         "| method | segments | estimated | mass MAE % | power MAE % | crit. grade MAE pp "
         "| C_air MAE % | mass interval coverage | power interval coverage "
+        "| C_air 95 % interval coverage "
         "| median time to first estimate s | median time to trusted s |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for method in ("thesis", "vahead"):
         rs = [r for r in rows if r["method"] == method and r["has_downhill"]]
         est = [r for r in rs if math.isfinite(r["mass_err_pct"])]
         cov_m = [r["mass_covered"] for r in rs if r["mass_covered"] is not None]
         cov_p = [r["power_covered"] for r in rs if r["power_covered"] is not None]
+        cov_c = [r["c_air_covered"] for r in rs if r["c_air_covered"] is not None]
         first = [r["first_mass_s"] for r in rs if r["first_mass_s"] is not None]
         trusted = [r["trusted_from_s"] for r in rs if r["trusted_from_s"] is not None]
         fmt = lambda x: "—" if not math.isfinite(x) else f"{x:.1f}"  # noqa: E731
@@ -209,6 +213,7 @@ def table(rows: list[dict[str, Any]]) -> str:
             fmt(_mae([r["c_air_err_pct"] for r in rs])),
             pct(cov_m),
             pct(cov_p),
+            pct(cov_c),
             fmt(float(np.median(first))) if first else "—",
             fmt(float(np.median(trusted))) if trusted else "—",
         ]
