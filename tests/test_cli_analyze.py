@@ -155,6 +155,7 @@ def test_vehicle_file_gives_the_targets_road_load(tmp_path: Path, method: str) -
     assert nominal["mass_kg"] > 1.15 * 21_120
     assert known["mass_kg"] == pytest.approx(21_120, rel=0.03)
     assert known["max_power_w"] == pytest.approx(250_000, rel=0.03)
+    assert docs["known"]["vehicle_file"] == str(vehicle) and docs["nominal"]["vehicle_file"] is None
     params = docs["known"]["params"]
     assert params["vehicle.cr_light"] == params["vehicle.cr_heavy"] == 0.005
     if method == "vahead":

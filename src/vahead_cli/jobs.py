@@ -92,7 +92,14 @@ def analyze_log(
     result = analyze_frame(
         frame, settings, estimator=get_estimator(estimator_name(method, detector))
     )
-    written = write_run(out_dir, result, method=method, detector=detector, truth=truth_doc)
+    written = write_run(
+        out_dir,
+        result,
+        method=method,
+        detector=detector,
+        truth=truth_doc,
+        vehicle_file=vehicle_file,
+    )
     if truth is not None:
         copy_truth_samples(truth, out_dir)
     error_text = None

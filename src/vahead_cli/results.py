@@ -105,8 +105,13 @@ def results_document(
     method: str,
     detector: str = "thesis",
     truth: Mapping[str, Any] | None = None,
+    vehicle_file: Path | None = None,
 ) -> dict[str, Any]:
-    """The results.json document."""
+    """The results.json document.
+
+    ``vehicle_file``: the vehicle file whose parameters ``params`` holds (recorded as
+    ``vehicle_file``, null without one).
+    """
     meta = result.frame.meta
     t = result.frame.t_s
     doc: dict[str, Any] = {
@@ -117,6 +122,7 @@ def results_document(
         "detector": detector,
         "subject": result.subject,
         "params": result.settings.flat(),
+        "vehicle_file": str(vehicle_file) if vehicle_file is not None else None,
         "drive": {
             "duration_s": float(t[-1] - t[0]) if t.size else 0.0,
             "source": list(meta.source),
@@ -208,15 +214,19 @@ def write_run(
     method: str,
     detector: str = "thesis",
     truth: Mapping[str, Any] | None = None,
+    vehicle_file: Path | None = None,
 ) -> WrittenRun:
-    """Write results.json and estimates.csv into ``out_dir``.
+    """Write results.json and estimates.csv into ``out_dir`` (``vehicle_file``: as
+    :func:`results_document`).
 
     Returns
     -------
     WrittenRun
         The document and the table as written (floats as they read back from the file).
     """
-    doc = results_document(result, method=method, detector=detector, truth=truth)
+    doc = results_document(
+        result, method=method, detector=detector, truth=truth, vehicle_file=vehicle_file
+    )
     table = result.estimates_table()
     out_dir.mkdir(parents=True, exist_ok=True)
     written = write_csv_atomic(out_dir / "estimates.csv", table)

@@ -604,7 +604,8 @@ def validate_frame(
     truth = truth or derive_truth(frame, vehicle, truth_settings)
     result = analyze_own(frame, settings, estimator=get_estimator(_estimator_name(detector)))
     method = "vahead" if detector == "vahead" else "thesis"
-    results = results_document(result, method=method, detector=detector)
+    source = None if vehicle.source == "defaults" else Path(vehicle.source)
+    results = results_document(result, method=method, detector=detector, vehicle_file=source)
     results["warnings"] = [*results["warnings"], *truth.warnings]
     table = result.estimates_table()
     table["true_coasting"] = truth.true_coasting
