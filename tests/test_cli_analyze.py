@@ -44,7 +44,17 @@ def test_analyze_csv_writes_the_design_outputs(
     out = tmp_path / "run"
     res = vahead("analyze", str(drive_csv), "--method", method, "--out", str(out), cwd=tmp_path)
     assert res.returncode == 0, res.stderr
-    assert "target 17 (truck)" in res.stdout and " t, power " in res.stdout
+    assert "target 17 (truck)" in res.stdout
+    if method == "vahead":  # the mass and power intervals on screen, as in results.json
+        lo, hi = (
+            v / 1000
+            for v in json.loads((out / "results.json").read_text())["targets"][0][
+                "mass_kg_interval"
+            ]
+        )
+        assert f" t [{lo:.1f}–{hi:.1f} t], power " in res.stdout
+    else:
+        assert " t, power " in res.stdout
     doc = json.loads((out / "results.json").read_text())
     assert doc["schema"] == "vahead.results/1" and doc["method"] == method
     tgt = doc["targets"][0]

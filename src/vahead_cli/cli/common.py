@@ -83,13 +83,23 @@ def print_target_summary(targets: list[dict[str, Any]], *, subject: str = "targe
             click.echo(f"{head}: not estimated (not a heavy vehicle)")
             continue
         click.echo(
-            f"{head}: mass {fmt(tgt.get('mass_kg'), '.1f', 't', 1e-3)}, "
-            f"power {fmt(p, '.0f', 'kW', 1e-3)} ({fmt(p, '.0f', 'hp', 1 / HP_W)}), "
+            f"{head}: mass {fmt(tgt.get('mass_kg'), '.1f', 't', 1e-3)}"
+            f"{_interval(tgt.get('mass_kg_interval'), '.1f', 't', 1e-3)}, "
+            f"power {fmt(p, '.0f', 'kW', 1e-3)} ({fmt(p, '.0f', 'hp', 1 / HP_W)})"
+            f"{_interval(tgt.get('max_power_w_interval'), '.0f', 'kW', 1e-3)}, "
             f"critical grade {fmt(cg.get('estimated'), '.2f', '%')} "
             f"(measured {fmt(cg.get('measured'), '.2f', '%')}), "
             f"coasting intervals {acc} accepted / {rej} rejected, "
             f"full-power intervals {len(tgt.get('full_power_intervals', []))}"
         )
+
+
+def _interval(bounds: list[float | None] | None, spec: str, unit: str, scale: float) -> str:
+    """`` [lo–hi unit]`` of a robust-method interval; empty where the run has none."""
+    if not bounds or any(b is None for b in bounds):
+        return ""
+    lo, hi = bounds
+    return f" [{fmt(lo, spec, '', scale)}–{fmt(hi, spec, unit, scale)}]"
 
 
 def run_options(default_out: str) -> Callable[[F], F]:
