@@ -15,6 +15,7 @@ from vahead_cli.cli.common import (
     progress_enabled,
     run_options,
     sample_drive,
+    vehicle_option,
 )
 
 
@@ -45,12 +46,8 @@ from vahead_cli.cli.common import (
     help="Situation detector: the thesis's (chapters 4-5) or the Slettengren 2006 baseline "
     "(fixed limits, lumped C_air and driving force over mass).",
 )
-@click.option(
-    "--vehicle",
-    "vehicle_file",
-    type=click.Path(path_type=Path, dir_okay=False),
-    default=None,
-    help="What is known of the vehicles ahead (TOML vehicle file, docs/validation.md: cd, "
+@vehicle_option(
+    "What is known of the vehicles ahead (TOML vehicle file, docs/validation.md: cd, "
     "front_area_m2, rho_kg_m3, cr), e.g. your own fleet's trucks in a platoon. Default: "
     "Table 4.1 and the robust method's priors.",
 )

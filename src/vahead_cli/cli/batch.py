@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from vahead_cli.cli.common import dbc_option, map_option, progress_enabled
+from vahead_cli.cli.common import dbc_option, map_option, progress_enabled, vehicle_option
 
 
 @click.command("batch")
@@ -34,12 +34,8 @@ from vahead_cli.cli.common import dbc_option, map_option, progress_enabled
     default=None,
     help="Run on the Dask cluster of this scheduler (tcp://host:port) instead of locally.",
 )
-@click.option(
-    "--vehicle",
-    "vehicle_file",
-    type=click.Path(path_type=Path, dir_okay=False),
-    default=None,
-    help="What is known of the vehicles ahead (vehicle file, as vahead analyze --vehicle).",
+@vehicle_option(
+    "What is known of the vehicles ahead (vehicle file, as vahead analyze --vehicle).",
 )
 @click.option("--resume", is_flag=True, help="Skip logs whose outputs are already complete.")
 @click.option(

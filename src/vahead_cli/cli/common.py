@@ -40,6 +40,17 @@ def dbc_option(func: F) -> F:
     )(func)
 
 
+def vehicle_option(help_text: str) -> Callable[[F], F]:
+    """``--vehicle FILE``: a vehicle file (TOML, docs/validation.md); ``help_text`` says whose."""
+    return click.option(
+        "--vehicle",
+        "vehicle_file",
+        type=click.Path(path_type=Path, dir_okay=False),
+        default=None,
+        help=help_text,
+    )
+
+
 def sample_drive() -> Path:
     """The bundled sample drive (thesis route), used when ``analyze`` gets no LOG."""
     try:

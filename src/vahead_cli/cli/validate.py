@@ -6,19 +6,21 @@ from pathlib import Path
 
 import click
 
-from vahead_cli.cli.common import dbc_option, map_option, progress_enabled, run_options
+from vahead_cli.cli.common import (
+    dbc_option,
+    map_option,
+    progress_enabled,
+    run_options,
+    vehicle_option,
+)
 
 
 @click.command("validate")
 @click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
 @map_option
 @dbc_option
-@click.option(
-    "--vehicle",
-    "vehicle_file",
-    type=click.Path(path_type=Path, dir_okay=False),
-    default=None,
-    help="Vehicle file (TOML): driveline_efficiency, full_load_curve [[rpm, N·m], ...] and "
+@vehicle_option(
+    "Vehicle file (TOML): driveline_efficiency, full_load_curve [[rpm, N·m], ...] and "
     "nominal-parameter overrides (cd, front_area_m2, rho_kg_m3, cr, ...). Default: η = 0.9, "
     "Table 4.1 nominal values, full-load curve from the drive.",
 )
