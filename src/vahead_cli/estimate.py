@@ -7,7 +7,8 @@ full-power samples once a mass estimate exists. P_max = F_w,max · 80/3.6.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Set as AbstractSet
+from dataclasses import dataclass, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -299,6 +300,29 @@ class RobustSettings:
     full_power_min_speed_mps: float = 60.0 / 3.6
     full_power_rel_tol: float = 0.08
     full_power_min_duration_s: float = 2.0
+
+
+def known_priors(
+    robust: RobustSettings, params: VehicleParams, known: AbstractSet[str]
+) -> RobustSettings:
+    """The robust method's priors where the vehicle's parameters ``known`` are given.
+
+    ``known`` holds names of :class:`~vahead_cli.model.VehicleParams` fields whose value in
+    ``params`` is known for the vehicle (from a vehicle file, or a sensitivity variant).
+    ``rho_kg_m3`` gives the mass conversion its density (the interval's range
+    ``known_rho_rel_tol`` about it); ``cr_light`` centres the c_r prior there with
+    ``known_cr_prior_sd``; ``cd`` with ``front_area_m2`` narrow the interval's C_d·A range to
+    ``known_cda_rel_tol`` about ``params.drag_area_m2`` (the mass itself always uses it).
+    """
+    if "rho_kg_m3" in known:
+        rho, tol = params.rho_kg_m3, robust.known_rho_rel_tol
+        robust = replace(robust, rho_kg_m3=rho, rho_range_kg_m3=(rho * (1 - tol), rho * (1 + tol)))
+    if {"cd", "front_area_m2"} <= known:
+        cda, tol = params.drag_area_m2, robust.known_cda_rel_tol
+        robust = replace(robust, cda_range_m2=(cda * (1 - tol), cda * (1 + tol)))
+    if "cr_light" in known:
+        robust = replace(robust, cr_prior=params.cr_light, cr_prior_sd=robust.known_cr_prior_sd)
+    return robust
 
 
 @dataclass(frozen=True, kw_only=True)

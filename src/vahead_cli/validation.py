@@ -40,7 +40,7 @@ import numpy.typing as npt
 import pandas as pd
 
 from vahead_cli.errors import InputFileError, VaheadError
-from vahead_cli.estimate import RobustSettings
+from vahead_cli.estimate import RobustSettings, known_priors
 from vahead_cli.evaluate import Confusion, detector_confusion, error_pct
 from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.methods import get_estimator
@@ -536,24 +536,9 @@ class ValidationRun:
 
 
 def known_road_load(vehicle: OwnVehicle, robust: RobustSettings) -> RobustSettings:
-    """The robust method's priors where the vehicle file knows the own truck.
-
-    A file that sets ``rho_kg_m3`` gives the mass conversion its density (the interval's range
-    ``known_rho_rel_tol`` about it); one that sets ``cr`` (or ``cr_light``) centres the c_r
-    prior there with ``known_cr_prior_sd``. The drag area always comes from
-    ``vehicle.params`` (Table 4.1 unless the file sets ``cd`` and ``front_area_m2``); where
-    the file sets both, the interval's C_d·A range narrows to ``known_cda_rel_tol`` about it.
-    """
-    params = vehicle.params
-    if "rho_kg_m3" in vehicle.given:
-        rho, tol = params.rho_kg_m3, robust.known_rho_rel_tol
-        robust = replace(robust, rho_kg_m3=rho, rho_range_kg_m3=(rho * (1 - tol), rho * (1 + tol)))
-    if {"cd", "front_area_m2"} <= vehicle.given:
-        cda, tol = params.drag_area_m2, robust.known_cda_rel_tol
-        robust = replace(robust, cda_range_m2=(cda * (1 - tol), cda * (1 + tol)))
-    if "cr_light" in vehicle.given:
-        robust = replace(robust, cr_prior=params.cr_light, cr_prior_sd=robust.known_cr_prior_sd)
-    return robust
+    """The robust method's priors where the vehicle file knows the own truck
+    (:func:`~vahead_cli.estimate.known_priors` of the keys the file set)."""
+    return known_priors(robust, vehicle.params, vehicle.given)
 
 
 def with_vehicle(settings: AnalysisSettings, vehicle: OwnVehicle) -> AnalysisSettings:
