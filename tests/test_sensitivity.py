@@ -60,7 +60,7 @@ def truck_b(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, DriveFrame]
 def own_runs(truck_b: tuple[Path, DriveFrame]) -> dict[str, SensitivityResult]:
     return {
         det: run_sensitivity(truck_b[1], own=True, grid=False, detector=det)
-        for det in ("thesis", "slettengren")
+        for det in ("thesis", "slettengren", "vahead")
     }
 
 
@@ -95,6 +95,31 @@ def test_critical_grade_moves_far_less_than_the_mass(
     assert grade["rel_spread"] < 0.5 * mass["rel_spread"]
     assert grade["abs_spread_pp"] == pytest.approx(grade["max"] - grade["min"])
     assert "moves far less than the mass" in doc["finding"]
+
+
+def test_robust_method_mass_is_exactly_proportional_to_cda_and_grade_ignores_it(
+    own_runs: dict[str, SensitivityResult],
+) -> None:
+    """The robust method fits C_air and c_r without any C_dA: m = ρC_dA/(2 C_air) scales
+    exactly with the assumed C_dA and the critical grade, from the lumped values alone, does
+    not change at all; a c_r variant is a known c_r (prior centre, σ of a measured tyre)."""
+    result = own_runs["vahead"]
+    nominal = result.nominal
+    assert np.isfinite(nominal.mass_kg) and np.isfinite(nominal.critical_grade_pct)
+    by = {r.variant.label: r for r in result.runs}
+    for label in ("cd_min", "A_min", "A_max", "cd_max"):
+        ratio = by[label].variant.vehicle.drag_area_m2 / nominal.variant.vehicle.drag_area_m2
+        assert by[label].mass_kg == pytest.approx(nominal.mass_kg * ratio, rel=1e-9)
+        assert by[label].critical_grade_pct == pytest.approx(nominal.critical_grade_pct, abs=1e-9)
+    runs = {r["label"]: r for r in result.document["runs"]}
+    assert runs["nominal"]["cr"] == 0.0075 and runs["nominal"]["cr_prior_sd"] == 0.0015
+    assert runs["cr_min"]["cr"] == 0.006 and runs["cr_max"]["cr"] == 0.01
+    assert runs["cr_max"]["cr_prior_sd"] == 0.0005
+    # A larger c_r leaves less of the coast's road load to air: smaller C_air, larger mass.
+    assert by["cr_min"].mass_kg < nominal.mass_kg < by["cr_max"].mass_kg
+    grade = result.document["spread"]["critical_grade_pct"]
+    assert grade["abs_spread_pp"] < 0.2
+    assert "moves far less than the mass" in result.document["finding"]
 
 
 def test_sensitivity_cli_files_and_report(

@@ -14,6 +14,11 @@ sensitivity.json ``cr`` of a run is its light value (0.007 for the nominal level
 The mass estimate scales with the assumed ρC_dA (m = −ρC_dA/(2κ)) and shifts with c_r (which
 enters κ as g c_r/v²), while the critical grade (5.9) depends only on the lumped ratios the data
 determine (κ and F_w,max/m): it should move far less. :func:`finding` states what the runs show.
+
+With the robust method (``detector="vahead"``) a c_r variant is a *known* c_r: the centre of
+its c_r prior with the σ of a measured tyre (:func:`~vahead_cli.estimate.known_priors`, as a
+vehicle file's ``cr``); its nominal level is its own prior (0.0075 ± 0.0015). C_d and A enter
+only the conversion of C_air into mass.
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ import numpy.typing as npt
 import pandas as pd
 
 from vahead_cli.errors import InputFileError, MissingSignalError
+from vahead_cli.estimate import known_priors
 from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.methods import get_estimator
 from vahead_cli.model import VehicleParams
@@ -121,6 +127,8 @@ class SensitivityRun:
     variant: Variant
     result: DriveResult
     track: TrackResult
+    #: The settings of this run.
+    settings: AnalysisSettings
 
     @property
     def mass_kg(self) -> float:
@@ -241,7 +249,7 @@ def run_sensitivity(
     grid
         All 27 combinations (True) or one parameter at a time (7 runs).
     detector
-        Track estimator: ``"thesis"`` or ``"slettengren"``.
+        Track estimator: ``"thesis"``, ``"slettengren"`` or ``"vahead"`` (the robust method).
     target_id
         Which target to report (default: the longest estimated segment with a mass estimate
         in the nominal run); ignored with ``own``.
@@ -252,6 +260,8 @@ def run_sensitivity(
     chosen: str | None = None
     for variant in variants(base.vehicle, limits, grid=grid):
         cfg = replace(base, vehicle=variant.vehicle)
+        if detector == "vahead" and variant.levels["cr"] != "nominal":
+            cfg = replace(cfg, robust=known_priors(base.robust, variant.vehicle, {"cr_light"}))
         if own:
             result = analyze_own(frame, cfg, estimator=estimator)
             track = result.tracks[0]
@@ -260,7 +270,7 @@ def run_sensitivity(
             track = _pick_track(result, chosen if chosen is not None else target_id)
         if chosen is None:
             chosen = track.track.target_id
-        runs.append(SensitivityRun(variant=variant, result=result, track=track))
+        runs.append(SensitivityRun(variant=variant, result=result, track=track, settings=cfg))
     assert chosen is not None
     t = frame.t_s
     table: dict[str, FloatArray] = {"t_s": t}
@@ -277,6 +287,7 @@ def run_sensitivity(
         ),
     }
     veh = base.vehicle
+    robust = detector == "vahead"
     document: dict[str, Any] = {
         "schema": SCHEMA,
         "input": list(frame.meta.source),
@@ -287,8 +298,7 @@ def run_sensitivity(
         "nominal": {
             "cd": veh.cd,
             "front_area_m2": veh.front_area_m2,
-            "cr": veh.cr_light,
-            "cr_heavy": veh.cr_heavy,
+            **_cr_fields(nominal.settings, robust=robust),
             "heavy_mass_kg": veh.heavy_mass_kg,
         },
         "runs": [
@@ -297,8 +307,7 @@ def run_sensitivity(
                 "levels": r.variant.levels,
                 "cd": r.variant.vehicle.cd,
                 "front_area_m2": r.variant.vehicle.front_area_m2,
-                "cr": r.variant.vehicle.cr_light,
-                "cr_heavy": r.variant.vehicle.cr_heavy,
+                **_cr_fields(r.settings, robust=robust),
                 "mass_kg": finite_or_none(r.mass_kg),
                 "max_power_w": finite_or_none(r.max_power_w),
                 "critical_grade_pct": finite_or_none(r.critical_grade_pct),
@@ -315,6 +324,14 @@ def run_sensitivity(
         document=document,
         mass_table=pd.DataFrame(table),
     )
+
+
+def _cr_fields(settings: AnalysisSettings, *, robust: bool) -> dict[str, float]:
+    """``cr`` and ``cr_heavy`` a run used; the robust method's prior centre and its σ."""
+    if robust:
+        cr = settings.robust.cr_prior
+        return {"cr": cr, "cr_heavy": cr, "cr_prior_sd": settings.robust.cr_prior_sd}
+    return {"cr": settings.vehicle.cr_light, "cr_heavy": settings.vehicle.cr_heavy}
 
 
 def sensitivity_log(
@@ -351,7 +368,8 @@ def sensitivity_log(
         target_id=target_id,
     )
     nominal = result.nominal.result
-    results = results_document(nominal, method="thesis", detector=detector)
+    method = "vahead" if detector == "vahead" else "thesis"
+    results = results_document(nominal, method=method, detector=detector)
     estimates = nominal.estimates_table()
     out_dir.mkdir(parents=True, exist_ok=True)
     write_csv_atomic(out_dir / "estimates.csv", estimates)
@@ -367,6 +385,8 @@ def sensitivity_table(document: dict[str, Any]) -> str:
     rows = []
     for r in document["runs"]:
         cr = f"{r['cr']:.4g}" + (f"/{r['cr_heavy']:.4g}" if r["cr_heavy"] != r["cr"] else "")
+        if "cr_prior_sd" in r:
+            cr += f"±{r['cr_prior_sd']:.2g}"
         rows.append(
             [
                 r["label"],

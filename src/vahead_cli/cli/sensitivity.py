@@ -15,10 +15,11 @@ from vahead_cli.cli.common import map_option, progress_enabled, run_options
 @map_option
 @click.option(
     "--detector",
-    type=click.Choice(["thesis", "slettengren"]),
+    type=click.Choice(["thesis", "slettengren", "vahead"]),
     default="thesis",
     show_default=True,
-    help="Situation detector and estimator.",
+    help="Situation detector and estimator: the thesis's (figure 7.4), the Slettengren "
+    "baseline, or the robust method (a c_r variant is then a known c_r, as a vehicle file's).",
 )
 @click.option(
     "--target",
