@@ -166,6 +166,32 @@ def test_intervals_cover_the_truth_on_simulated_drives_at_the_stated_rate(tmp_pa
     assert np.mean(power) >= 0.7
 
 
+def test_information_study_hands_the_method_exactly_the_truth() -> None:
+    """scripts/accuracy.py --given: each given replaces one unknown with the simulated truth
+    and leaves the rest of the drive and the settings alone."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    import accuracy
+
+    from vahead_cli.pipeline import AnalysisSettings
+
+    base, settings = accuracy.scenarios(10)[3], AnalysisSettings()
+    assert accuracy.given_variant(base, settings, set()) == (base, settings)
+    sc, given = accuracy.given_variant(base, settings, set(accuracy.STUDY_GIVENS))
+    tgt, env = base.target, base.environment
+    assert sc.environment.wind_mean_mps == sc.environment.wind_gust_mps == 0.0
+    assert sc.target.coast_mode == "freewheel" and base.target.coast_mode == "in_gear"
+    assert replace(sc.target, coast_mode=tgt.coast_mode) == tgt
+    cr_80 = tgt.cr0 * (1 + tgt.cr_speed_slope_spm * 80 / 3.6)
+    assert given.robust.cr_prior == pytest.approx(cr_80) and 0.005 <= cr_80 <= 0.009
+    assert given.robust.cr_prior_sd == settings.robust.known_cr_prior_sd
+    assert given.vehicle.drag_area_m2 == pytest.approx(tgt.cd * tgt.front_area_m2)
+    rho = env.pressure_pa / (287.05 * (env.temperature_c + 273.15))
+    assert given.robust.rho_kg_m3 == pytest.approx(rho) and 1.15 <= rho <= 1.30
+    assert given.estimator == settings.estimator and given.coasting == settings.coasting
+
+
 def _envelope_by_every_point(
     p: np.ndarray, enabled: np.ndarray, start: int, stop: int, rs: RobustSettings, dt: float
 ) -> tuple[np.ndarray, np.ndarray]:
