@@ -331,9 +331,10 @@ def test_can_truth_matches_the_simulator(
 # docs/validation.md has the numbers of both methods. A miss that starts passing fails the
 # test (strict): then move it out of this table.
 BRAKED_DECELERATION = (
-    "truck B (15 t) coasts detectably only at 8-13 s; a 25 s service-brake deceleration "
-    "(650-675 s, 83 -> 79 km/h) is not speed-held and its kappa lies inside the coast's 25 % "
-    "cluster, so both are accepted and the braked samples dominate the fit: mass too low"
+    "truck B (15 t) coasts detectably only at 8-13 s; a 25 s in-gear deceleration under "
+    "ACC's retarder (650-675 s, 83 -> 79 km/h; engine drag ~540 N + retarder 0-610 N) is not "
+    "speed-held and its kappa lies inside the coast's 25 % cluster, so both are accepted and "
+    "the braked samples dominate the fit: mass too low"
 )
 KNOWN_MISSES: dict[tuple[str, str], str] = {
     ("truck-b", "mass"): BRAKED_DECELERATION,
