@@ -487,6 +487,8 @@ def test_bad_options_fail_before_anything_is_written(fleet: Path, tmp_path: Path
     (tmp_path / "file").write_text("x")
     with pytest.raises(InputFileError, match="not a folder"):
         run_batch([fleet], tmp_path / "file")
+    with pytest.raises(VaheadError, match=r"not a scheduler address .*missing port"):
+        run_batch([fleet], out, scheduler="notanaddress")
     with pytest.raises(VaheadError, match="no Dask scheduler answers"):
         run_batch(
             [fleet],

@@ -719,6 +719,11 @@ def test_cli_bad_input_exits_2(
         (["regress", str(tmp_path / "nowhere")], "no such folder"),
         (["regress", str(logs), "--baseline", str(tmp_path / "none.json")], "--update-baseline"),
         (["regress", str(logs), "--method", "astrology"], "unknown method 'astrology'"),
+        (["regress", str(logs), "--detector", "astrology"], "Invalid value for '--detector'"),
+        (  # refused before the logs run, not after
+            ["regress", str(logs), "--junit", str(logs / "baseline.json" / "j.xml")],
+            "baseline.json is a file, not a folder",
+        ),
     ]
     for args, expected in cases:
         code, _, err = _cli(args, capsys)

@@ -13,10 +13,19 @@ import pandas as pd
 import pytest
 
 from vahead_cli import results
+from vahead_cli.errors import OutputError
 from vahead_cli.methods import get_estimator
 from vahead_cli.pipeline import DriveResult, analyze_frame
 from vahead_cli.readers import read_drive
-from vahead_cli.results import SCHEMA, write_csv_atomic, write_results, write_run
+from vahead_cli.results import (
+    SCHEMA,
+    check_output_file,
+    check_run_dir,
+    write_csv_atomic,
+    write_json_atomic,
+    write_results,
+    write_run,
+)
 from vahead_cli.simulate import load_scenario, simulate, write_drive
 
 
@@ -74,7 +83,49 @@ def test_csv_files_are_replaced_whole_with_the_users_permissions(
         raise OSError("disk full")
 
     monkeypatch.setattr(results, "write_csv", half_then_fail)
-    with pytest.raises(OSError, match="disk full"):
+    with pytest.raises(OutputError, match=r"t\.csv: cannot write \(disk full\)"):
         write_csv_atomic(path, frame)
     assert path.read_text() == "t_s,x\n0,0.3333333333\n0.05,\n"
     assert [p.name for p in tmp_path.iterdir()] == ["t.csv"]
+
+
+def test_a_run_folder_is_checked_before_any_work(tmp_path: Path) -> None:
+    check_run_dir(tmp_path / "new" / "run", ("slettengren",))  # may be created: fine
+    assert not (tmp_path / "new").exists()  # and the check wrote nothing
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(OutputError, match=r"file is a file, not a folder"):
+        check_run_dir(tmp_path / "file" / "run")
+    with pytest.raises(OutputError, match=r"file: exists and is not a folder"):
+        check_run_dir(tmp_path / "file")
+    run = tmp_path / "run"
+    (run / "results.json").mkdir(parents=True)
+    with pytest.raises(OutputError, match=r"results\.json: is in the way \(a run writes a file"):
+        check_run_dir(run)
+    (run / "results.json").rmdir()
+    (run / "figures").write_text("")
+    with pytest.raises(OutputError, match=r"figures: is in the way \(a run writes a folder"):
+        check_run_dir(run)
+    (run / "figures").unlink()
+    (run / "slettengren").write_text("")
+    check_run_dir(run)
+    with pytest.raises(OutputError, match=r"slettengren: exists and is not a folder"):
+        check_run_dir(run, ("slettengren",))
+
+
+def test_an_unwritable_folder_is_named(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # As root, chmod does not stop writes; os.access is what answers for a read-only disk.
+    monkeypatch.setattr(results.os, "access", lambda path, mode: False)
+    with pytest.raises(OutputError, match=r"the folder is not writable"):
+        check_run_dir(tmp_path)
+    with pytest.raises(OutputError, match=rf"--junit {tmp_path}/j\.xml: cannot create"):
+        check_output_file(tmp_path / "j.xml", "--junit")
+
+
+def test_an_output_file_path_that_is_a_folder(tmp_path: Path) -> None:
+    with pytest.raises(OutputError, match=r"--baseline .*: is a folder, expected a file path"):
+        check_output_file(tmp_path, "--baseline")
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(OutputError, match=r"file is a file, not a folder"):
+        check_output_file(tmp_path / "file" / "b.json", "--baseline")
+    with pytest.raises(OutputError, match=r"file: cannot create the folder \(File exists\)"):
+        write_json_atomic(tmp_path / "file" / "b.json", {})

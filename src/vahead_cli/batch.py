@@ -61,8 +61,6 @@ Record = dict[str, Any]
 TaskFunction = Callable[["LogTask"], Record]
 
 MANIFEST_SCHEMA: Final = "vahead.batch-manifest/1"
-#: Situation detectors of ``vahead analyze --detector``.
-DETECTORS: Final = ("thesis", "slettengren")
 
 #: Columns of the fleet table (targets.parquet / targets.csv), in order, with their dtype.
 TARGET_COLUMNS: Final[dict[str, str]] = {
@@ -746,6 +744,18 @@ def connect_scheduler(
     """
     distributed = _require("distributed", "vahead batch --scheduler")
     _require("dask", "vahead batch --scheduler")
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    try:
+        # Checked first: a Client given a malformed address fails, then blocks for 20 s in
+        # its __del__ and prints a traceback while the process exits.
+        scheme, location = parse_address(address)
+        if scheme in ("tcp", "tls"):
+            parse_host_port(location)
+    except ValueError as err:
+        raise VaheadError(
+            f"--scheduler {address}: not a scheduler address ({err}); expected tcp://host:port"
+        ) from err
     try:
         client = distributed.Client(
             address, timeout=f"{settings.connect_timeout_s}s", set_as_default=False
@@ -1179,11 +1189,7 @@ def run_batch(
     if jobs is not None and jobs < 1:
         raise VaheadError(f"--jobs {jobs}: expected a number of processes >= 1")
     _require("pyarrow", "the fleet table targets.parquet")
-    get_estimator(estimator_name(options.method, options.detector))
-    if options.detector not in DETECTORS:
-        raise VaheadError(
-            f"unknown detector {options.detector!r}; available: {', '.join(DETECTORS)}"
-        )
+    get_estimator(estimator_name(options.method, options.detector))  # both names checked
     smap = options.signal_map
     if smap is not None:
         smap = Path(os.path.abspath(smap))

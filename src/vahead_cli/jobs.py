@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import gzip
 import shutil
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,11 +17,11 @@ from typing import Any
 
 import pandas as pd
 
-from vahead_cli.errors import InputFileError
+from vahead_cli.errors import InputFileError, OutputError, VaheadError
 from vahead_cli.methods import get_estimator
 from vahead_cli.pipeline import AnalysisSettings, DriveResult, analyze_frame
 from vahead_cli.readers import read_drive
-from vahead_cli.results import write_run
+from vahead_cli.results import check_run_dir, write_run
 from vahead_cli.truth import load_truth
 from vahead_cli.validation import load_vehicle_file, with_vehicle
 
@@ -47,12 +48,25 @@ def truth_beside(log: Path) -> Path | None:
     return candidate if candidate.exists() else None
 
 
+#: The situation detectors of ``--detector``: the thesis's and the Slettengren baseline.
+SITUATION_DETECTORS = ("thesis", "slettengren")
+
+
 def estimator_name(method: str, detector: str) -> str:
     """The track estimator for a ``--method`` and ``--detector`` pair.
 
     The Slettengren baseline is a detector with its own lumped estimates, so
     ``--detector slettengren`` selects it whatever the method; otherwise the method decides.
+
+    Raises
+    ------
+    VaheadError
+        ``detector`` is neither ``"thesis"`` nor ``"slettengren"``.
     """
+    if detector not in SITUATION_DETECTORS:
+        raise VaheadError(
+            f"unknown detector {detector!r}; available: {', '.join(SITUATION_DETECTORS)}"
+        )
     return "slettengren" if detector == "slettengren" else method
 
 
@@ -81,6 +95,7 @@ def analyze_log(
     for p in paths:
         if not Path(p).exists():
             raise InputFileError(f"{p}: no such file or folder")
+    check_run_dir(out_dir)
     if vehicle_file is not None:
         settings = settings or AnalysisSettings()
         vehicle = load_vehicle_file(vehicle_file, settings.vehicle)
@@ -118,11 +133,16 @@ def copy_truth_samples(truth: Path, out_dir: Path) -> None:
     stem = truth.name.removesuffix(".truth.json")
     plain = truth.with_name(f"{stem}.truth.csv")
     packed = truth.with_name(f"{stem}.truth.csv.gz")
-    if plain.exists():
-        shutil.copyfile(plain, out_dir / "truth_samples.csv")
-    elif packed.exists():
-        with gzip.open(packed, "rb") as src, (out_dir / "truth_samples.csv").open("wb") as dst:
-            shutil.copyfileobj(src, dst)
+    target = out_dir / "truth_samples.csv"
+    try:
+        if plain.exists():
+            shutil.copyfile(plain, target)
+        elif packed.exists():
+            with gzip.open(packed, "rb") as src, target.open("wb") as dst:
+                shutil.copyfileobj(src, dst)
+    except (OSError, EOFError, zlib.error) as err:
+        source = plain if plain.exists() else packed
+        raise OutputError(f"{source}: cannot copy to {target} ({err})") from err
 
 
 def render_report(

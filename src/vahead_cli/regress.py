@@ -69,7 +69,7 @@ from vahead_cli.frame.schema import VALIDATE_COLUMNS
 from vahead_cli.jobs import analyze_log, estimator_name, truth_beside
 from vahead_cli.methods import get_estimator
 from vahead_cli.pipeline import AnalysisSettings
-from vahead_cli.results import write_json_atomic
+from vahead_cli.results import check_output_file, write_bytes_atomic, write_json_atomic
 
 BASELINE_SCHEMA: Final = "vahead.regress-baseline/1"
 #: Default baseline file name inside the first searched folder.
@@ -1180,18 +1180,6 @@ def junit_bytes(report: RegressReport) -> bytes:
     return data
 
 
-def _write_bytes_atomic(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 # --------------------------------------------------------------------------- the runner
 
 
@@ -1251,6 +1239,10 @@ def regress(
         if baseline is not None
         else ((first if first.is_dir() else first.parent) / BASELINE_NAME)
     )
+    if junit is not None:
+        check_output_file(Path(junit), "--junit")
+    if update_baseline:
+        check_output_file(baseline_path, "--baseline")
     found = discover_logs(dirs)
     if not found.logs:
         raise InputFileError(
@@ -1295,7 +1287,7 @@ def regress(
     if update_baseline:
         report = _update(report, old)
     if junit is not None:
-        _write_bytes_atomic(Path(junit), junit_bytes(report))
+        write_bytes_atomic(Path(junit), junit_bytes(report))
     return report
 
 

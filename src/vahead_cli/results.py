@@ -10,7 +10,7 @@ import json
 import math
 import os
 import tempfile
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -20,9 +20,97 @@ import pandas as pd
 
 from vahead_cli import __version__
 from vahead_cli.csvtext import FloatArray, write_csv
+from vahead_cli.errors import OutputError
 from vahead_cli.pipeline import DriveResult, TrackResult
 
 SCHEMA = "vahead.results/1"
+
+#: The files a run folder holds (analyze, validate, sensitivity and the report write them).
+RUN_FILES = (
+    "results.json",
+    "estimates.csv",
+    "truth_samples.csv",
+    "validation.json",
+    "confusion.csv",
+    "sensitivity.json",
+    "sensitivity.csv",
+    "report.html",
+    "errors.md",
+    "errors.csv",
+)
+#: The folders a run folder holds.
+RUN_FOLDERS = ("figures",)
+
+
+def check_run_dir(out_dir: Path, subfolders: Sequence[str] = ()) -> None:
+    """Check, before any work and without writing, that a run can be written into ``out_dir``.
+
+    ``out_dir`` (and each of ``subfolders`` inside it) must be a folder or not exist yet, with
+    its nearest existing parent a writable folder, and nothing of another kind may stand where
+    a run writes its files and folders (:data:`RUN_FILES`, :data:`RUN_FOLDERS`) — otherwise
+    a run would fail after writing half of its outputs.
+
+    Raises
+    ------
+    OutputError
+        Naming the path in the way and what it is.
+    """
+    for folder in (out_dir, *(out_dir / name for name in subfolders)):
+        if not folder.exists():
+            _check_creatable(folder, f"--out {out_dir}")
+            continue
+        if not folder.is_dir():
+            raise OutputError(f"--out {folder}: exists and is not a folder")
+        if not os.access(folder, os.W_OK | os.X_OK):
+            raise OutputError(f"--out {folder}: the folder is not writable")
+        for name in RUN_FILES:
+            if (folder / name).exists() and not (folder / name).is_file():
+                raise OutputError(f"{folder / name}: is in the way (a run writes a file there)")
+        for name in RUN_FOLDERS:
+            if (folder / name).exists() and not (folder / name).is_dir():
+                raise OutputError(f"{folder / name}: is in the way (a run writes a folder there)")
+
+
+def check_output_file(path: Path, label: str) -> None:
+    """Check, before the work that produces it, that the file ``path`` can be written.
+
+    ``label`` names the option in messages (``"--junit"``).
+
+    Raises
+    ------
+    OutputError
+        ``path`` is a folder, or its nearest existing parent is a file or not writable.
+    """
+    if path.is_dir():
+        raise OutputError(f"{label} {path}: is a folder, expected a file path")
+    if path.exists():
+        if not os.access(path.parent, os.W_OK | os.X_OK):
+            raise OutputError(f"{label} {path}: its folder is not writable")
+        return
+    _check_creatable(path, f"{label} {path}")
+
+
+def _check_creatable(path: Path, label: str) -> None:
+    """``path`` does not exist; its nearest existing parent must be a writable folder."""
+    parent = next((p for p in path.parents if p.exists()), Path("."))
+    if not parent.is_dir():
+        raise OutputError(f"{label}: {parent} is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"{label}: cannot create files or folders in {parent}")
+
+
+def make_run_dir(path: Path) -> None:
+    """Create the folder ``path`` and its parents (no error if it exists).
+
+    Raises
+    ------
+    OutputError
+        The folder cannot be created (a file in the way, no permission, read-only disk).
+    """
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise OutputError(f"{path}: cannot create the folder ({err.strerror or err})") from err
 
 
 def finite_or_none(x: object) -> float | None:
@@ -139,6 +227,11 @@ def results_document(
     return doc
 
 
+def write_bytes_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` through a temporary file and rename (:class:`OutputError` on failure)."""
+    _write_atomic(path, data)
+
+
 def write_json_atomic(path: Path, doc: Mapping[str, Any]) -> None:
     """Write JSON through a temporary file and rename, so no half-written file remains."""
     text = json.dumps(_jsonable(doc), indent=2, ensure_ascii=False, allow_nan=False)
@@ -167,8 +260,11 @@ def write_csv_atomic(path: Path, frame: pd.DataFrame) -> dict[str, FloatArray]:
 
 
 def _write_atomic(path: Path, content: bytes | Callable[[BinaryIO], object]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    make_run_dir(path.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as err:
+        raise OutputError(f"{path}: cannot write ({err.strerror or err})") from err
     try:
         with os.fdopen(fd, "wb") as fh:
             if isinstance(content, bytes):
@@ -180,6 +276,9 @@ def _write_atomic(path: Path, content: bytes | Callable[[BinaryIO], object]) -> 
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
+    except OSError as err:
+        Path(tmp).unlink(missing_ok=True)
+        raise OutputError(f"{path}: cannot write ({err.strerror or err})") from err
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -228,7 +327,7 @@ def write_run(
         result, method=method, detector=detector, truth=truth, vehicle_file=vehicle_file
     )
     table = result.estimates_table()
-    out_dir.mkdir(parents=True, exist_ok=True)
+    make_run_dir(out_dir)
     written = write_csv_atomic(out_dir / "estimates.csv", table)
     write_json_atomic(out_dir / "results.json", doc)
     columns = {str(name): written.get(str(name), table[name]) for name in table.columns}

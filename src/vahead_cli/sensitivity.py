@@ -47,7 +47,9 @@ from vahead_cli.pipeline import (
 )
 from vahead_cli.readers import read_drive
 from vahead_cli.results import (
+    check_run_dir,
     finite_or_none,
+    make_run_dir,
     results_document,
     write_csv_atomic,
     write_json_atomic,
@@ -357,6 +359,7 @@ def sensitivity_log(
     for p in paths:
         if not Path(p).exists():
             raise InputFileError(f"{p}: no such file or folder")
+    check_run_dir(out_dir)
     frame = read_drive(list(paths), signal_map=signal_map, recover=recover, progress=progress)
     result = run_sensitivity(
         frame,
@@ -371,7 +374,7 @@ def sensitivity_log(
     method = "vahead" if detector == "vahead" else "thesis"
     results = results_document(nominal, method=method, detector=detector)
     estimates = nominal.estimates_table()
-    out_dir.mkdir(parents=True, exist_ok=True)
+    make_run_dir(out_dir)
     write_csv_atomic(out_dir / "estimates.csv", estimates)
     write_csv_atomic(out_dir / "sensitivity.csv", result.mass_table)
     write_json_atomic(out_dir / "results.json", results)

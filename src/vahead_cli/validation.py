@@ -48,7 +48,9 @@ from vahead_cli.model import VehicleParams, own_net_wheel_power_w
 from vahead_cli.pipeline import AnalysisSettings, DriveResult, analyze_own
 from vahead_cli.readers import read_drive
 from vahead_cli.results import (
+    check_run_dir,
     finite_or_none,
+    make_run_dir,
     results_document,
     write_csv_atomic,
     write_json_atomic,
@@ -705,6 +707,7 @@ def validate_log(
     for p in paths:
         if not Path(p).exists():
             raise InputFileError(f"{p}: no such file or folder")
+    check_run_dir(out_dir, names[1:])
     base = settings.vehicle if settings is not None else None
     vehicle = load_vehicle_file(vehicle_file, base) if vehicle_file is not None else None
     if vehicle is None and base is not None:
@@ -739,7 +742,7 @@ def validate_log(
         }
     dirs = tuple([out_dir] + [out_dir / run.detector for run in runs[1:]])
     for run, folder in zip(runs, dirs, strict=True):
-        folder.mkdir(parents=True, exist_ok=True)
+        make_run_dir(folder)
         write_csv_atomic(folder / "estimates.csv", run.estimates)
         write_csv_atomic(folder / "confusion.csv", run.confusion)
         write_json_atomic(folder / "results.json", run.results)

@@ -79,8 +79,10 @@ def command(
     report.html to --out.
     """
     from vahead_cli.jobs import analyze_log, truth_beside
+    from vahead_cli.results import check_run_dir
 
     paths = list(logs) or [sample_drive()]
+    check_run_dir(out_dir, ("slettengren",) if compare else ())
     if truth is None and not logs:
         truth = truth_beside(paths[0])
     job = analyze_log(

@@ -40,6 +40,7 @@ from vahead_cli.cli.common import progress_enabled
 )
 @click.option(
     "--detector",
+    type=click.Choice(["thesis", "slettengren"]),
     default="thesis",
     show_default=True,
     help="Situation detector: thesis or slettengren (the fixed-limit baseline).",
