@@ -374,6 +374,23 @@ BROKEN = {
         lambda d: _break_results(d, lambda doc: doc["targets"][1].update(mass_kg="40 t")),
         "targets[1].mass_kg is '40 t', expected a number or null",
     ),
+    "negative mass": (
+        lambda d: _break_results(d, lambda doc: doc["targets"][1].update(mass_kg=-5)),
+        "results.json: targets[1].mass_kg is -5, expected a positive number or null",
+    ),
+    "NaN in JSON": (
+        # json.dumps writes NaN for a float NaN; vahead writes null
+        lambda d: _break_results(d, lambda doc: doc["targets"][1].update(mass_kg=float("nan"))),
+        "NaN is not JSON",
+    ),
+    "truncated estimates": (
+        lambda d: (d / "estimates.csv").write_bytes((d / "estimates.csv").read_bytes()[:-7]),
+        "estimates.csv: truncated: the last line is incomplete",
+    ),
+    "truncated sensitivity csv": (
+        lambda d: (d / "sensitivity.csv").write_bytes((d / "sensitivity.csv").read_bytes()[:-3]),
+        "sensitivity.csv: truncated",
+    ),
     "missing column": (
         lambda d: _break_estimates(d, lambda f: f.drop(columns=["kappa_filtered"])),
         "column(s) missing: kappa_filtered",

@@ -187,6 +187,21 @@ def parse_number(value: Any, where: str) -> float | None:
     return number if math.isfinite(number) else None
 
 
+def parse_positive(value: Any, where: str) -> float | None:
+    """As :func:`parse_number`, for a physically positive quantity (a mass, a truth's C_d).
+
+    Raises
+    ------
+    ResultsError
+        The value is not a number or null, or it is zero or negative: a broken file, against
+        which an error percentage would be a made-up number.
+    """
+    number = parse_number(value, where)
+    if number is not None and number <= 0:
+        raise ResultsError(f"{where} is {value!r}, expected a positive number or null")
+    return number
+
+
 def _required_number(value: Any, where: str) -> float:
     number = parse_number(value, where)
     if number is None:
@@ -286,7 +301,7 @@ def parse_targets(raw: Any, *, where: str = "results.json") -> tuple[TargetResul
                 t_start_s=_time_or_nan(obj.get("t_start_s"), f"{at}.t_start_s"),
                 t_end_s=_time_or_nan(obj.get("t_end_s"), f"{at}.t_end_s"),
                 estimated=estimated,
-                mass_kg=parse_number(obj.get("mass_kg"), f"{at}.mass_kg"),
+                mass_kg=parse_positive(obj.get("mass_kg"), f"{at}.mass_kg"),
                 max_force_n=parse_number(obj.get("max_force_n"), f"{at}.max_force_n"),
                 max_power_w=parse_number(obj.get("max_power_w"), f"{at}.max_power_w"),
                 critical_grade_pct_estimated=parse_number(
@@ -340,7 +355,7 @@ def parse_truth(raw: Any, *, where: str = "results.json: truth") -> dict[str, Ta
         obj = _object(entry, at)
         truth[str(key)] = TargetTruth(
             **{
-                name: parse_number(obj.get(name), f"{at}.{name}")
+                name: parse_positive(obj.get(name), f"{at}.{name}")
                 for name in ("mass_kg", "max_power_w", "cd", "front_area_m2", "cr")
             }
         )

@@ -10,6 +10,10 @@ from vahead_cli.errors import TruthFileError
 
 SCHEMA = "vahead.truth/1"
 
+#: Properties that are physically positive: a truth of zero or less is a broken file, and an
+#: error percentage against it would be a made-up number.
+POSITIVE_KEYS = ("mass_kg", "max_power_w", "cd", "front_area_m2", "c_air", "cr")
+
 
 def load_truth(path: Path) -> dict[str, Any]:
     """Read and check a truth file; raise :class:`TruthFileError` with one line if broken."""
@@ -19,10 +23,14 @@ def load_truth(path: Path) -> dict[str, Any]:
         raise TruthFileError(f"{path}: truth file not found") from err
     except OSError as err:
         raise TruthFileError(f"{path}: cannot read truth file ({err.strerror})") from err
+    except UnicodeDecodeError as err:
+        raise TruthFileError(f"{path}: not a text file (byte {err.start} is not UTF-8)") from err
     try:
-        data = json.loads(text)
+        data = json.loads(text, parse_constant=_reject_constant)
     except json.JSONDecodeError as err:
         raise TruthFileError(f"{path}: not JSON ({err.msg} at line {err.lineno})") from err
+    except ValueError as err:
+        raise TruthFileError(f"{path}: {err}") from err
     if not isinstance(data, dict) or data.get("schema") != SCHEMA:
         found = data.get("schema") if isinstance(data, dict) else type(data).__name__
         raise TruthFileError(f"{path}: expected schema {SCHEMA!r}, found {found!r}")
@@ -33,9 +41,19 @@ def load_truth(path: Path) -> dict[str, Any]:
         if not isinstance(props, dict):
             raise TruthFileError(f"{path}: target {tid!r} must be an object")
         for key, value in props.items():
-            if key.endswith(("_kg", "_w", "_m2", "_pct")) and not isinstance(value, int | float):
+            number = isinstance(value, int | float) and not isinstance(value, bool)
+            if key.endswith(("_kg", "_w", "_m2", "_pct")) and not number:
                 raise TruthFileError(f"{path}: target {tid!r} {key} must be a number")
+            if key in POSITIVE_KEYS and not (number and value > 0):
+                raise TruthFileError(
+                    f"{path}: target {tid!r} {key} = {value!r} (expected a number > 0)"
+                )
     return data
+
+
+def _reject_constant(name: str) -> float:
+    """``json.loads`` hook: NaN and Infinity are not JSON; a truth must be a finite number."""
+    raise ValueError(f"{name} is not a valid truth value (JSON has no {name})")
 
 
 def truth_for(truth: dict[str, Any] | None, target_id: str) -> dict[str, Any] | None:

@@ -167,11 +167,18 @@ def _read_json(path: Path) -> Any:
     except (OSError, UnicodeDecodeError) as err:
         raise ResultsError(f"{path}: cannot be read ({err})") from err
     try:
-        return json.loads(text)
+        return json.loads(text, parse_constant=_reject_constant)
     except json.JSONDecodeError as err:
         raise ResultsError(
             f"{path}: not valid JSON at line {err.lineno} column {err.colno} ({err.msg})"
         ) from err
+    except ValueError as err:
+        raise ResultsError(f"{path}: {err}") from err
+
+
+def _reject_constant(name: str) -> float:
+    """``json.loads`` hook: vahead writes null where a value cannot be estimated, never NaN."""
+    raise ValueError(f"{name} is not JSON (a value that cannot be estimated is null)")
 
 
 #: Rows parsed at a time: the parser's buffers stay small (a 10 h estimates.csv in one go
@@ -189,6 +196,8 @@ def _read_csv(
     ``source`` replaces the file (``path`` then only names it in messages).
     """
     source = path if source is None else source
+    if isinstance(source, Path):
+        _check_complete(source)
     try:
         names = [str(c) for c in pd.read_csv(source, nrows=0).columns]
         if not isinstance(source, Path):
@@ -211,6 +220,22 @@ def _read_csv(
     del chunks  # the concatenated copy alone stays
     frame.columns = [str(c).strip() for c in frame.columns]
     return frame
+
+
+def _check_complete(path: Path) -> None:
+    """A CSV file of a run folder ends with a newline (vahead writes every row whole);
+    one that does not was cut while written or copied, and its last row is partial."""
+    try:
+        with path.open("rb") as fh:
+            size = fh.seek(0, 2)
+            if size == 0:
+                return
+            fh.seek(size - 1)
+            last = fh.read(1)
+    except OSError as err:
+        raise ResultsError(f"{path}: cannot be read ({err.strerror or err})") from err
+    if last not in (b"\n", b"\r"):
+        raise ResultsError(f"{path}: truncated: the last line is incomplete (no line end)")
 
 
 def _first_line(err: Exception) -> str:
@@ -514,7 +539,7 @@ def read_results(path: Path) -> tuple[RunInfo, tuple[TargetResult, ...], dict[st
     if not path.is_file():
         raise ResultsError(f"{path}: not found; a run folder holds results.json and estimates.csv")
     doc = _read_json(path)
-    where = path.name
+    where = str(path)
     if not isinstance(doc, Mapping):
         raise ResultsError(f"{path}: top level is {type(doc).__name__}, expected an object")
     if doc.get("schema") != RESULTS_SCHEMA:
