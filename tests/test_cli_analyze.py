@@ -117,6 +117,45 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(
     assert not (out / "results.json").exists()
 
 
+@pytest.mark.parametrize(
+    "in_the_way, named",
+    [("results.json", "results.json: is in the way"), ("figures", "figures: is in the way")],
+)
+def test_an_output_in_the_way_exits_2_before_anything_is_written(
+    drive_csv: Path, tmp_path: Path, in_the_way: str, named: str
+) -> None:
+    out = tmp_path / "run"
+    out.mkdir()
+    if in_the_way == "figures":
+        (out / "figures").write_text("")  # a file where the figures folder goes
+    else:
+        (out / in_the_way).mkdir()  # a folder where a file goes
+    res = vahead("analyze", str(drive_csv), "--out", str(out), cwd=tmp_path)
+    assert res.returncode == 2
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and named in lines[0], res.stderr
+    assert sorted(p.name for p in out.iterdir()) == [in_the_way]  # no half-written run
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--out", ""], "Invalid value for '--out': empty path"),
+        (["--method", "astrology"], "Invalid value for '--method'"),
+        (["--no-such-option"], "No such option '--no-such-option'"),
+    ],
+)
+def test_usage_errors_are_one_line_too(
+    drive_csv: Path, tmp_path: Path, args: list[str], message: str
+) -> None:
+    res = vahead("analyze", str(drive_csv), *args, cwd=tmp_path)
+    assert res.returncode == 2
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert lines == [f"vahead analyze: error: {lines[0].split(': error: ', 1)[1]}"]
+    assert message in lines[0] and "vahead analyze --help" in lines[0]
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_debug_shows_the_traceback(tmp_path: Path) -> None:
     res = vahead("--debug", "analyze", str(tmp_path / "missing.csv"), cwd=tmp_path)
     assert res.returncode != 0 and "Traceback" in res.stderr

@@ -51,20 +51,26 @@ def test_simulate_format_option_and_folder(tmp_path: Path) -> None:
     [
         (["--scenario", "nope"], "unknown scenario 'nope'"),
         (["--scenario", "missing.toml"], "missing.toml: scenario file not found"),
-        (["--scenario", "short", "--out-suffix"], None),
+        (["--scenario", "short", "--out-suffix"], "No such option '--out-suffix'"),
+        (["--scenario", "short", "--seed", "-1"], "'--seed': -1 is not in the range x>=0"),
     ],
 )
 def test_bad_scenario_exits_2_with_one_line(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], message: str | None
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], message: str
 ) -> None:
     out = tmp_path / "x.mcap"
     code = _run(["simulate", *args, "--out", str(out)])
     assert code == 2
     err = capsys.readouterr().err.strip()
-    if message is not None:
-        assert err.startswith("vahead: error:") and message in err
-        assert len(err.splitlines()) == 1
+    assert err.startswith(("vahead: error:", "vahead simulate: error:")) and message in err
+    assert len(err.splitlines()) == 1
     assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_an_empty_out_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert _run(["simulate", "--scenario", "short", "--out", ""]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "'--out': empty path" in err and len(err.splitlines()) == 1
 
 
 def test_unknown_suffix_fails_before_simulating(

@@ -100,6 +100,8 @@ def test_builtins_are_valid_and_match_table_7_1() -> None:
         ("[own]\nmass = 3", r"own: unknown key 'mass' \(expected one of .*mass_kg"),
         ("[own]\nmass_kg = 'heavy'", r"own\.mass_kg = 'heavy' \(expected a number\)"),
         ("[own]\nmass_kg = true", r"own\.mass_kg = True \(expected a number\)"),
+        ("[target]\nmass_kg = 1e12", r"target\.mass_kg = 1000000000000\.0 \(expected 500 to"),
+        ("[own]\nrated_power_w = 5e7", r"own\.rated_power_w = 50000000\.0 \(expected 10000"),
         ("[target]\ncoast_mode = 'glide'", r"coast_mode = 'glide' \(expected one of"),
         ("[target]\ngear_ratios = [1.0, 2.0]", r"target\.gear_ratios = \[1\.0, 2\.0\]"),
         ("[target.driver]\nset_speed_mps = 80", r"target\.driver\.set_speed_mps = 80\.0"),

@@ -6,7 +6,13 @@ from pathlib import Path
 
 import click
 
-from vahead_cli.cli.common import dbc_option, map_option, progress_enabled, vehicle_option
+from vahead_cli.cli.common import (
+    NonEmptyPath,
+    dbc_option,
+    map_option,
+    progress_enabled,
+    vehicle_option,
+)
 
 
 @click.command("batch")
@@ -14,7 +20,7 @@ from vahead_cli.cli.common import dbc_option, map_option, progress_enabled, vehi
 @click.option(
     "--out",
     "out_dir",
-    type=click.Path(path_type=Path, file_okay=False),
+    type=NonEmptyPath(file_okay=False),
     required=True,
     help="Batch folder (created if absent): runs/, targets.parquet/.csv, failures.csv, "
     "manifest.json, fleet.html.",

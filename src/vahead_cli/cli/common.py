@@ -16,6 +16,19 @@ F = TypeVar("F", bound=Callable[..., Any])
 HP_W = 745.699872  # one mechanical horsepower [W]
 
 
+class NonEmptyPath(click.Path):
+    """A ``click.Path`` (as :class:`pathlib.Path`) that refuses an empty string, which would
+    silently mean the current folder."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(path_type=Path, **kwargs)
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        if isinstance(value, str) and not value.strip():
+            self.fail("empty path (use . for the current folder)", param, ctx)
+        return super().convert(value, param, ctx)
+
+
 def map_option(func: F) -> F:
     """``--map FILE``: the signal map (TOML)."""
     return click.option(
@@ -128,7 +141,7 @@ def run_options(default_out: str) -> Callable[[F], F]:
                 click.option(
                     "--out",
                     "out_dir",
-                    type=click.Path(path_type=Path, file_okay=False),
+                    type=NonEmptyPath(file_okay=False),
                     default=Path(default_out),
                     show_default=True,
                     help="Output folder (created if absent).",

@@ -82,8 +82,14 @@ def main(argv: list[str] | None = None) -> Any:
         sys.exit(130)
     except click.exceptions.Exit as err:
         sys.exit(err.exit_code)
+    except click.UsageError as err:
+        # One line, as every other error: the command, the problem and where help is.
+        command = err.ctx.command_path if err.ctx is not None else "vahead"
+        message = _one_line(err.format_message())
+        click.echo(f"{command}: error: {message} (see '{command} --help')", err=True)
+        sys.exit(2)
     except click.ClickException as err:
-        err.show()
+        click.echo(f"vahead: error: {_one_line(err.format_message())}", err=True)
         sys.exit(2)
     except VaheadError as err:
         if debug:

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from vahead_cli.cli.common import NonEmptyPath
 from vahead_cli.simulate import FORMATS, format_for_path, load_scenario, simulate, write_drive
 from vahead_cli.simulate.writers import CAN_FORMATS
 
@@ -34,7 +35,13 @@ def _size(path: Path) -> int:
     metavar="NAME|FILE",
     help="Built-in scenario (thesis, truck-a, truck-b, truck-c, short) or a scenario TOML file.",
 )
-@click.option("--seed", default=0, show_default=True, type=int, help="Seed of all random draws.")
+@click.option(
+    "--seed",
+    default=0,
+    show_default=True,
+    type=click.IntRange(min=0),
+    help="Seed of all random draws (a non-negative integer).",
+)
 @click.option(
     "--format",
     "fmt",
@@ -51,7 +58,7 @@ def _size(path: Path) -> int:
     "--out",
     "out",
     required=True,
-    type=click.Path(path_type=Path),
+    type=NonEmptyPath(),
     help="Output file, or folder for ROS 2 bags; parent folders are created.",
 )
 def command(scenario_name: str, seed: int, fmt: str | None, gzip_truth: bool, out: Path) -> None:

@@ -159,6 +159,19 @@ class VehicleParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 out.append(f"{name} = {value!r} (expected a number >= 0)")
+        # Road vehicles: a small car to a 200 t road train, 10 kW to 2 MW; beyond, a typo.
+        if (
+            self.mass_kg > 0
+            and math.isfinite(self.mass_kg)
+            and not 500.0 <= self.mass_kg <= 200_000.0
+        ):
+            out.append(f"mass_kg = {self.mass_kg!r} (expected 500 to 200000)")
+        if (
+            self.rated_power_w > 0
+            and math.isfinite(self.rated_power_w)
+            and not 1e4 <= self.rated_power_w <= 2e6
+        ):
+            out.append(f"rated_power_w = {self.rated_power_w!r} (expected 10000 to 2000000)")
         if not 0.5 <= self.driveline_efficiency <= 1.0:
             out.append(f"driveline_efficiency = {self.driveline_efficiency!r} (expected 0.5 to 1)")
         speeds = (
