@@ -159,7 +159,8 @@ def test_target_mode_picks_a_target_and_bad_input_exits_2(
     assert result.document["subject"] == "targets" and result.target_id == chosen[0].track.target_id
     for args, fragment in (
         ([str(tmp_path / "none.csv")], "none.csv: no such file"),
-        ([str(truck_b[0]), "--target", "9999"], "target '9999' not in the drive"),
+        ([str(truck_b[0]), "--target", "9999"], f"{truck_b[0]}: target '9999' not in the drive"),
+        ([str(truck_b[0]), "--own", "--target", "17"], "--target 17 names a vehicle ahead"),
     ):
         out = tmp_path / "out"
         with pytest.raises(SystemExit) as exit_info:

@@ -33,7 +33,7 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from vahead_cli.errors import InputFileError, MissingSignalError
+from vahead_cli.errors import InputFileError, MissingSignalError, VaheadError
 from vahead_cli.estimate import known_priors
 from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.methods import get_estimator
@@ -226,6 +226,13 @@ def finding(spread: dict[str, dict[str, Any]], runs: int) -> str:
     )
 
 
+def _check_subject(own: bool, target_id: str | None) -> None:
+    if own and target_id is not None:
+        raise VaheadError(
+            f"--target {target_id} names a vehicle ahead, --own the own vehicle: give one"
+        )
+
+
 def run_sensitivity(
     frame: DriveFrame,
     *,
@@ -254,8 +261,16 @@ def run_sensitivity(
         Track estimator: ``"thesis"``, ``"slettengren"`` or ``"vahead"`` (the robust method).
     target_id
         Which target to report (default: the longest estimated segment with a mass estimate
-        in the nominal run); ignored with ``own``.
+        in the nominal run); not with ``own``.
+
+    Raises
+    ------
+    VaheadError
+        ``own`` and ``target_id`` both given.
+    MissingSignalError
+        No such target, or no heavy target to re-estimate.
     """
+    _check_subject(own, target_id)
     base = settings or AnalysisSettings()
     estimator = get_estimator(detector)
     runs: list[SensitivityRun] = []
@@ -359,17 +374,21 @@ def sensitivity_log(
     for p in paths:
         if not Path(p).exists():
             raise InputFileError(f"{p}: no such file or folder")
+    _check_subject(own, target_id)
     check_run_dir(out_dir)
     frame = read_drive(list(paths), signal_map=signal_map, recover=recover, progress=progress)
-    result = run_sensitivity(
-        frame,
-        own=own,
-        settings=settings,
-        limits=limits,
-        grid=grid,
-        detector=detector,
-        target_id=target_id,
-    )
+    try:
+        result = run_sensitivity(
+            frame,
+            own=own,
+            settings=settings,
+            limits=limits,
+            grid=grid,
+            detector=detector,
+            target_id=target_id,
+        )
+    except MissingSignalError as err:
+        raise MissingSignalError(f"{', '.join(map(str, paths))}: {err}") from err
     nominal = result.nominal.result
     method = "vahead" if detector == "vahead" else "thesis"
     results = results_document(nominal, method=method, detector=detector)
