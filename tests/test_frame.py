@@ -80,3 +80,17 @@ def test_empty_frame() -> None:
     empty = pd.DataFrame(columns=["ego_speed_mps"], index=pd.Index([], name="t_s", dtype=float))
     with pytest.raises(MissingSignalError, match="no samples"):
         DriveFrame(data=empty).validate()
+
+
+def test_infinite_values_are_named_and_counted() -> None:
+    speed = _frame().data["ego_speed_mps"].to_numpy().copy()
+    speed[[3, 50, 700]] = [np.inf, -np.inf, np.inf]
+    with pytest.raises(FrameValidationError) as caught:
+        _frame(ego_speed_mps=speed).validate()
+    assert str(caught.value) == (
+        f"drive.csv: ego_speed_mps: 3 of {speed.size} samples are infinite (±inf); expected "
+        "finite values [m/s] (an empty cell or NaN = no sample)"
+    )
+    # a column without a plausible range too
+    with pytest.raises(FrameValidationError, match=r"drive\.csv: ego_distance_m: \d+ of"):
+        _frame(ego_distance_m=np.inf).validate()

@@ -253,3 +253,19 @@ def test_a_read_in_chunks_equals_a_read_in_one(
     # the own vehicle's columns share their rows, so they share one time array
     assert signals["ego_speed_mps"].t_s is signals["ego_engine_speed_rpm"].t_s
     assert signals["target_id"].values[0] == str(table["target_id"].dropna().iloc[0])
+
+
+@pytest.mark.filterwarnings("error")
+def test_infinite_values_name_file_column_and_count(table: pd.DataFrame, tmp_path: Path) -> None:
+    bad = table.copy()
+    rows = bad.index[bad["ego_speed_mps"].notna()][10:15]
+    bad.loc[rows, "ego_speed_mps"] = [np.inf, -np.inf, np.inf, np.inf, np.inf]
+    path = tmp_path / "inf.csv"
+    bad.to_csv(path, index=False)
+    samples = int(table["ego_speed_mps"].notna().sum())
+    with pytest.raises(FrameValidationError) as caught:
+        read_drive([path])
+    assert str(caught.value) == (
+        f"{path}: ego_speed_mps (column ego_speed_mps): 5 of {samples} samples are infinite "
+        "(±inf); expected finite values [m/s] (an empty cell or NaN = no sample)"
+    )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -20,8 +21,9 @@ from test_readers_logs import (
     write_mcap_ros2,
     write_unindexed_mcap,
 )
-from vahead_cli.errors import CorruptLogError, InputFileError
+from vahead_cli.errors import CorruptLogError, InputFileError, MissingSignalError
 from vahead_cli.frame.drive import DriveFrame
+from vahead_cli.messages import EGO, RADAR
 from vahead_cli.readers import read_drive
 
 DURATION_S = 12.0
@@ -190,3 +192,59 @@ def test_not_an_mcap_after_the_magic(tmp_path: Path) -> None:
     other.write_bytes(b"\x89MCAP9\r\n" + bytes(100))
     with pytest.raises(InputFileError, match="unsupported version"):
         read_drive([other])
+
+
+def test_json_text_for_a_number_and_a_dropped_field_are_skipped_with_a_warning(
+    samples: list[Sample], tmp_path: Path
+) -> None:
+    ego = [i for i, s in enumerate(samples) if s.topic == EGO.topic]
+    radar = [i for i, s in enumerate(samples) if s.topic == RADAR.topic]
+    text_at, dropped_at = set(ego[10:110]), set(radar[len(radar) // 2 :])
+    changed = []
+    for i, s in enumerate(samples):
+        fields = dict(s.fields)
+        if i in text_at:
+            fields["speed_mps"] = "fast"
+        if i in dropped_at:
+            del fields["range_m"]
+        changed.append(replace(s, fields=fields))
+    path = write_mcap_json(tmp_path / "d.mcap", changed)
+    frame = read_drive([path])
+    assert list(frame.meta.warnings) == [
+        f"{path}: {EGO.topic}: 100 of {len(ego)} messages have a non-numeric 'speed_mps' — skipped",
+        f"{path}: {RADAR.topic}: {len(dropped_at)} of {len(radar)} messages have no field "
+        "'range_m' — skipped",
+    ]
+    # the rest is read: the range while the messages carry it, none after
+    t_drop = (samples[min(dropped_at)].log_ns - samples[0].log_ns) / 1e9
+    range_m = frame.data["target_range_m"]
+    assert range_m[range_m.index < t_drop - 1].notna().all()
+    assert range_m[range_m.index > t_drop + 1].isna().all()
+
+
+def test_json_speed_that_is_never_a_number_says_why_it_is_missing(
+    samples: list[Sample], tmp_path: Path
+) -> None:
+    def speeds(first: object) -> list[Sample]:
+        ego = [s for s in samples if s.topic == EGO.topic]
+        return [
+            replace(s, fields={**s.fields, "speed_mps": first if s is ego[0] else "fast"})
+            if s.topic == EGO.topic
+            else s
+            for s in samples
+        ]
+
+    start = f"required signal ego_speed_mps ({EGO.topic}: speed_mps) yields no samples: "
+    text = write_mcap_json(tmp_path / "text.mcap", speeds("fast"))
+    with pytest.raises(MissingSignalError) as caught:
+        read_drive([text])
+    assert str(caught.value).startswith(f"{text}: {start}{EGO.topic}: field 'speed_mps' of ")
+    assert str(caught.value).endswith("holds text ('fast'), but ego_speed_mps needs a number")
+    empty_first = write_mcap_json(tmp_path / "null.mcap", speeds(None))
+    n = sum(1 for s in samples if s.topic == EGO.topic)
+    with pytest.raises(MissingSignalError) as caught:
+        read_drive([empty_first])
+    assert str(caught.value) == (
+        f"{empty_first}: {start}all {n} values are empty/NaN ({n - 1} messages have a "
+        "non-numeric 'speed_mps')"
+    )

@@ -38,10 +38,10 @@ Default tolerances (:func:`default_tolerance_s`)
     only at standstill, at least ``mass_tolerance_s`` (60 s).
 
 Checks
-    A signal with NaN or infinite time stamps, or time stamps that go backwards, raises
-    :class:`~vahead_cli.errors.FrameValidationError` naming the signal and its source. Exact
-    repeats (same time and same value, e.g. the overlap of two split files) count once; two
-    different values at the same time are an error.
+    A signal with NaN or infinite time stamps, time stamps that go backwards, or infinite
+    values raises :class:`~vahead_cli.errors.FrameValidationError` naming the signal and its
+    source. Exact repeats (same time and same value, e.g. the overlap of two split files)
+    count once; two different values at the same time are an error.
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ import numpy.typing as npt
 import pandas as pd
 
 from vahead_cli.errors import FrameValidationError, MissingSignalError
-from vahead_cli.frame.drive import DriveFrame, FloatArray, FrameMeta, Signal
+from vahead_cli.frame.drive import DriveFrame, FloatArray, FrameMeta, Signal, check_finite
 from vahead_cli.frame.schema import (
     COLUMN_BY_NAME,
     COLUMNS,
@@ -142,8 +142,8 @@ def align_signals(
     Raises
     ------
     FrameValidationError
-        A signal has NaN or backwards time stamps, conflicting values at one time, an unknown
-        name or rule, or a name twice; or the clock rate is not positive.
+        A signal has NaN or backwards time stamps, infinite values, conflicting values at one
+        time, an unknown name or rule, or a name twice; or the clock rate is not positive.
     MissingSignalError
         The required signals do not overlap in time.
     """
@@ -219,6 +219,8 @@ def _prepare(signal: Signal, where: str) -> _Prepared:
             values = np.asarray(signal.values, dtype=np.float64)
         except (TypeError, ValueError) as err:
             raise FrameValidationError(f"{label}: values are not numbers") from err
+        # before resampling: interpolating across ±inf would only make more inf and NaN
+        check_finite(values, label, COLUMN_BY_NAME[signal.name].unit)
         keep = ~np.isnan(values)
     steps = np.diff(t)
     if np.any(steps < 0):

@@ -96,6 +96,7 @@ class DriveFrame:
 
         Checks: the time index is float seconds, strictly increasing and without duplicates;
         the required columns exist and hold values (one of the two grade columns suffices);
+        no value is infinite (NaN is "no sample", ±inf no number at all: :func:`check_finite`);
         values lie in plausible physical ranges, which catches unit mistakes such as km/h in
         an m/s column or a grade given as a fraction.
         """
@@ -126,11 +127,12 @@ class DriveFrame:
             )
         for name in data.columns:
             col = COLUMN_BY_NAME.get(str(name))
-            if col is None or col.plausible is None or name in STRING_COLUMNS:
+            if col is None or name in STRING_COLUMNS:
                 continue
             values = np.asarray(data[name], dtype=np.float64)
+            check_finite(values, f"{where}: {name}", col.unit)
             finite = values[np.isfinite(values)]
-            if finite.size == 0:
+            if col.plausible is None or finite.size == 0:
                 continue
             lo, hi = col.plausible
             # 0.1 % / 99.9 % quantiles: a few wild samples are sensor noise, not a unit error.
@@ -142,6 +144,29 @@ class DriveFrame:
                     f"plausible {lo:g}..{hi:g} {col.unit}{hint}"
                 )
         return self
+
+
+def check_finite(values: FloatArray, label: str, unit: str) -> None:
+    """Raise :class:`FrameValidationError` when a signal's values hold ±inf.
+
+    NaN is "no sample" and passes; an infinite value is no measurement (a division by zero
+    or an overflow upstream) and would turn every number derived from it into inf or NaN.
+
+    Parameters
+    ----------
+    values
+        The values [``unit``].
+    label
+        Names the file and the signal (``"drive.csv: ego_speed_mps"``), for the message.
+    unit
+        The signal's unit, for the message.
+    """
+    infinite = np.isinf(values)
+    if np.any(infinite):
+        raise FrameValidationError(
+            f"{label}: {int(infinite.sum())} of {values.size} samples are infinite (±inf); "
+            f"expected finite values [{unit}] (an empty cell or NaN = no sample)"
+        )
 
 
 def _unit_hint(name: str, lo: float, hi: float) -> str:

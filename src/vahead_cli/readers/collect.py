@@ -143,6 +143,8 @@ class SignalSamples:
     problem: str | None = None
     #: Values that could not be converted (text in a number field, ...), left as NaN.
     invalid: int = 0
+    #: Messages without the field (after earlier ones had it), left without a sample.
+    missing: int = 0
     #: The field path resolved at least once (so a later miss is a message without it).
     validated: bool = False
     #: Fast getter compiled on the first message the path resolved on.
@@ -369,17 +371,20 @@ class FileCollector:
                     f"{_fields_text(value)}",
                 )
                 return
-        elif found.status == "no-field" and not samples.validated:
-            level = spec.field.describe(found.depth)
-            missing = spec.field.steps[found.depth]
-            inside = f" in {level}" if level else ""
-            self._fail(
-                samples,
-                f"{topic}: no field {missing!r}{inside} of {msgtype} for {spec.name} "
-                f"(field = {spec.field.text!r}); fields there: "
-                f"{', '.join(found.fields) or 'none'}",
-            )
-            return
+        elif found.status == "no-field":
+            if samples.validated:
+                samples.missing += 1
+            else:
+                level = spec.field.describe(found.depth)
+                missing = spec.field.steps[found.depth]
+                inside = f" in {level}" if level else ""
+                self._fail(
+                    samples,
+                    f"{topic}: no field {missing!r}{inside} of {msgtype} for {spec.name} "
+                    f"(field = {spec.field.text!r}); fields there: "
+                    f"{', '.join(found.fields) or 'none'}",
+                )
+                return
         if samples.is_text:
             samples.texts.append(_to_text(value))
         else:
@@ -399,6 +404,29 @@ class FileCollector:
             samples.validated = True
             if samples.getter is None:
                 samples.getter = compile_getter(spec.field, message)
+
+    def skipped(self) -> list[str]:
+        """Warnings on the values left out of messages that decoded, one per topic and field.
+
+        A value that is not a number where a number is expected, and a field missing from a
+        message (once earlier messages had it), leave that message without a sample of the
+        signal; the read goes on, and these warnings say how many messages it concerns.
+        """
+        out: dict[tuple[str, str], str] = {}
+        for samples in self.samples.values():
+            topic, path = samples.spec.topic, samples.spec.field
+            assert topic is not None and path is not None
+            for count, what in (
+                (samples.invalid, f"a non-numeric {path.text!r}"),
+                (samples.missing, f"no field {path.text!r}"),
+            ):
+                if count:
+                    out.setdefault(
+                        (topic, what),
+                        f"{self.where}: {topic}: {count} of {samples.messages} messages have "
+                        f"{what} — skipped",
+                    )
+        return list(out.values())
 
     def _fail(self, samples: SignalSamples, reason: str) -> None:
         if self.strict:

@@ -14,22 +14,21 @@ chunks, so memory grows with the mapped columns, not the file.
 
 from __future__ import annotations
 
-import bz2
-import gzip
 import io
-import lzma
-from collections.abc import Iterator
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any, Final
+from typing import Any, Final
 
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from vahead_cli.errors import InputFileError, SignalMapError
+from vahead_cli.errors import CorruptLogError, InputFileError, SignalMapError
 from vahead_cli.frame.schema import STRING_COLUMNS
 from vahead_cli.readers.collect import FileInventory, TopicInfo
+from vahead_cli.readers.compressed import DAMAGE, damage_error, open_decompressed
 from vahead_cli.readers.detect import Compression
 from vahead_cli.readers.progress import Progress
 from vahead_cli.readers.signalmap import SignalMap, SignalSpec
@@ -40,6 +39,8 @@ from vahead_cli.readers.signalmap import SignalMap, SignalSpec
 CHUNK_ROWS: Final = 200_000
 _DELIMITERS: Final = (",", ";", "\t")
 _TRUE_FALSE: Final = {"true": 1.0, "false": 0.0}
+#: Bytes kept of a file's end to see its last line [B]; a data line is far shorter.
+_END_BYTES: Final = 1 << 20
 
 
 @dataclass(kw_only=True)
@@ -142,7 +143,8 @@ def read_csv(
     t_lo, t_hi = np.inf, -np.inf
     with bar:
         text_raw = [r for r, c in zip(raw_names, columns, strict=True) if c in text_columns]
-        for chunk in _chunks(path, sep, read_columns, text_raw, compression, chunk_rows):
+        chunks = _chunks(path, sep, read_columns, text_raw, compression, chunk_rows, len(raw_names))
+        for chunk in chunks:
             t = _numbers(chunk[time_column], path, time_column, rows) * signal_map.csv.time_scale
             finite = t[np.isfinite(t)]
             if finite.size:
@@ -259,34 +261,43 @@ def _count(info: TopicInfo, t: npt.NDArray[np.float64], present: npt.NDArray[np.
 
 
 def _delimiter(path: str, compression: Compression | None) -> str:
-    try:
-        with _open_text(path, compression) as f:
-            first = f.readline()
-    except (OSError, EOFError) as err:
-        raise InputFileError(f"{path}: cannot read: {err}") from err
+    with _reading(path, compression), _open_binary(path, compression) as f:
+        first = f.readline().decode("utf-8-sig", errors="replace")
     counts = {d: first.count(d) for d in _DELIMITERS}
     best = max(counts, key=lambda d: counts[d])
     return best if counts[best] else ","
 
 
-def _open_text(path: str, compression: Compression | None) -> IO[str]:
-    if compression is None:
-        return Path(path).open(encoding="utf-8-sig", errors="replace")
-    if compression == "zstd":
-        import zstandard
+@contextmanager
+def _reading(path: str, compression: Compression | None) -> Iterator[None]:
+    """Turn what reading the file's bytes raises into one-line errors.
 
-        raw = zstandard.open(path, "rb")
-        return io.TextIOWrapper(raw, encoding="utf-8-sig", errors="replace")
-    if compression == "gzip":
-        return gzip.open(path, "rt", encoding="utf-8-sig", errors="replace")
-    if compression == "bz2":
-        return bz2.open(path, "rt", encoding="utf-8-sig", errors="replace")
-    return lzma.open(path, "rt", encoding="utf-8-sig", errors="replace")
+    Raises
+    ------
+    InputFileError
+        The file cannot be read.
+    CorruptLogError
+        A compressed file is damaged or truncated.
+    """
+    try:
+        yield
+    except DAMAGE as err:
+        if compression is not None:
+            raise damage_error(path, compression, err) from err
+        raise InputFileError(f"{path}: cannot read: {err}") from err
+
+
+def _open_binary(path: str, compression: Compression | None) -> io.BufferedIOBase:
+    """The file's bytes, decompressed."""
+    if compression is None:
+        return Path(path).open("rb")
+    return open_decompressed(path, compression)
 
 
 def _header(path: str, sep: str, compression: Compression | None) -> list[str]:
     try:
-        frame = pd.read_csv(path, sep=sep, nrows=0, encoding="utf-8-sig", compression=compression)
+        with _reading(path, compression), _open_binary(path, compression) as f:
+            frame = pd.read_csv(f, sep=sep, nrows=0, encoding="utf-8-sig")
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, ValueError) as err:
         raise InputFileError(f"{path}: not a readable CSV file: {_first_line(err)}") from err
     return [str(c) for c in frame.columns]
@@ -299,27 +310,134 @@ def _chunks(
     text_columns: list[str],
     compression: Compression | None,
     chunk_rows: int,
+    fields: int,
 ) -> Iterator[pd.DataFrame]:
     """The chunks of the wanted columns; text columns as raw strings (ids keep leading
     zeros), the others as pandas parses them (fast C float parsing; anything else falls
-    back to cell-by-cell conversion in :func:`_numbers`)."""
+    back to cell-by-cell conversion in :func:`_numbers`).
+
+    A file that ends inside a line with fewer than ``fields`` fields (the header's) is
+    truncated and raises :class:`CorruptLogError` (:func:`_check_end`) before the values of
+    its cut line are parsed: a plain file before parsing, from its last bytes; a compressed
+    one before its last chunk is handed out, as only decompressing it all reaches its end.
+    """
     dtypes: dict[str, Any] = dict.fromkeys(text_columns, object)
+    options: dict[str, Any] = {
+        "sep": sep,
+        "usecols": lambda c: str(c).strip() in columns,
+        "dtype": dtypes,
+        "encoding": "utf-8-sig",
+        "chunksize": chunk_rows,
+        "skipinitialspace": True,
+    }
     try:
-        reader = pd.read_csv(
-            path,
-            sep=sep,
-            usecols=lambda c: str(c).strip() in columns,
-            dtype=dtypes,
-            encoding="utf-8-sig",
-            chunksize=chunk_rows,
-            skipinitialspace=True,
-            compression=compression,
-        )
-        for chunk in reader:
-            chunk.columns = [str(c).strip() for c in chunk.columns]
-            yield chunk
+        with _reading(path, compression):
+            if compression is None:
+                with Path(path).open("rb") as f:
+                    _check_end(path, sep, fields, *_last_line(f))
+                yield from _renamed(pd.read_csv(path, **options))
+                return
+            with _LineEnd(open_decompressed(path, compression)) as stream:
+                for chunk in _renamed(pd.read_csv(stream, **options)):
+                    if stream.ended:  # the last chunk: check the end before its values
+                        _check_end(path, sep, fields, stream.last, lambda: stream.lines)
+                    yield chunk
+                _check_end(path, sep, fields, stream.last, lambda: stream.lines)
     except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as err:
         raise InputFileError(f"{path}: not a readable CSV file: {_first_line(err)}") from err
+
+
+def _renamed(reader: Iterable[pd.DataFrame]) -> Iterator[pd.DataFrame]:
+    """The chunks with their column names stripped of spaces."""
+    for chunk in reader:
+        chunk.columns = [str(c).strip() for c in chunk.columns]
+        yield chunk
+
+
+def _last_line(f: io.BufferedIOBase) -> tuple[bytes, Callable[[], int]]:
+    """The text after a plain file's last line end, and a function counting its lines.
+
+    Only the last :data:`_END_BYTES` are read; the lines are counted only when asked (for an
+    error message), by reading the file again.
+    """
+    size = f.seek(0, io.SEEK_END)
+    f.seek(max(size - _END_BYTES, 0))
+    end = f.read()
+
+    def lines() -> int:
+        f.seek(0)
+        return sum(block.count(b"\n") for block in iter(lambda: f.read(1 << 20), b""))
+
+    return end[end.rfind(b"\n") + 1 :], lines
+
+
+def _check_end(path: str, sep: str, fields: int, last: bytes, lines: Callable[[], int]) -> None:
+    """Raise :class:`CorruptLogError` when the file ends inside a line with too few fields.
+
+    Parameters
+    ----------
+    path
+        The file, for the message.
+    sep
+        The delimiter.
+    fields
+        Fields of the header line.
+    last
+        The bytes after the file's last line end (empty when it ends with one).
+    lines
+        Counts the line ends before ``last`` (called only to name the line).
+    """
+    # "\r" alone ends lines too (old Mac files); a quoted delimiter counts as one (a
+    # complete last line never has fewer)
+    text = last.decode("utf-8", errors="replace").rsplit("\r", 1)[-1]
+    if not text.strip():
+        return
+    found = text.count(sep) + 1
+    if found < fields:
+        raise CorruptLogError(
+            f"{path}: truncated: the last line (line {lines() + 1}) has {found} of {fields} "
+            "fields and no line end"
+        )
+
+
+class _LineEnd(io.RawIOBase):
+    """A binary stream passed through, keeping what follows its last line end and counting
+    its line ends (for :func:`_check_end` on a decompressed file).
+
+    Parameters
+    ----------
+    inner
+        The stream; closed with this one.
+    """
+
+    def __init__(self, inner: io.BufferedIOBase) -> None:
+        self._inner = inner
+        #: Line ends seen so far.
+        self.lines = 0
+        #: The bytes after the last line end so far (at most :data:`_END_BYTES`).
+        self.last = b""
+        #: The inner stream has reached its end.
+        self.ended = False
+
+    def readable(self) -> bool:
+        """Always True: the stream is for reading."""
+        return True
+
+    def readinto(self, buffer: Any) -> int:
+        """Fill ``buffer`` from the inner stream, noting line ends."""
+        data = self._inner.read(len(buffer))
+        n = len(data)
+        self.ended = self.ended or n == 0
+        memoryview(buffer).cast("B")[:n] = data
+        self.lines += data.count(b"\n")
+        end = data.rfind(b"\n")
+        self.last = data[end + 1 :] if end >= 0 else (self.last + data)[-_END_BYTES:]
+        return n
+
+    def close(self) -> None:
+        """Close the inner stream too."""
+        self._inner.close()
+        super().close()
 
 
 def _numbers(column: pd.Series, path: str, name: str, row0: int) -> npt.NDArray[np.float64]:

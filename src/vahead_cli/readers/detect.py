@@ -21,9 +21,11 @@ and candump before CSV.
 
 A folder without ``metadata.yaml`` that holds log files (e.g. the parts of a split bag whose
 metadata was lost) stands for those files, sorted by name (``*.truth.*`` files, which
-``vahead simulate`` writes beside a drive, are not parts). An empty file, a missing path and
-anything else raise :class:`~vahead_cli.errors.InputFileError` naming the file and, for an
-unknown format, the first bytes seen.
+``vahead simulate`` writes beside a drive, are not parts). An empty file, a missing path, a
+path that is neither a regular file nor a folder (a FIFO would block the read) and anything
+else raise :class:`~vahead_cli.errors.InputFileError` naming the file and, for an unknown
+format, the first bytes seen; a damaged or truncated compressed file raises
+:class:`~vahead_cli.errors.CorruptLogError`.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from pathlib import Path
 from typing import Final, Literal
 
 from vahead_cli.errors import InputFileError
+from vahead_cli.readers.compressed import DAMAGE, damage_error, open_decompressed
 
 Format = Literal["mcap", "ros1", "ros2", "csv", "mdf", "blf", "asc", "candump"]
 Compression = Literal["gzip", "bz2", "xz", "zstd"]
@@ -104,7 +107,9 @@ def detect_inputs(path: str | Path) -> list[DetectedInput]:
     Raises
     ------
     InputFileError
-        Missing path, empty file, unknown format, or a folder without logs.
+        Missing path, not a regular file or folder, empty file, unknown format, or a folder
+        without logs (:class:`~vahead_cli.errors.CorruptLogError`: a damaged or truncated
+        compressed file).
     """
     given = str(path)
     p = Path(path)
@@ -121,6 +126,11 @@ def detect_inputs(path: str | Path) -> list[DetectedInput]:
                 f"({', '.join(LOG_SUFFIXES)}); it holds: {listing}"
             )
         return [_detected(x, str(x)) for x in parts]
+    if not p.is_file():
+        # reading a FIFO would wait for a writer, reading a device might never end
+        raise InputFileError(
+            f"{given}: not a regular file (a FIFO, socket or device); give a log file or folder"
+        )
     if p.name == "metadata.yaml":
         return [DetectedInput(path=p.parent, format="ros2", given=given)]
     return [_detected(p, given)]
@@ -217,26 +227,11 @@ def _text_format(head: bytes) -> Format | None:
 
 
 def _decompressed_head(path: Path, compression: Compression) -> bytes:
-    import bz2
-    import gzip
-    import lzma
-
     try:
-        if compression == "zstd":
-            import zstandard
-
-            with path.open("rb") as raw, zstandard.ZstdDecompressor().stream_reader(raw) as f:
-                return bytes(f.read(_HEAD_BYTES))
-        if compression == "gzip":
-            with gzip.open(path, "rb") as f:
-                return f.read(_HEAD_BYTES)
-        if compression == "bz2":
-            with bz2.open(path, "rb") as f:
-                return f.read(_HEAD_BYTES)
-        with lzma.open(path, "rb") as f:
+        with open_decompressed(path, compression) as f:
             return f.read(_HEAD_BYTES)
-    except (OSError, EOFError, ImportError, lzma.LZMAError) as err:
-        raise InputFileError(f"{path}: damaged {compression} file: {err}") from err
+    except DAMAGE as err:
+        raise damage_error(path, compression, err) from err
 
 
 def _looks_like_csv(head: bytes, path: Path) -> bool:

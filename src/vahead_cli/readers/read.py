@@ -29,7 +29,7 @@ import numpy.typing as npt
 from vahead_cli.errors import InputFileError, MissingSignalError, SignalMapError
 from vahead_cli.frame.align import align_signals, default_tolerance_s
 from vahead_cli.frame.drive import DriveFrame, FrameMeta, Signal, grade_looks_like_fraction
-from vahead_cli.frame.schema import COLUMN_BY_NAME, GRADE_COLUMNS, STRING_COLUMNS
+from vahead_cli.frame.schema import COLUMN_BY_NAME, GRADE_COLUMNS, REQUIRED, STRING_COLUMNS
 from vahead_cli.messages import REFERENCE_TOPICS
 from vahead_cli.readers.collect import (
     FileCollector,
@@ -121,6 +121,9 @@ class MergedSignal:
     problem: str | None = None
     messages: int = 0
     undecodable: int = 0
+    #: Messages whose value is not a number, and messages without the field (message logs).
+    invalid: int = 0
+    missing: int = 0
     #: Where its samples came from: a message log, a CAN log or CSV.
     kind: FileKind = "message"
 
@@ -194,6 +197,8 @@ def read_drive(
     smap = load_signal_map(signal_map)
     merged = read_signals(paths, smap, recover=recover, progress=progress, dbc=dbc)
     signals = build_signals(merged, smap)
+    if not merged.relative_time:
+        _check_required(merged, {s.name for s in signals})
     if need_truth:
         _check_truth(merged, {s.name for s in signals})
     meta = _meta(merged, smap, paths)
@@ -354,7 +359,36 @@ def why_empty(signal: MergedSignal) -> str:
         return f"its {signal.undecodable} messages cannot be decoded"
     if len(signal.values) == 0:
         return "no messages" if signal.spec.topic else "no rows"
-    return f"all {len(signal.values)} values are empty/NaN"
+    field = signal.spec.field.text if signal.spec.field else ""
+    skipped = [
+        f"{count} messages have {what}"
+        for count, what in (
+            (signal.invalid, f"a non-numeric {field!r}"),
+            (signal.missing, f"no field {field!r}"),
+        )
+        if count
+    ]
+    return f"all {len(signal.values)} values are empty/NaN" + (
+        f" ({', '.join(skipped)})" if skipped else ""
+    )
+
+
+def _check_required(merged: MergedRead, present: set[str]) -> None:
+    """Say why a required signal is missing when its topic is in the message log but none of
+    its messages gives a value (text where a number belongs, the field absent, all empty,
+    undecodable); absent topics are left to the frame check, which lists what exists."""
+    where = ", ".join(f.source.given for f in merged.files)
+    for name in REQUIRED:
+        signal = merged.signals.get(name)
+        if name in present or signal is None or signal.kind != "message":
+            continue
+        if signal.spec.topic in merged.topics and (
+            signal.problem or signal.messages or signal.undecodable
+        ):
+            raise MissingSignalError(
+                f"{where}: required signal {name} ({signal.source}) yields no samples: "
+                f"{why_empty(signal)}"
+            )
 
 
 def _check_truth(merged: MergedRead, present: set[str]) -> None:
@@ -422,6 +456,7 @@ def _read_file(
             f"{d.given}: {inventory.undecodable} message(s) could not be decoded and were "
             f"skipped" + (f" ({'; '.join(reasons)})" if reasons else "")
         )
+    inventory.warnings.extend(collector.skipped())
     samples: dict[str, Samples] = dict(collector.samples)
     return FileRead(source=d, inventory=inventory, messages=samples)
 
@@ -556,6 +591,8 @@ def _merge_messages(
             problem=problem,
             messages=sum(p.messages for p in pieces),
             undecodable=undecodable,
+            invalid=sum(int(getattr(p, "invalid", 0)) for p in pieces),
+            missing=sum(int(getattr(p, "missing", 0)) for p in pieces),
             kind=kind,
         )
     return out
