@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from vahead_cli.frame import DriveFrame
 from vahead_cli.methods import get_estimator
 from vahead_cli.pipeline import AnalysisSettings, analyze_frame
 from vahead_cli.readers import read_drive
@@ -36,6 +37,7 @@ from vahead_cli.simulate import (
     Environment,
     RouteSpec,
     Scenario,
+    SensorParams,
     Traffic,
     VehicleParams,
     simulate,
@@ -122,14 +124,44 @@ def _err_pct(est: Any, true: float) -> float:
     return 100.0 * (est / true - 1.0) if est is not None else math.nan
 
 
+#: Canonical columns per sensor, for the rate study (--rate SENSOR=HZ).
+SENSOR_COLUMNS = {
+    "radar": ("target_id", "target_range_m", "target_range_rate_mps", "target_class"),
+    "ego": ("ego_speed_mps",),
+    "map": ("road_grade_pct",),
+}
+
+
+def held_at_rates(frame: DriveFrame, rates_hz: dict[str, float]) -> DriveFrame:
+    """``frame`` as a log whose sensors sent at ``rates_hz`` (sensor -> Hz), aligned by hold.
+
+    Each sensor's columns keep, at every time t, the value of their last sample at or before
+    ⌊t·f⌋/f: what a log with a slower sensor, aligned with ``align = "hold"``, gives.
+    """
+    data = frame.data.copy()
+    t = frame.t_s
+    for sensor, rate in rates_hz.items():
+        sent = np.floor((t - t[0]) * rate + 1e-9) / rate + t[0]
+        last = np.clip(np.searchsorted(t, sent, side="right") - 1, 0, len(t) - 1)
+        for column in SENSOR_COLUMNS[sensor]:
+            data[column] = data[column].to_numpy()[last]
+    return replace(frame, data=data)
+
+
 def evaluate(
-    drive_dir: Path, sc: Scenario, seed: int, settings: AnalysisSettings | None = None
+    drive_dir: Path,
+    sc: Scenario,
+    seed: int,
+    settings: AnalysisSettings | None = None,
+    rates_hz: dict[str, float] | None = None,
 ) -> list[dict[str, Any]]:
     """Rows: one per (method, truck segment) with errors and flags."""
     sim = simulate(sc, seed=seed)
     written = write_drive(sim, drive_dir / f"{sc.name}.csv")
     truth = json.loads(Path(written.truth_json).read_text())["targets"]
     frame = read_drive([written.path])
+    if rates_hz:
+        frame = held_at_rates(frame, rates_hz)
     rows = []
     for method in ("thesis", "vahead"):
         res = analyze_frame(frame, settings, estimator=get_estimator(method))
@@ -251,6 +283,18 @@ def _settings(overrides: list[str]) -> AnalysisSettings:
     return settings
 
 
+def _sensors(overrides: list[str]) -> SensorParams:
+    """The default sensors with ``NAME=VALUE`` overrides (scalar fields only)."""
+    sensors = SensorParams()
+    for item in overrides:
+        name, _, value = item.partition("=")
+        sensors = replace(sensors, **{name: float(value)})
+    problems = sensors.problems()
+    if problems:
+        raise SystemExit(f"--sensor: {'; '.join(problems)}")
+    return sensors
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--drives", type=int, default=10)
@@ -264,6 +308,20 @@ def main() -> None:
         help="override a setting, e.g. robust.cr_prior_sd=0.0015 (for studies)",
     )
     ap.add_argument(
+        "--sensor",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="robustness study: a simulator SensorParams field, e.g. map_error_pct=0.16",
+    )
+    ap.add_argument(
+        "--rate",
+        action="append",
+        default=[],
+        metavar="SENSOR=HZ",
+        help=f"rate study: a sensor ({', '.join(SENSOR_COLUMNS)}) as if it sent at HZ (hold)",
+    )
+    ap.add_argument(
         "--given",
         action="append",
         default=[],
@@ -273,14 +331,20 @@ def main() -> None:
     args = ap.parse_args()
     settings = _settings(args.set)
     givens = set(args.given)
-    if givens and args.write:
-        ap.error("--given is a study; docs/accuracy.md holds the drives as simulated")
+    sensors = _sensors(args.sensor)
+    rates_hz = {k: float(v) for k, _, v in (r.partition("=") for r in args.rate)}
+    if not set(rates_hz) <= set(SENSOR_COLUMNS):
+        ap.error(f"--rate: sensors are {', '.join(SENSOR_COLUMNS)}")
+    if (givens or args.sensor or args.rate) and args.write:
+        ap.error(
+            "--given/--sensor/--rate are studies; docs/accuracy.md holds the drives as simulated"
+        )
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as tmp:
         for base in scenarios(args.drives):
-            sc, drive_settings = given_variant(base, settings, givens)
-            rows.extend(evaluate(Path(tmp), sc, args.seed, drive_settings))
+            sc, drive_settings = given_variant(replace(base, sensors=sensors), settings, givens)
+            rows.extend(evaluate(Path(tmp), sc, args.seed, drive_settings, rates_hz))
             print(f"  {sc.name} done ({time.perf_counter() - t0:.0f} s)", flush=True)
     summary, detail = table(rows), per_drive(rows)
     print(summary)
