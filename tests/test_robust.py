@@ -196,14 +196,15 @@ def _envelope_by_every_point(
     p: np.ndarray, enabled: np.ndarray, start: int, stop: int, rs: RobustSettings, dt: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """The envelope evaluated afresh at every point: what the incremental form must equal."""
-    from vahead_cli.methods.robust import _full_power_mask
+    from vahead_cli.methods.robust import _full_power_mask, sustained_power
 
     out = np.full(stop - start, np.nan)
     min_run = int(np.ceil(rs.full_power_min_duration_s / dt))
+    held = sustained_power(p, enabled, min_run)
     mask = np.zeros(p.size, dtype=bool)
     step = max(round(1.0 / dt), 1)
     for s_idx in np.unique(np.append(np.arange(start, stop, step), stop - 1)):
-        m, value = _full_power_mask(p, enabled, s_idx + 1, rs.full_power_rel_tol, min_run)
+        m, value = _full_power_mask(p, enabled, held, s_idx + 1, rs.full_power_rel_tol, min_run)
         out[s_idx - start :] = value
         mask = m
     return out, mask
@@ -249,3 +250,103 @@ def test_envelope_power_follows_each_new_record() -> None:
     np.testing.assert_array_equal(got, want)
     np.testing.assert_array_equal(mask, want_mask)
     assert got[280] == 8.0 and got[-1] == 10.0 and mask[-100:].all() and not mask[:500].any()
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    level=st.floats(2.0, 20.0),
+    spike=st.floats(1.2, 50.0),
+    where=st.floats(0.0, 1.0),
+)
+def test_one_high_sample_does_not_take_full_power_away(
+    seed: int, level: float, spike: float, where: float
+) -> None:
+    """A pull at ``level`` W/kg with one sample ``spike`` times higher (a hold step of a slow
+    radar in the acceleration): P/m is the pull's, not NaN and not the spike's."""
+    from vahead_cli.methods.robust import _envelope_power
+
+    rng = np.random.default_rng(seed)
+    p = level + rng.normal(0.0, 0.01 * level, 400)
+    p[int(where * 399)] = spike * level
+    got, mask = _envelope_power(p, np.ones(p.size, dtype=bool), 0, p.size, RobustSettings(), 0.05)
+    assert got[-1] == pytest.approx(level, rel=0.02)
+    assert mask.sum() >= 390
+
+
+def test_a_fit_whose_c_air_interval_reaches_zero_is_no_estimate(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Every coast of the drive fitted with C_air uncertain beyond its value: no mass, power
+    or critical grade (an unbounded mass is no estimate); with the real fit, all three."""
+    import vahead_cli.methods.robust as robust
+
+    frame, _ = make_frame(BASE, duration_s=1800.0)
+    real = _robust(frame)
+    assert np.isfinite(real.final("mass_kg")) and np.isfinite(real.final("max_power_w"))
+    fit_road_load = robust.fit_road_load
+
+    def vague(*args: object, **kwargs: object) -> object:
+        fit = fit_road_load(*args, **kwargs)  # type: ignore[arg-type]
+        if fit is None:
+            return None
+        covariance = fit.covariance.copy()
+        covariance[0, 0] = fit.c_air_per_m**2  # sd = C_air: the 95 % interval reaches 0
+        return replace(fit, covariance=covariance)
+
+    monkeypatch.setattr(robust, "fit_road_load", vague)
+    res = _robust(frame)
+    for name in ("mass_kg", "max_power_w", "critical_grade_pct_estimated"):
+        assert np.isnan(res.samples[name]).all(), name
+    assert res.summary["c_air"] is None and res.summary["mass_kg_interval"] is None
+
+
+def test_a_refit_without_full_power_keeps_the_last_p_per_m(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Only the first fit's envelope finds full power: later fits keep its P/m, so the
+    reported power is the final mass times that P/m — never an earlier sample's power with
+    an earlier mass."""
+    import vahead_cli.methods.robust as robust
+
+    envelope = robust._envelope_power
+    calls: list[int] = []
+
+    def first_only(p: np.ndarray, enabled: np.ndarray, start: int, stop: int, *a: object) -> object:
+        out, mask = envelope(p, enabled, start, stop, *a)  # type: ignore[arg-type]
+        calls.append(start)
+        return (out, mask) if len(calls) == 1 else (np.full_like(out, np.nan), mask & False)
+
+    monkeypatch.setattr(robust, "_envelope_power", first_only)
+    frame, _ = make_frame(BASE, duration_s=1800.0)
+    res = _robust(frame)
+    s = res.samples
+    assert len(calls) > 1 and np.isfinite(s["max_power_w"][calls[0] :]).all()
+    first_mass = s["mass_kg"][calls[0]]
+    assert res.final("mass_kg") != pytest.approx(first_mass, rel=1e-6)  # the mass did move
+    assert res.final("max_power_w") == pytest.approx(
+        res.final("mass_kg") * res.summary["power_per_mass_max_w_kg"], rel=1e-12
+    )
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(0, 300),
+    min_run=st.integers(1, 50),
+    enabled_share=st.floats(0.0, 1.0),
+)
+def test_sustained_power_is_the_least_p_of_the_last_run(
+    seed: int, n: int, min_run: int, enabled_share: float
+) -> None:
+    """At each sample, the least p of the last ``min_run`` samples, −inf unless all enabled."""
+    from vahead_cli.methods.robust import sustained_power
+
+    rng = np.random.default_rng(seed)
+    p = rng.normal(5.0, 3.0, n)
+    enabled = rng.random(n) < enabled_share
+    got = sustained_power(p, enabled, min_run)
+    for i in range(n):
+        window = slice(max(i - min_run + 1, 0), i + 1)
+        full = i + 1 >= min_run and enabled[window].all()
+        assert got[i] == (p[window].min() if full else -np.inf)

@@ -273,9 +273,12 @@ class RobustSettings:
         power envelope does not depend on the gear, so slower pulls count too.
     full_power_rel_tol
         A sample is at full power when its specific power p = F_w v / m lies within this
-        fraction of the running maximum of p: 0.08 (noise peaks of p reach 3–4σ ≈ 7 %).
+        fraction of the running maximum of the *sustained* p (p's least value over the last
+        ``full_power_min_duration_s``): 0.08 (p's noise about a full-power plateau reaches
+        3–4σ ≈ 7 %). The sustained p, because a single high sample is not what the engine
+        holds and, as the maximum, would leave no run near it (docs/accuracy.md).
     full_power_min_duration_s
-        Shortest full-power run [s]: 2.
+        Shortest full-power run [s], and how long p must be held to count for the maximum: 2.
     """
 
     rho_kg_m3: float = 1.225

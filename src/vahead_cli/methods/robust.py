@@ -34,6 +34,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import numpy.typing as npt
+from scipy.ndimage import minimum_filter1d
 
 from vahead_cli.detect import coasting_candidates, intervals
 from vahead_cli.estimate import RoadLoadFit, RobustSettings, fit_road_load
@@ -51,6 +52,9 @@ from vahead_cli.pipeline import (
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
+
+#: Half-width of a two-sided 95 % normal interval, in standard deviations.
+Z95 = 1.96
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -145,7 +149,10 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
             continue
         idx = np.concatenate([np.arange(cands[j].lo, cands[j].fit_hi) for j in accepted])
         fit = fit_road_load(v[idx], a[idx], g[idx], veh.g_mps2, rs, dt)
-        if fit is not None and fit.c_air_per_m > 0:
+        # A fit is an estimate only if its 95 % interval excludes a C_air of 0: one that does
+        # not says nothing about the mass (a C_air of 1e-7 1/m, i.e. 50 000 t, was reported
+        # on a 5 Hz radar, docs/accuracy.md).
+        if fit is not None and fit.c_air_per_m > Z95 * fit.c_air_sd_per_m:
             # The estimate exists from the interval's last sample on.
             fits.append((cand.hi - 1, fit, accepted))
 
@@ -180,6 +187,9 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
         if fp_mask.any():
             # The full-power samples behind the last reported P/m.
             full_mask_final = fp_mask
+    # A refit whose envelope has no full power yet keeps the last P/m found (with the road
+    # load of its time): the power then follows the current mass, as the thesis's RLS holds.
+    p_per_m = _hold_last_finite(p_per_m)
     for lo, hi in intervals(full_mask_final, 1):
         out["full_power"][lo:hi] = 1.0
         fp_intervals.append(
@@ -214,6 +224,12 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
         full_power_intervals=tuple(fp_intervals),
         summary=summary,
     )
+
+
+def _hold_last_finite(x: FloatArray) -> FloatArray:
+    """``x`` with each NaN after a finite value replaced by the last finite value."""
+    last = np.maximum.accumulate(np.where(np.isfinite(x), np.arange(x.size), -1))
+    return np.where(last >= 0, x[np.maximum(last, 0)], np.nan)
 
 
 def _speed_trend_mps2(t_s: FloatArray, speed_mps: FloatArray) -> float:
@@ -293,11 +309,12 @@ def _envelope_power(
     step = max(round(1.0 / dt), 1)
     min_run = int(np.ceil(rs.full_power_min_duration_s / dt))
     tol = rs.full_power_rel_tol
-    # The mask and P/m at s change only when the maximum of p moves or a sample near it is
-    # added: between two evaluation points without either, the previous value stands.
-    top = np.maximum.accumulate(np.where(enabled, p, -np.inf))
+    held = sustained_power(p[:stop], enabled[:stop], min_run)
+    # The mask and P/m at s change only when the maximum of the held p moves or a sample near
+    # it is added: between two evaluation points without either, the previous value stands.
+    top = np.maximum.accumulate(held)
     with np.errstate(invalid="ignore"):
-        near_now = enabled & (p >= (1 - tol) * top)
+        near_now = enabled[:stop] & (p[:stop] >= (1 - tol) * top)
     near_count = np.concatenate([[0], np.cumsum(near_now)])
     mask = np.zeros(p.size, dtype=bool)
     value = float("nan")
@@ -307,21 +324,46 @@ def _envelope_power(
         moved = last < 0 or top[s_idx] != top[last]
         added = last >= 0 and near_count[s_idx + 1] > near_count[last + 1]
         if moved or added:
-            mask, value = _full_power_mask(p, enabled, s_idx + 1, tol, min_run)
+            mask, value = _full_power_mask(p, enabled, held, s_idx + 1, tol, min_run)
         out[s_idx - start :] = value
         last = s_idx
     return out, mask
 
 
+def sustained_power(p: FloatArray, enabled: BoolArray, min_run: int) -> FloatArray:
+    """The specific power held for ``min_run`` samples: at each sample, the least p of the
+    last ``min_run`` (−inf unless all of them are enabled).
+
+    Full power is what the engine sustains; a single high sample (a hold step of a slow radar
+    in the acceleration, a gust) is not, and taken as the maximum it left no run of samples
+    near it — no P/m for the rest of the drive (measured with a 5 Hz radar, docs/accuracy.md).
+    """
+    q = np.where(enabled, p, -np.inf)
+    if min_run <= 1:
+        return q
+    # the window [i − min_run + 1, i]; before the first full window the padding's −inf
+    held: FloatArray = minimum_filter1d(
+        q, min_run, mode="constant", cval=-np.inf, origin=(min_run - 1) // 2
+    )
+    return held
+
+
 def _full_power_mask(
-    p: FloatArray, enabled: BoolArray, upto: int, rel_tol: float, min_run: int
+    p: FloatArray,
+    enabled: BoolArray,
+    held: FloatArray,
+    upto: int,
+    rel_tol: float,
+    min_run: int,
 ) -> tuple[BoolArray, float]:
+    """The full-power samples up to ``upto`` and their median p: the runs of at least
+    ``min_run`` enabled samples within ``rel_tol`` of the highest sustained p (``held``)."""
     mask = np.zeros(p.size, dtype=bool)
     en = enabled[:upto]
     if not en.any():
         return mask, float("nan")
-    top = float(np.max(p[:upto][en]))
-    if top <= 0:
+    top = float(np.max(held[:upto]))
+    if not top > 0:
         return mask, float("nan")
     with np.errstate(invalid="ignore"):
         near = en & (p[:upto] >= (1 - rel_tol) * top)
@@ -373,7 +415,7 @@ def _final_summary(
         return _null_summary()
     fit = fits[-1][1]
     c, sd = fit.c_air_per_m, fit.c_air_sd_per_m
-    c_lo, c_hi = max(c - 1.96 * sd, c * 0.05), c + 1.96 * sd
+    c_lo, c_hi = max(c - Z95 * sd, c * 0.05), c + Z95 * sd
     m_lo = 0.5 * rs.rho_range_kg_m3[0] * rs.cda_range_m2[0] / c_hi
     m_hi = 0.5 * rs.rho_range_kg_m3[1] * rs.cda_range_m2[1] / c_lo
     # Within the masses the method considers at all (plausible_mass_kg): a C_air interval
@@ -383,7 +425,7 @@ def _final_summary(
     finite_p = p_per_m[np.isfinite(p_per_m)]
     p_m = float(finite_p[-1]) if finite_p.size else float("nan")
     with np.errstate(invalid="ignore"):
-        rel = 1.96 * c_air_sd / c_air
+        rel = Z95 * c_air_sd / c_air
     trusted = np.flatnonzero(np.isfinite(rel) & (rel <= rs.trusted_rel_halfwidth))
     return {
         "c_air": c,
