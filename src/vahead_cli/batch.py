@@ -55,6 +55,7 @@ from vahead_cli.errors import (
     VaheadError,
 )
 from vahead_cli.readers.detect import CAN_FORMATS, LOG_SUFFIXES, detect_format
+from vahead_cli.results import write_bytes_atomic
 
 Status = Literal["ok", "failed", "error"]
 Record = dict[str, Any]
@@ -873,7 +874,7 @@ def write_manifest(path: Path, entries: Mapping[str, Mapping[str, Any]]) -> None
         "vahead_version": __version__,
         "logs": {k: dict(entries[k]) for k in sorted(entries)},
     }
-    _write_bytes(path, json.dumps(doc, indent=1, allow_nan=False).encode("utf-8"))
+    write_bytes_atomic(path, json.dumps(doc, indent=1, allow_nan=False).encode("utf-8"))
 
 
 def _options_key(options: BatchOptions) -> dict[str, Any]:
@@ -1348,10 +1349,10 @@ def _finish(
     files[out / "fleet.html"] = summary.html.encode("utf-8")
     try:
         (out / "figures").mkdir(exist_ok=True)
-        for path, data in files.items():
-            _write_bytes(path, data)
     except OSError as err:
         raise ResultsError(f"--out {out}: cannot write the fleet tables ({err})") from err
+    for path, data in files.items():
+        write_bytes_atomic(path, data)  # OutputError naming the file
     return BatchResult(
         out_dir=out,
         records=tuple(records),
@@ -1363,18 +1364,6 @@ def _finish(
         runner=runner,
         paths=tuple(files),
     )
-
-
-def _write_bytes(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _remove_stale(runs_dir: Path) -> None:
