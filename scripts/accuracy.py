@@ -322,6 +322,13 @@ def main() -> None:
         help=f"rate study: a sensor ({', '.join(SENSOR_COLUMNS)}) as if it sent at HZ (hold)",
     )
     ap.add_argument(
+        "--cruise",
+        metavar="LO,HI",
+        default=None,
+        help="speed study: the trucks ahead cruise at LO-HI km/h (uniform), the own truck 6 "
+        "km/h faster",
+    )
+    ap.add_argument(
         "--given",
         action="append",
         default=[],
@@ -335,7 +342,9 @@ def main() -> None:
     rates_hz = {k: float(v) for k, _, v in (r.partition("=") for r in args.rate)}
     if not set(rates_hz) <= set(SENSOR_COLUMNS):
         ap.error(f"--rate: sensors are {', '.join(SENSOR_COLUMNS)}")
-    if (givens or args.sensor or args.rate) and args.write:
+    cruise_rng = np.random.default_rng(7)  # its own draws: the drives stay the same otherwise
+    cruise = tuple(float(x) / 3.6 for x in args.cruise.split(",")) if args.cruise else None
+    if (givens or args.sensor or args.rate or cruise) and args.write:
         ap.error(
             "--given/--sensor/--rate are studies; docs/accuracy.md holds the drives as simulated"
         )
@@ -343,7 +352,15 @@ def main() -> None:
     rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as tmp:
         for base in scenarios(args.drives):
-            sc, drive_settings = given_variant(replace(base, sensors=sensors), settings, givens)
+            base = replace(base, sensors=sensors)
+            if cruise is not None:
+                v = float(cruise_rng.uniform(*cruise))
+                base = replace(
+                    base,
+                    target_driver=replace(base.target_driver, set_speed_mps=v),
+                    own_driver=replace(base.own_driver, set_speed_mps=v + 6.0 / 3.6),
+                )
+            sc, drive_settings = given_variant(base, settings, givens)
             rows.extend(evaluate(Path(tmp), sc, args.seed, drive_settings, rates_hz))
             print(f"  {sc.name} done ({time.perf_counter() - t0:.0f} s)", flush=True)
     summary, detail = table(rows), per_drive(rows)
