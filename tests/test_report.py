@@ -8,6 +8,7 @@ import json
 import os
 import shutil
 import subprocess
+import warnings
 from html.parser import HTMLParser
 from pathlib import Path
 from typing import Any
@@ -229,10 +230,26 @@ SENS_RUNS = (
 )
 
 
-def write_sensitivity(run_dir: Path) -> None:
+#: The 27 runs of ``vahead sensitivity``'s default grid (Table 7.2 limits and the nominal set).
+SENS_GRID = tuple(
+    (
+        "+".join(f"{n}_{lvl}" for n, lvl in (("cd", a), ("A", b), ("cr", c)) if lvl) or "nominal",
+        cd,
+        area,
+        cr,
+    )
+    for a, cd in (("", 0.7), ("min", 0.64), ("max", 1.1))
+    for b, area in (("", 10.0), ("min", 9.0), ("max", 12.0))
+    for c, cr in (("", 0.007), ("min", 0.006), ("max", 0.01))
+)
+
+
+def write_sensitivity(
+    run_dir: Path, runs_spec: tuple[tuple[str, float, float, float], ...] = SENS_RUNS
+) -> None:
     t = _time()
     runs, columns = [], {"t_s": t}
-    for label, cd, area, cr in SENS_RUNS:
+    for label, cd, area, cr in runs_spec:
         mass = 20000.0 * (cd * area / 7.0) * (0.007 / cr) ** 0.5
         runs.append(
             {
@@ -358,6 +375,12 @@ def _break_estimates(run_dir: Path, change: Any) -> None:
     path.write_text(change(frame).to_csv(index=False))
 
 
+def _cut_inside_last_line(path: Path) -> None:
+    """The file as if the copy had stopped inside its last row (before its last field)."""
+    data = path.read_bytes().rstrip(b"\n")
+    path.write_bytes(data[: data.rfind(b",")])
+
+
 BROKEN = {
     "no results.json": (lambda d: (d / "results.json").unlink(), "results.json: not found"),
     "no estimates.csv": (lambda d: (d / "estimates.csv").unlink(), "estimates.csv: not found"),
@@ -384,11 +407,11 @@ BROKEN = {
         "NaN is not JSON",
     ),
     "truncated estimates": (
-        lambda d: (d / "estimates.csv").write_bytes((d / "estimates.csv").read_bytes()[:-7]),
-        "estimates.csv: truncated: the last line is incomplete",
+        lambda d: _cut_inside_last_line(d / "estimates.csv"),
+        "estimates.csv: truncated: the last line has",
     ),
     "truncated sensitivity csv": (
-        lambda d: (d / "sensitivity.csv").write_bytes((d / "sensitivity.csv").read_bytes()[:-3]),
+        lambda d: _cut_inside_last_line(d / "sensitivity.csv"),
         "sensitivity.csv: truncated",
     ),
     "missing column": (
@@ -437,6 +460,15 @@ def test_broken_run_folders_raise_one_line_and_write_nothing(tmp_path: Path, cas
     assert "\n" not in str(info.value)
     assert not (run_dir / "report.html").exists() and not (run_dir / "figures").exists()
     assert not (run_dir / "errors.md").exists()
+
+
+def test_a_complete_last_line_without_line_end_is_read(tmp_path: Path) -> None:
+    run_dir = write_run(tmp_path / "run", truth=default_truth(), sensitivity=True)
+    for name in ("estimates.csv", "sensitivity.csv"):
+        path = run_dir / name
+        path.write_bytes(path.read_bytes().rstrip(b"\n"))  # an editor dropped the line end
+    render_run(run_dir)
+    assert (run_dir / "report.html").exists()
 
 
 def test_not_a_folder(tmp_path: Path) -> None:
@@ -518,6 +550,19 @@ def test_figures_of_a_run_without_estimates_still_render(tmp_path: Path) -> None
         _assert_picture(figs.figure_bytes(fig, "png"), fig)
     texts = [t.get_text() for ax in figs.mass_power_figure(run).axes for t in ax.texts]
     assert "no mass estimate in this run" in texts
+
+
+def test_the_sensitivity_figure_of_the_full_grid_keeps_its_layout(tmp_path: Path) -> None:
+    """27 runs: the legends fit beside the panels (matplotlib warned and gave up the layout,
+    cutting the legend, when each entry named every parameter)."""
+    run_dir = write_run(tmp_path / "run", truth=default_truth())
+    write_sensitivity(run_dir, SENS_GRID)
+    spec = next(f for f in figs.build_figures(load_run(run_dir)) if f.name == "sensitivity")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        figs.figure_bytes(spec.figure, "png")
+    for ax in spec.figure.axes:
+        assert ax.get_position().width > 0.5  # of the figure: the panel is not squeezed
 
 
 def test_sensitivity_groups(validation_run: Path) -> None:

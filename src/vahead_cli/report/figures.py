@@ -680,16 +680,20 @@ def sensitivity_figure(run: RunData, *, fig: Figure | None = None) -> Figure:
     t_s = sens.mass_kg["t_s"].to_numpy(dtype=np.float64)
     by_label = {r.label: r for r in sens.runs}
     cda_labels, cr_labels, both = sensitivity_groups(sens)
-    for ax, labels, title in (
-        (cda_ax, cda_labels, "Variations in C_dA (thesis fig. 7.4, top)"),
-        (cr_ax, cr_labels, "Variations in c_r (thesis fig. 7.4, bottom)"),
+    for ax, labels, title, varied in (
+        (cda_ax, cda_labels, "Variations in C_dA (thesis fig. 7.4, top)", "cda"),
+        (cr_ax, cr_labels, "Variations in c_r (thesis fig. 7.4, bottom)", "cr"),
     ):
         for label in labels:
             r = by_label[label]
             nominal = _close(r.cd * r.front_area_m2, sens.nominal_cd * sens.nominal_front_area_m2)
             nominal = nominal and _close(r.cr, sens.nominal_cr)
             mass_t = sens.mass_kg[label].to_numpy(dtype=np.float64) / 1000.0
-            text = f"{label}: C_dA = {r.cd * r.front_area_m2:.2f} m², c_r = {r.cr:.4g}"
+            # only the varied parameter: the legend stays narrow enough for the panel
+            value = (
+                f"C_dA {r.cd * r.front_area_m2:.2f} m²" if varied == "cda" else f"c_r {r.cr:.4g}"
+            )
+            text = f"{label}: {value}"
             _line(
                 ax,
                 t_s,
@@ -698,7 +702,7 @@ def sensitivity_figure(run: RunData, *, fig: Figure | None = None) -> Figure:
                 color=COASTING_COLOR if nominal else None,
                 linewidth=2.6 if nominal else 1.2,
                 zorder=3 if nominal else 2,
-                label=f"{text} (nominal)" if nominal else text,
+                label=f"{text} (nominal)" if nominal and label != "nominal" else text,
             )
         if not labels:
             _note(ax, "no run varies only this parameter")
@@ -711,7 +715,7 @@ def sensitivity_figure(run: RunData, *, fig: Figure | None = None) -> Figure:
             ax.set_xlim(float(t_s[0]), float(t_s[-1]))
     if both:
         cr_ax.annotate(
-            f"not drawn (vary both): {', '.join(both)}",
+            f"not drawn: {len(both)} runs that vary C_dA and c_r together (in sensitivity.csv)",
             (0.01, 0.02),
             xycoords="axes fraction",
             fontsize="small",

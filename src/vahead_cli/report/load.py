@@ -223,19 +223,28 @@ def _read_csv(
 
 
 def _check_complete(path: Path) -> None:
-    """A CSV file of a run folder ends with a newline (vahead writes every row whole);
-    one that does not was cut while written or copied, and its last row is partial."""
+    """A CSV file of a run folder whose last line has fewer fields than its header and no line
+    end was cut while written or copied: its last row is partial (as the log reader's rule)."""
     try:
         with path.open("rb") as fh:
+            header = fh.readline()
             size = fh.seek(0, 2)
-            if size == 0:
-                return
-            fh.seek(size - 1)
-            last = fh.read(1)
+            fh.seek(max(size - _TAIL_BYTES, 0))
+            tail = fh.read()
     except OSError as err:
         raise ResultsError(f"{path}: cannot be read ({err.strerror or err})") from err
-    if last not in (b"\n", b"\r"):
-        raise ResultsError(f"{path}: truncated: the last line is incomplete (no line end)")
+    last = tail[tail.rfind(b"\n") + 1 :]
+    if not last.strip() or b"\x00" in header + last:
+        return  # complete, or not text at all (pandas names that)
+    fields, found = header.count(b",") + 1, last.count(b",") + 1
+    if found < fields:
+        raise ResultsError(
+            f"{path}: truncated: the last line has {found} of {fields} fields and no line end"
+        )
+
+
+#: Bytes read of a run-folder CSV's end to see its last line [B].
+_TAIL_BYTES = 1 << 16
 
 
 def _first_line(err: Exception) -> str:
