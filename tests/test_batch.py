@@ -497,6 +497,10 @@ def test_bad_options_fail_before_anything_is_written(fleet: Path, tmp_path: Path
             settings=BatchSettings(connect_timeout_s=0.5),
         )
     assert not out.exists()
+    (out / "failures.csv").mkdir(parents=True)  # a folder where the fleet table goes
+    with pytest.raises(VaheadError, match=r"failures\.csv: is in the way"):
+        run_batch([fleet], out, options=NO_REPORT, jobs=1)
+    assert [p.name for p in out.iterdir()] == ["failures.csv"]  # no runs, no manifest
 
 
 @pytest.mark.parametrize(

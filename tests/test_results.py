@@ -99,11 +99,11 @@ def test_a_run_folder_is_checked_before_any_work(tmp_path: Path) -> None:
         check_run_dir(tmp_path / "file")
     run = tmp_path / "run"
     (run / "results.json").mkdir(parents=True)
-    with pytest.raises(OutputError, match=r"results\.json: is in the way \(a run writes a file"):
+    with pytest.raises(OutputError, match=r"results\.json: is in the way \(vahead writes a file"):
         check_run_dir(run)
     (run / "results.json").rmdir()
     (run / "figures").write_text("")
-    with pytest.raises(OutputError, match=r"figures: is in the way \(a run writes a folder"):
+    with pytest.raises(OutputError, match=r"figures: is in the way \(vahead writes a folder"):
         check_run_dir(run)
     (run / "figures").unlink()
     (run / "slettengren").write_text("")

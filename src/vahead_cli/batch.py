@@ -55,13 +55,22 @@ from vahead_cli.errors import (
     VaheadError,
 )
 from vahead_cli.readers.detect import CAN_FORMATS, LOG_SUFFIXES, detect_format
-from vahead_cli.results import write_bytes_atomic
+from vahead_cli.results import check_run_dir, write_bytes_atomic
 
 Status = Literal["ok", "failed", "error"]
 Record = dict[str, Any]
 TaskFunction = Callable[["LogTask"], Record]
 
 MANIFEST_SCHEMA: Final = "vahead.batch-manifest/1"
+#: The files a batch folder holds besides runs/ and figures/.
+BATCH_FILES: Final = (
+    "manifest.json",
+    "targets.parquet",
+    "targets.csv",
+    "failures.csv",
+    "logs.csv",
+    "fleet.html",
+)
 
 #: Columns of the fleet table (targets.parquet / targets.csv), in order, with their dtype.
 TARGET_COLUMNS: Final[dict[str, str]] = {
@@ -1187,6 +1196,7 @@ def run_batch(
     out = Path(os.path.abspath(out_dir))
     if out.exists() and not out.is_dir():
         raise InputFileError(f"--out {out_dir}: exists and is not a folder")
+    check_run_dir(out, files=BATCH_FILES, folders=("runs", "figures"))
     if jobs is not None and jobs < 1:
         raise VaheadError(f"--jobs {jobs}: expected a number of processes >= 1")
     _require("pyarrow", "the fleet table targets.parquet")

@@ -42,13 +42,19 @@ RUN_FILES = (
 RUN_FOLDERS = ("figures",)
 
 
-def check_run_dir(out_dir: Path, subfolders: Sequence[str] = ()) -> None:
+def check_run_dir(
+    out_dir: Path,
+    subfolders: Sequence[str] = (),
+    *,
+    files: Sequence[str] = RUN_FILES,
+    folders: Sequence[str] = RUN_FOLDERS,
+) -> None:
     """Check, before any work and without writing, that a run can be written into ``out_dir``.
 
     ``out_dir`` (and each of ``subfolders`` inside it) must be a folder or not exist yet, with
     its nearest existing parent a writable folder, and nothing of another kind may stand where
-    a run writes its files and folders (:data:`RUN_FILES`, :data:`RUN_FOLDERS`) — otherwise
-    a run would fail after writing half of its outputs.
+    the command writes its ``files`` and ``folders`` (a run's: :data:`RUN_FILES`,
+    :data:`RUN_FOLDERS`) — otherwise it would fail after writing half of its outputs.
 
     Raises
     ------
@@ -63,12 +69,12 @@ def check_run_dir(out_dir: Path, subfolders: Sequence[str] = ()) -> None:
             raise OutputError(f"--out {folder}: exists and is not a folder")
         if not os.access(folder, os.W_OK | os.X_OK):
             raise OutputError(f"--out {folder}: the folder is not writable")
-        for name in RUN_FILES:
+        for name in files:
             if (folder / name).exists() and not (folder / name).is_file():
-                raise OutputError(f"{folder / name}: is in the way (a run writes a file there)")
-        for name in RUN_FOLDERS:
+                raise OutputError(f"{folder / name}: is in the way (vahead writes a file there)")
+        for name in folders:
             if (folder / name).exists() and not (folder / name).is_dir():
-                raise OutputError(f"{folder / name}: is in the way (a run writes a folder there)")
+                raise OutputError(f"{folder / name}: is in the way (vahead writes a folder there)")
 
 
 def check_output_file(path: Path, label: str) -> None:
