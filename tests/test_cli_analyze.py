@@ -159,6 +159,12 @@ def test_usage_errors_are_one_line_too(
 def test_debug_shows_the_traceback(tmp_path: Path) -> None:
     res = vahead("--debug", "analyze", str(tmp_path / "missing.csv"), cwd=tmp_path)
     assert res.returncode != 0 and "Traceback" in res.stderr
+    # a log (or an option's value) called --debug is not the flag: still one line
+    res = vahead("analyze", "--", "--debug", cwd=tmp_path)
+    assert (
+        res.returncode == 2
+        and res.stderr.strip() == "vahead: error: --debug: no such file or folder"
+    )
 
 
 def test_analyze_without_log_uses_the_bundled_sample(tmp_path: Path) -> None:

@@ -74,7 +74,7 @@ def cli(ctx: click.Context, debug: bool) -> None:
 def main(argv: list[str] | None = None) -> Any:
     """Console entry point: run the group, map VaheadError to one line and exit 2."""
     args = sys.argv[1:] if argv is None else argv
-    debug = "--debug" in args
+    debug = _debug_requested(args)
     try:
         return cli.main(args=args, prog_name="vahead", standalone_mode=False)
     except click.exceptions.Abort:
@@ -101,6 +101,16 @@ def main(argv: list[str] | None = None) -> Any:
         sys.exit(130)
     except BrokenPipeError:
         sys.exit(0)
+
+
+def _debug_requested(args: list[str]) -> bool:
+    """``--debug`` given to ``vahead`` itself, before the command (not a log or value named so)."""
+    for arg in args:
+        if arg == "--debug":
+            return True
+        if not arg.startswith("-"):
+            return False
+    return False
 
 
 def _one_line(text: str) -> str:
