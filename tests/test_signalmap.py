@@ -118,6 +118,7 @@ def test_unknown_names_and_keys_name_the_file_and_list_the_valid(
         ('column = "v"\nscale = "3.6"', "expected a finite number"),
         ('column = "v"\nscale = true', "expected a finite number"),
         ('column = "v"\noffset = nan', "expected a finite number"),
+        ('column = "v"\nscale = 0', "scale = 0 makes every value the offset"),
         ('column = ""', "expected a non-empty string"),
         ('topic = "/a"\nfield = "x..y"', "does not start with a field name"),
         ('topic = "/a"\nfield = "x[a]"', "expected an index"),

@@ -236,6 +236,10 @@ def test_vehicle_file(tmp_path: Path) -> None:
     for text, fragment in (
         ("cdd = 0.6\n", "unknown key 'cdd'"),
         ("driveline_efficiency = 1.4\n", "expected 0.5 to 1"),
+        ("cd = 1e9\n", "cd = 1000000000.0, expected 0.2 to 1.5"),
+        ("front_area_m2 = 1e-300\n", "expected 1 to 15"),
+        ("rho_kg_m3 = 12.25\n", "expected 0.9 to 1.5"),
+        ("cr = 0.007\ncr_light = 0.006\n", "cr sets both c_r values; give it or cr_light"),
         ('cd = "big"\n', "expected a number"),
         ("full_load_curve = [[1400, 2600], [1000, 2600]]\n", "expected increasing"),
         ("cd = \n", "not valid TOML"),

@@ -261,6 +261,18 @@ class OwnVehicle:
 _PARAM_KEYS: Final = frozenset(f.name for f in fields(VehicleParams))
 
 
+#: Ranges beyond which a vehicle-file value is a typo or a unit mistake, not a vehicle: C_d
+#: of road vehicles 0.2–1.5 (Table 7.2: 0.64–1.1 for trucks), frontal areas 1–15 m² (Table
+#: 7.2: 9–12), air density 0.9–1.5 kg/m³ (−40…+50 °C, sea level to 2500 m), g 9.76–9.84 m/s²
+#: (equator to pole, with altitude).
+_PLAUSIBLE: Final = {
+    "cd": (0.2, 1.5),
+    "front_area_m2": (1.0, 15.0),
+    "rho_kg_m3": (0.9, 1.5),
+    "g_mps2": (9.76, 9.84),
+}
+
+
 def parse_vehicle(
     doc: Mapping[str, Any], *, where: str, base: VehicleParams | None = None
 ) -> OwnVehicle:
@@ -305,6 +317,12 @@ def parse_vehicle(
         value = doc.get(key)
         if isinstance(value, int | float) and not isinstance(value, bool) and value >= 0.05:
             raise InputFileError(f"{where}: {key} = {value!r}, expected a c_r below 0.05")
+    both = sorted({"cr_light", "cr_heavy"} & set(doc))
+    if "cr" in doc and both:
+        raise InputFileError(f"{where}: cr sets both c_r values; give it or {' and '.join(both)}")
+    for key, (lo, hi) in _PLAUSIBLE.items():
+        if key in changes and not lo <= changes[key] <= hi:
+            raise InputFileError(f"{where}: {key} = {doc[key]!r}, expected {lo:g} to {hi:g}")
     return OwnVehicle(
         params=replace(params, **changes),
         full_load=curve,

@@ -280,6 +280,8 @@ def _signal_spec(name: str, entry: Mapping[str, Any], source: str) -> SignalSpec
             raise SignalMapError(f"{source}: {where}.field: {err}") from err
     is_string = name in STRING_COLUMNS
     scale = _number(entry, "scale", 1.0, source, where)
+    if scale == 0:
+        raise SignalMapError(f"{source}: {where}.scale = 0 makes every value the offset")
     offset = _number(entry, "offset", 0.0, source, where)
     if is_string and ("scale" in entry or "offset" in entry):
         raise SignalMapError(f"{source}: {where} is text; scale and offset do not apply")
