@@ -698,6 +698,25 @@ def test_cli_regression_exits_1(logs: Path, capsys: pytest.CaptureFixture[str]) 
             ),
             "expected 'higher_is_better'",
         ),
+        (json.dumps({"schema": BASELINE_SCHEMA, "method": 5, "logs": {}}), "method is 5"),
+        (
+            json.dumps(
+                {
+                    "schema": BASELINE_SCHEMA,
+                    "logs": {
+                        "sim/a.csv": {
+                            "coasting_recall": {
+                                "value": 0.9,
+                                "tolerance": 0.05,
+                                "direction": "higher_is_better",
+                                "tolerence": 0.1,
+                            }
+                        }
+                    },
+                }
+            ),
+            "expected {'value', 'tolerance', 'direction'}",
+        ),
     ],
 )
 def test_cli_bad_baseline_exits_2(

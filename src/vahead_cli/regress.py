@@ -762,14 +762,17 @@ def load_baseline(path: Path) -> Baseline:
     return Baseline(
         path=path,
         logs=logs,
-        method=_text_or_none(doc.get("method")),
-        detector=_text_or_none(doc.get("detector")),
-        vahead_version=_text_or_none(doc.get("vahead_version")),
+        method=_text_or_none(doc, "method", path),
+        detector=_text_or_none(doc, "detector", path),
+        vahead_version=_text_or_none(doc, "vahead_version", path),
     )
 
 
-def _text_or_none(value: Any) -> str | None:
-    return None if value is None else str(value)
+def _text_or_none(doc: Mapping[str, Any], key: str, path: Path) -> str | None:
+    value = doc.get(key)
+    if value is not None and not isinstance(value, str):
+        raise InputFileError(f"{path}: {key} is {value!r}, expected text or null")
+    return value
 
 
 def _metric_baseline(path: Path, key: str, name: str, raw: Any) -> MetricBaseline:
@@ -777,7 +780,7 @@ def _metric_baseline(path: Path, key: str, name: str, raw: Any) -> MetricBaselin
     spec = METRIC_BY_NAME.get(name)
     if spec is None:
         raise InputFileError(f"{at}: unknown metric; known: {', '.join(METRIC_BY_NAME)}")
-    if not isinstance(raw, dict) or not {"value", "tolerance", "direction"} <= raw.keys():
+    if not isinstance(raw, dict) or raw.keys() != {"value", "tolerance", "direction"}:
         raise InputFileError(f"{at} is {raw!r}, expected {{'value', 'tolerance', 'direction'}}")
     try:
         value = parse_number(raw["value"], f"{at}.value")
