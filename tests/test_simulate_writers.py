@@ -233,6 +233,12 @@ def test_format_from_suffix() -> None:
         format_for_path("x.xyz")
     with pytest.raises(OutputError, match="unknown format 'hdf5'"):
         format_for_path("x.mcap", "hdf5")
+    # a --format that contradicts the name's ending: a ROS 1 bag called .csv is refused
+    with pytest.raises(OutputError, match=r"x\.csv: --format ros1 does not write a \.csv"):
+        format_for_path("x.csv", "ros1")
+    with pytest.raises(OutputError, match=r"--format csv does not write a \.mcap"):
+        format_for_path("x.mcap", "csv")
+    assert format_for_path("bag", "ros2-mcap") == "ros2-mcap"  # a folder: any bag format
 
 
 def test_refuses_foreign_folder_and_writes_nothing(drive: SimulatedDrive, tmp_path: Path) -> None:

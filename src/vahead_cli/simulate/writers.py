@@ -79,6 +79,7 @@ def format_for_path(path: str | Path, fmt: str | None = None) -> str:
             raise OutputError(
                 f"unknown format {fmt!r}: expected one of {', '.join(FORMATS + CAN_FORMATS)}"
             )
+        _check_suffix(path, fmt)
         return fmt
     name = Path(path).name.lower()
     suffix = Path(name).suffix
@@ -109,6 +110,29 @@ def truth_paths(path: str | Path) -> tuple[Path, Path]:
     else:
         name = p.stem if p.suffix else name
     return p.with_name(name + ".truth.json"), p.with_name(name + ".truth.csv")
+
+
+#: The formats a file name's ending stands for (a reader detects the format by content, but
+#: a user and ``vahead inspect`` go by the name).
+_SUFFIX_FORMATS: Final = {
+    ".csv": ("csv",),
+    ".csv.gz": ("csv",),
+    ".mcap": ("mcap-ros2", "mcap-json"),
+    ".bag": ("ros1",),
+    ".mf4": ("mf4",),
+    ".blf": ("blf",),
+}
+
+
+def _check_suffix(path: str | Path, fmt: str) -> None:
+    """Refuse a ``--format`` that contradicts the file name's ending (a ROS 1 bag named .csv)."""
+    name = Path(path).name.lower()
+    for ending, formats in _SUFFIX_FORMATS.items():
+        if name.endswith(ending) and fmt not in formats:
+            raise OutputError(
+                f"{path}: --format {fmt} does not write a {ending} file (that ending is "
+                f"{' or '.join(formats)}); name the output for its format"
+            )
 
 
 def write_drive(
