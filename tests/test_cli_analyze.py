@@ -88,6 +88,17 @@ def test_truth_gives_error_tables(drive_csv: Path, tmp_path: Path) -> None:
     assert "mass" in res.stdout.lower()
 
 
+def test_a_truth_naming_no_target_of_the_drive_is_said(drive_csv: Path, tmp_path: Path) -> None:
+    truth = tmp_path / "truth.json"
+    truth.write_text(json.dumps({"schema": "vahead.truth/1", "targets": {"999": {"mass_kg": 2e4}}}))
+    out = tmp_path / "run"
+    res = vahead("analyze", str(drive_csv), "--truth", str(truth), "--out", str(out), cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    said = "the truth names targets 999; the drive has 17: no target is scored against it"
+    assert f"warning: {said}" in res.stdout
+    assert said in json.loads((out / "results.json").read_text())["warnings"]
+
+
 def _bad(path: Path, content: bytes) -> Path:
     path.write_bytes(content)
     return path

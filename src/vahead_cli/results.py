@@ -193,6 +193,20 @@ def warnings_for(result: DriveResult) -> list[str]:
     return out
 
 
+def _truth_warnings(result: DriveResult, truth: Mapping[str, Any] | None) -> list[str]:
+    """A truth file that names none of the drive's targets scores nothing: say so."""
+    if not truth:
+        return []
+    named = {str(k) for k in truth.get("targets", {})}
+    present = {r.track.target_id for r in result.tracks}
+    if "*" in named or named & present:
+        return []
+    return [
+        f"the truth names targets {', '.join(sorted(named)) or 'none'}; the drive has "
+        f"{', '.join(sorted(present)) or 'none'}: no target is scored against it"
+    ]
+
+
 def results_document(
     result: DriveResult,
     *,
@@ -225,7 +239,7 @@ def results_document(
             "start_time_ns": meta.start_time_ns,
             "undecodable_messages": meta.undecodable_messages,
         },
-        "warnings": warnings_for(result),
+        "warnings": warnings_for(result) + _truth_warnings(result, truth),
         "targets": [target_summary(r) for r in result.tracks],
     }
     if truth is not None:
