@@ -269,3 +269,17 @@ def test_infinite_values_name_file_column_and_count(table: pd.DataFrame, tmp_pat
         f"{path}: ego_speed_mps (column ego_speed_mps): 5 of {samples} samples are infinite "
         "(±inf); expected finite values [m/s] (an empty cell or NaN = no sample)"
     )
+
+
+def test_a_mapped_column_named_twice_is_ambiguous(table: pd.DataFrame, tmp_path: Path) -> None:
+    """pandas reads a repeated header as name and name.1; the reader would silently take the
+    first. A repeated column that no signal uses is harmless."""
+    twice = pd.concat([table, table[["ego_speed_mps"]] + 1.0], axis=1)
+    path = tmp_path / "twice.csv"
+    twice.to_csv(path, index=False)
+    with pytest.raises(InputFileError) as caught:
+        read_drive([path])
+    assert str(caught.value).startswith(f"{path}: column 'ego_speed_mps' appears 2 times")
+    extra = table.assign(notes="x")
+    pd.concat([extra, extra[["notes"]]], axis=1).to_csv(tmp_path / "notes.csv", index=False)
+    assert len(read_drive([tmp_path / "notes.csv"]).data) > 0

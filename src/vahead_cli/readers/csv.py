@@ -96,10 +96,19 @@ def read_csv(
         A strict map names a column that does not exist (lists those that do), or a signal
         without ``column``.
     """
-    sep = _delimiter(path, compression)
+    sep, header_line = _delimiter(path, compression)
     raw_names = _header(path, sep, compression)
     columns = [c.strip() for c in raw_names]
     time_column = signal_map.csv.time_column
+    # pandas renames a repeated header to name.1: which copy is the signal is then a guess
+    named = [c.strip().strip('"') for c in header_line.rstrip("\r\n").split(sep)]
+    mapped = {time_column, *(s.column for s in signal_map.signals.values() if s.column)}
+    repeated = sorted(c for c in mapped if named.count(c) > 1)
+    if repeated:
+        raise InputFileError(
+            f"{path}: column {repeated[0]!r} appears {named.count(repeated[0])} times in the "
+            "header; which one is the signal is ambiguous — rename or drop the others"
+        )
     if time_column not in columns:
         raise InputFileError(
             f"{path}: no time column {time_column!r} (columns: {', '.join(columns) or 'none'}); "
@@ -260,12 +269,13 @@ def _count(info: TopicInfo, t: npt.NDArray[np.float64], present: npt.NDArray[np.
         info.last_ns = hi if info.last_ns is None else max(info.last_ns, hi)
 
 
-def _delimiter(path: str, compression: Compression | None) -> str:
+def _delimiter(path: str, compression: Compression | None) -> tuple[str, str]:
+    """The delimiter, taken from the header line, and that line."""
     with _reading(path, compression), _open_binary(path, compression) as f:
         first = f.readline().decode("utf-8-sig", errors="replace")
     counts = {d: first.count(d) for d in _DELIMITERS}
     best = max(counts, key=lambda d: counts[d])
-    return best if counts[best] else ","
+    return (best if counts[best] else ","), first
 
 
 @contextmanager
