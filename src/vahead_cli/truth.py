@@ -26,7 +26,7 @@ def load_truth(path: Path) -> dict[str, Any]:
     except UnicodeDecodeError as err:
         raise TruthFileError(f"{path}: not a text file (byte {err.start} is not UTF-8)") from err
     try:
-        data = json.loads(text, parse_constant=_reject_constant)
+        data = json.loads(text, parse_constant=reject_json_constant)
     except json.JSONDecodeError as err:
         raise TruthFileError(f"{path}: not JSON ({err.msg} at line {err.lineno})") from err
     except ValueError as err:
@@ -51,9 +51,10 @@ def load_truth(path: Path) -> dict[str, Any]:
     return data
 
 
-def _reject_constant(name: str) -> float:
-    """``json.loads`` hook: NaN and Infinity are not JSON; a truth must be a finite number."""
-    raise ValueError(f"{name} is not a valid truth value (JSON has no {name})")
+def reject_json_constant(name: str) -> float:
+    """``json.loads`` hook (``parse_constant``) for vahead's JSON files: NaN and Infinity are
+    not JSON, and vahead writes null where a value is not known, never a non-finite number."""
+    raise ValueError(f"{name} is not JSON (a value not known is null)")
 
 
 def truth_for(truth: dict[str, Any] | None, target_id: str) -> dict[str, Any] | None:

@@ -31,6 +31,7 @@ from vahead_cli.evaluate import (
     parse_truth,
 )
 from vahead_cli.pipeline import SAMPLE_COLUMNS
+from vahead_cli.truth import reject_json_constant
 
 VALIDATION_SCHEMA: Final = "vahead.validation/1"
 SENSITIVITY_SCHEMA: Final = "vahead.sensitivity/1"
@@ -167,18 +168,13 @@ def _read_json(path: Path) -> Any:
     except (OSError, UnicodeDecodeError) as err:
         raise ResultsError(f"{path}: cannot be read ({err})") from err
     try:
-        return json.loads(text, parse_constant=_reject_constant)
+        return json.loads(text, parse_constant=reject_json_constant)
     except json.JSONDecodeError as err:
         raise ResultsError(
             f"{path}: not valid JSON at line {err.lineno} column {err.colno} ({err.msg})"
         ) from err
     except ValueError as err:
         raise ResultsError(f"{path}: {err}") from err
-
-
-def _reject_constant(name: str) -> float:
-    """``json.loads`` hook: vahead writes null where a value cannot be estimated, never NaN."""
-    raise ValueError(f"{name} is not JSON (a value that cannot be estimated is null)")
 
 
 #: Rows parsed at a time: the parser's buffers stay small (a 10 h estimates.csv in one go
