@@ -35,7 +35,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from vahead_cli.batch import BatchOptions, LogTask, run_batch, run_log
+from vahead_cli.apps.batch import BatchOptions, LogTask, run_batch, run_log
 
 
 def generate(folder: Path, n_logs: int) -> Path:
@@ -78,7 +78,7 @@ def noop_task(task: LogTask) -> dict[str, Any]:
 
 def warm_up() -> None:
     """Import the analysis stack on a worker (a one-off cost per worker process)."""
-    import vahead_cli.jobs
+    import vahead_cli.apps.jobs
     import vahead_cli.report
 
     del vahead_cli

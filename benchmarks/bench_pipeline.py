@@ -14,7 +14,7 @@ memory, ``ru_maxrss``, is its own, imports included):
 * read+decode: ``read_drive`` (decode the mapped topics, field paths, merge, align);
 * normalise: ``target_tracks`` (target speed, acceleration, grade, segments);
 * estimate: the thesis pass ``estimate_track`` over every track (filters, detectors,
-  estimators), through the compiled kernels of ``vahead_cli.fused`` (numba, the ``fast``
+  estimators), through the compiled kernels of ``vahead_cli.estimation.fused`` (numba, the ``fast``
   extra; skipped when numba is not installed) and through the numpy path
   (``compiled=False``, what ``VAHEAD_JIT=0`` selects);
 * report: ``write_results`` + ``render_run`` (results.json, estimates.csv, figures, HTML);
@@ -215,7 +215,7 @@ def mapped_message_count(log: Path) -> int:
 
 def run_stage(stage: str, log: Path, repeat: int) -> dict[str, float]:
     """Run one stage in this (fresh) process; returns seconds, RSS before and peak [MB]."""
-    from vahead_cli.pipeline import AnalysisSettings
+    from vahead_cli.estimation.pipeline import AnalysisSettings
 
     settings = AnalysisSettings()
     out: dict[str, float] = {}
@@ -252,7 +252,7 @@ def run_stage(stage: str, log: Path, repeat: int) -> dict[str, float]:
         # the same tracks, in turns, so that all see the same load of the machine (ratio b).
         sys.path.insert(0, str(HERE))
         from reference import reference_track
-        from vahead_cli.pipeline import DriveResult, estimate_track, jit_available
+        from vahead_cli.estimation.pipeline import DriveResult, estimate_track, jit_available
 
         tracks = _load(_pickle_path(log, "tracks"))
         paths = {"compiled": True, "numpy": False} if jit_available() else {"numpy": False}
@@ -283,8 +283,8 @@ def run_stage(stage: str, log: Path, repeat: int) -> dict[str, float]:
         # The one-off cost of the compiled path in this fresh interpreter: import numba, then
         # the first compiled estimate_track (compile, or load from NUMBA_CACHE_DIR). The
         # numpy path runs first, so the gain tables both paths share are already computed.
+        from vahead_cli.estimation.pipeline import estimate_track
         from vahead_cli.frame.normalise import Track
-        from vahead_cli.pipeline import estimate_track
 
         n = 1000
         track = Track(
@@ -312,7 +312,7 @@ def run_stage(stage: str, log: Path, repeat: int) -> dict[str, float]:
         import shutil
 
         from vahead_cli.report import render_run
-        from vahead_cli.results import write_results
+        from vahead_cli.runfolder.results import write_results
 
         result = _load(_pickle_path(log, "result"))
         target = WORK / f"{log.name}.report"
@@ -327,7 +327,7 @@ def run_stage(stage: str, log: Path, repeat: int) -> dict[str, float]:
     elif stage.startswith("analyze"):
         import shutil
 
-        from vahead_cli.jobs import analyze_log
+        from vahead_cli.apps.jobs import analyze_log
 
         variant = stage.split(":", 1)[1] if ":" in stage else ""
         target = WORK / f"{log.name}.analyze"

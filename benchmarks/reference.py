@@ -1,6 +1,7 @@
 """The thesis pass written the plain way: one loop over the samples, scalar math.
 
-This is what :func:`vahead_cli.pipeline.estimate_track` computes, without any of its batch
+This is what :func:`vahead_cli.estimation.pipeline.estimate_track` computes, without any of its
+batch
 machinery: per sample κ (4.1) and F_nom (5.2) from the current c_r, one predict/update step
 of each constant-velocity Kalman block (the logic of ``KalmanFilter.step`` on Python floats),
 the coasting and full-power gates, the median test at the end of each coasting run, and one
@@ -23,15 +24,15 @@ from dataclasses import replace
 
 import numpy as np
 
-from vahead_cli.frame.normalise import Track
-from vahead_cli.model import HIGHWAY_SPEED_MPS
-from vahead_cli.pipeline import (
+from vahead_cli.estimation.pipeline import (
     SAMPLE_COLUMNS,
     AnalysisSettings,
     CoastingInterval,
     FullPowerInterval,
     TrackResult,
 )
+from vahead_cli.frame.normalise import Track
+from vahead_cli.physics import HIGHWAY_SPEED_MPS
 
 NAN = float("nan")
 

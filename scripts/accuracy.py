@@ -27,11 +27,11 @@ from typing import Any
 
 import numpy as np
 
+from vahead_cli.estimation.methods import get_estimator
+from vahead_cli.estimation.pipeline import AnalysisSettings, analyze_frame
 from vahead_cli.frame import DriveFrame
-from vahead_cli.methods import get_estimator
-from vahead_cli.pipeline import AnalysisSettings, analyze_frame
 from vahead_cli.readers import read_drive
-from vahead_cli.results import results_document
+from vahead_cli.runfolder.results import results_document
 from vahead_cli.simulate import (
     DriverParams,
     Environment,

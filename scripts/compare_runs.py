@@ -36,9 +36,9 @@ def sample_logs(root: Path) -> list[Path]:
     """Every drive log of ``sample_logs/`` (bags are folders), sorted."""
     logs = []
     for entry in sorted((root / "sample_logs").iterdir()):
-        if entry.name.endswith((".mcap", ".bag", ".csv.gz")) and ".truth." not in entry.name:
-            logs.append(entry)
-        elif entry.is_dir() and (entry / "metadata.yaml").exists():
+        if (entry.name.endswith((".mcap", ".bag", ".csv.gz")) and ".truth." not in entry.name) or (
+            entry.is_dir() and (entry / "metadata.yaml").exists()
+        ):
             logs.append(entry)
     return logs
 

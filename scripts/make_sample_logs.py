@@ -38,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     """Write every sample; return 1 if a size limit is exceeded."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "sample_logs")
-    parser.add_argument("--package", type=Path, default=ROOT / "src" / "vahead_cli" / "sample")
+    parser.add_argument("--package", type=Path, default=ROOT / "vahead_cli" / "sample")
     args = parser.parse_args(argv)
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)

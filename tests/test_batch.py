@@ -19,7 +19,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from synth import SynthTruck, make_frame
-from vahead_cli.batch import (
+from vahead_cli.apps.batch import (
     FAILURE_COLUMNS,
     TARGET_COLUMNS,
     BatchOptions,
@@ -35,9 +35,9 @@ from vahead_cli.batch import (
     run_name,
     target_rows,
 )
+from vahead_cli.apps.jobs import analyze_log
 from vahead_cli.cli.main import main
 from vahead_cli.errors import InputFileError, MissingExtraError, ResultsError, VaheadError
-from vahead_cli.jobs import analyze_log
 from vahead_cli.report.fleet import (
     estimates_per_hour_figure,
     failures_figure,

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from vahead_cli import csvtext
+from vahead_cli.runfolder import csvtext
 
 
 def _written(frame: pd.DataFrame) -> tuple[str, dict[str, np.ndarray]]:

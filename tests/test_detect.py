@@ -7,7 +7,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from vahead_cli.detect import (
+from vahead_cli.estimation.detect import (
     CoastingAcceptance,
     CoastingSettings,
     FullPowerSettings,

@@ -7,13 +7,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vahead_cli.estimate import (
+from vahead_cli.estimation.estimators import (
     EstimatorSettings,
     MassEstimator,
     MaxForceEstimator,
     measured_critical_grade_pct,
 )
-from vahead_cli.model import VehicleParams
+from vahead_cli.physics import VehicleParams
 
 P = VehicleParams()
 E = EstimatorSettings()

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from vahead_cli.filters import (
+from vahead_cli.estimation.filters import (
     KalmanFilter,
     KalmanSettings,
     RecursiveLeastSquares,

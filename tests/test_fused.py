@@ -1,6 +1,7 @@
-"""The compiled thesis pass (:mod:`vahead_cli.fused`) gives the numpy path's results.
+"""The compiled thesis pass (:mod:`vahead_cli.estimation.fused`) gives the numpy path's results.
 
-The numpy path of :func:`vahead_cli.pipeline.estimate_track` is the reference: same intervals
+The numpy path of :func:`vahead_cli.estimation.pipeline.estimate_track` is the reference: same
+intervals
 and verdicts, same coasting and full-power samples, same NaN pattern, every other column
 equal to rounding (1e-12 of its scale) — on simulated drives (scenarios ``short``, ``thesis``,
 ``truck-b``) with radar dropouts and grade gaps, on a 40 t truck whose first accepted mass
@@ -25,11 +26,11 @@ pytest.importorskip("numba")
 
 from synth import SynthTruck, make_frame
 from test_reference_equal import assert_same
-from vahead_cli import fused, pipeline
 from vahead_cli.errors import MissingExtraError
+from vahead_cli.estimation import fused, pipeline
+from vahead_cli.estimation.pipeline import AnalysisSettings, TrackResult, estimate_track
 from vahead_cli.frame import DriveFrame
 from vahead_cli.frame.normalise import Track, target_tracks
-from vahead_cli.pipeline import AnalysisSettings, TrackResult, estimate_track
 from vahead_cli.readers import read_drive
 from vahead_cli.simulate import builtin_scenario, simulate, write_drive
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vahead_cli.model import (
+from vahead_cli.physics import (
     VehicleParams,
     critical_grade_pct,
     grade_to_rad,

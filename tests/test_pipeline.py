@@ -9,9 +9,14 @@ import pandas as pd
 import pytest
 
 from synth import SynthTruck, make_frame
+from vahead_cli.estimation.pipeline import (
+    AnalysisSettings,
+    analyze_frame,
+    analyze_own,
+    estimate_track,
+)
 from vahead_cli.frame import DriveFrame
 from vahead_cli.frame.normalise import target_tracks
-from vahead_cli.pipeline import AnalysisSettings, analyze_frame, analyze_own, estimate_track
 
 TRUCK = SynthTruck()
 TRUE_POWER_W = TRUCK.max_force_n * 80 / 3.6

@@ -1,11 +1,12 @@
 """The fast paths give the results of the plain ones.
 
-* The batch thesis pass (:func:`vahead_cli.pipeline.estimate_track`) against the per-sample
+* The batch thesis pass (:func:`vahead_cli.estimation.pipeline.estimate_track`) against the
+per-sample
   Python reference of ``benchmarks/reference.py``: same intervals and verdicts, per-sample
   columns equal to rounding, on drives synthesised from eq. (3.7) (light and heavy trucks, so
   the 31 t c_r switch recomputes the pass), with radar dropouts and noise, and on a drive of
   the independent simulator.
-* The reference's scalar Kalman block against :class:`vahead_cli.filters.KalmanFilter`.
+* The reference's scalar Kalman block against :class:`vahead_cli.estimation.filters.KalmanFilter`.
 * The batch Kalman filter from a state of unknown history (the covariance recursion run
   anew) against the one from the cached gain table.
 """
@@ -20,16 +21,16 @@ import numpy as np
 import pytest
 
 from synth import SynthTruck, make_frame
-from vahead_cli.filters import (
+from vahead_cli.estimation.filters import (
     CvState,
     KalmanFilter,
     KalmanSettings,
     initial_states,
     kalman_filter_batch,
 )
+from vahead_cli.estimation.pipeline import AnalysisSettings, TrackResult, estimate_track
 from vahead_cli.frame import DriveFrame
 from vahead_cli.frame.normalise import Track, target_tracks
-from vahead_cli.pipeline import AnalysisSettings, TrackResult, estimate_track
 from vahead_cli.readers import read_drive
 from vahead_cli.simulate import builtin_scenario, simulate, write_drive
 

@@ -20,12 +20,8 @@ import pandas as pd
 import pytest
 from mcap.writer import Writer
 
-from vahead_cli.cli.main import main
-from vahead_cli.errors import InputFileError, VaheadError
-from vahead_cli.jobs import analyze_log
-from vahead_cli.messages import CAMERA, EGO, MAP, RADAR
-from vahead_cli.pipeline import AnalysisSettings
-from vahead_cli.regress import (
+from vahead_cli.apps.jobs import analyze_log
+from vahead_cli.apps.regress import (
     ANALYSIS_METRICS,
     BASELINE_SCHEMA,
     METRIC_BY_NAME,
@@ -41,6 +37,10 @@ from vahead_cli.regress import (
     validation_metrics,
     verdict,
 )
+from vahead_cli.cli.main import main
+from vahead_cli.errors import InputFileError, VaheadError
+from vahead_cli.estimation.pipeline import AnalysisSettings
+from vahead_cli.messages import CAMERA, EGO, MAP, RADAR
 
 sys.path.insert(0, str(Path(__file__).parent))
 from synth import SynthTruck, make_frame
@@ -378,7 +378,7 @@ def test_spawned_workers_give_the_numbers_of_the_in_process_run(logs: Path) -> N
 def test_a_crash_on_one_log_is_its_error_with_the_traceback(
     logs: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import vahead_cli.regress as regress_module
+    import vahead_cli.apps.regress as regress_module
 
     real = regress_module.analyze_log
 
@@ -536,7 +536,7 @@ def test_own_vehicle_metrics_come_from_validate_when_installed(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """A log with own-vehicle truth columns is validated through ``validate_log``."""
-    import vahead_cli.regress as regress_module
+    import vahead_cli.apps.regress as regress_module
 
     log = write_csv_log(tmp_path, "own", SynthTruck(), seed=6)
     data = pd.read_csv(log, dtype={"target_id": "string"})
@@ -581,9 +581,9 @@ def test_own_vehicle_metrics_come_from_validate_when_installed(
 
 def test_simulated_drive_with_own_truth_is_validated(tmp_path: Path) -> None:
     """A simulator log carries the own vehicle's CAN truth: validate adds the own_* metrics."""
-    validation = pytest.importorskip("vahead_cli.validation")
+    validation = pytest.importorskip("vahead_cli.apps.validation")
     if not hasattr(validation, "validate_log"):
-        pytest.skip("vahead_cli.validation has no validate_log yet")
+        pytest.skip("vahead_cli.apps.validation has no validate_log yet")
     from vahead_cli.simulate import load_scenario, simulate, write_drive
 
     write_drive(simulate(load_scenario("short"), seed=1), tmp_path / "sim" / "short.mcap")

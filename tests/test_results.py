@@ -12,12 +12,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from vahead_cli import results
 from vahead_cli.errors import OutputError
-from vahead_cli.methods import get_estimator
-from vahead_cli.pipeline import DriveResult, analyze_frame
+from vahead_cli.estimation.methods import get_estimator
+from vahead_cli.estimation.pipeline import DriveResult, analyze_frame
 from vahead_cli.readers import read_drive
-from vahead_cli.results import (
+from vahead_cli.runfolder import results
+from vahead_cli.runfolder.results import (
     SCHEMA,
     check_output_file,
     check_run_dir,

@@ -12,10 +12,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from synth import SynthTruck, make_frame
-from vahead_cli.estimate import RobustSettings
+from vahead_cli.estimation.estimators import RobustSettings
+from vahead_cli.estimation.methods import get_estimator
+from vahead_cli.estimation.pipeline import AnalysisSettings, TrackResult, analyze_frame
 from vahead_cli.frame import DriveFrame
-from vahead_cli.methods import get_estimator
-from vahead_cli.pipeline import AnalysisSettings, TrackResult, analyze_frame
 
 ROBUST = get_estimator("vahead")
 # The synthetic world of tests/synth.py uses the thesis's ρ = 1.125 and C_dA = 7 m²: give the
@@ -132,7 +132,7 @@ def test_critical_grade_needs_no_cda_prior() -> None:
 
 
 def test_results_carry_the_robust_keys(tmp_path: Path) -> None:
-    from vahead_cli.results import write_results
+    from vahead_cli.runfolder.results import write_results
 
     frame, _ = make_frame(BASE, duration_s=1200.0, noise=True)
     res = analyze_frame(frame, SETTINGS, estimator=ROBUST)
@@ -174,7 +174,7 @@ def test_information_study_hands_the_method_exactly_the_truth() -> None:
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
     import accuracy
 
-    from vahead_cli.pipeline import AnalysisSettings
+    from vahead_cli.estimation.pipeline import AnalysisSettings
 
     base, settings = accuracy.scenarios(10)[3], AnalysisSettings()
     assert accuracy.given_variant(base, settings, set()) == (base, settings)
@@ -196,7 +196,7 @@ def _envelope_by_every_point(
     p: np.ndarray, enabled: np.ndarray, start: int, stop: int, rs: RobustSettings, dt: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """The envelope evaluated afresh at every point: what the incremental form must equal."""
-    from vahead_cli.methods.robust import _full_power_mask, sustained_power
+    from vahead_cli.estimation.robust import _full_power_mask, sustained_power
 
     out = np.full(stop - start, np.nan)
     min_run = int(np.ceil(rs.full_power_min_duration_s / dt))
@@ -220,7 +220,7 @@ def _envelope_by_every_point(
 def test_envelope_power_equals_evaluating_every_point(
     seed: int, n: int, start_share: float, enabled_share: float
 ) -> None:
-    from vahead_cli.methods.robust import _envelope_power
+    from vahead_cli.estimation.robust import _envelope_power
 
     rng = np.random.default_rng(seed)
     # Plateaus and records: the specific power of pulls at several levels, with noise.
@@ -238,7 +238,7 @@ def test_envelope_power_equals_evaluating_every_point(
 def test_envelope_power_follows_each_new_record() -> None:
     """Two pulls, the second stronger: P/m is the first pull's level until the second one has
     lasted the minimum run, then the second's — as evaluating every point gives."""
-    from vahead_cli.methods.robust import _envelope_power
+    from vahead_cli.estimation.robust import _envelope_power
 
     dt, rs = 0.05, RobustSettings()
     p = np.concatenate(
@@ -264,7 +264,7 @@ def test_one_high_sample_does_not_take_full_power_away(
 ) -> None:
     """A pull at ``level`` W/kg with one sample ``spike`` times higher (a hold step of a slow
     radar in the acceleration): P/m is the pull's, not NaN and not the spike's."""
-    from vahead_cli.methods.robust import _envelope_power
+    from vahead_cli.estimation.robust import _envelope_power
 
     rng = np.random.default_rng(seed)
     p = level + rng.normal(0.0, 0.01 * level, 400)
@@ -279,7 +279,7 @@ def test_a_fit_whose_c_air_interval_reaches_zero_is_no_estimate(
 ) -> None:
     """Every coast of the drive fitted with C_air uncertain beyond its value: no mass, power
     or critical grade (an unbounded mass is no estimate); with the real fit, all three."""
-    import vahead_cli.methods.robust as robust
+    import vahead_cli.estimation.robust as robust
 
     frame, _ = make_frame(BASE, duration_s=1800.0)
     real = _robust(frame)
@@ -307,7 +307,7 @@ def test_a_refit_without_full_power_keeps_the_last_p_per_m(
     """Only the first fit's envelope finds full power: later fits keep its P/m, so the
     reported power is the final mass times that P/m — never an earlier sample's power with
     an earlier mass."""
-    import vahead_cli.methods.robust as robust
+    import vahead_cli.estimation.robust as robust
 
     envelope = robust._envelope_power
     calls: list[int] = []
@@ -340,7 +340,7 @@ def test_sustained_power_is_the_least_p_of_the_last_run(
     seed: int, n: int, min_run: int, enabled_share: float
 ) -> None:
     """At each sample, the least p of the last ``min_run`` samples, −inf unless all enabled."""
-    from vahead_cli.methods.robust import sustained_power
+    from vahead_cli.estimation.robust import sustained_power
 
     rng = np.random.default_rng(seed)
     p = rng.normal(5.0, 3.0, n)

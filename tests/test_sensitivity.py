@@ -10,12 +10,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from vahead_cli.apps.jobs import render_report
+from vahead_cli.apps.sensitivity import SensitivityResult, run_sensitivity, variants
 from vahead_cli.cli.main import main
 from vahead_cli.frame import DriveFrame
-from vahead_cli.jobs import render_report
-from vahead_cli.model import VehicleParams
+from vahead_cli.physics import VehicleParams
 from vahead_cli.report.load import load_run
-from vahead_cli.sensitivity import SensitivityResult, run_sensitivity, variants
 
 
 def test_variants_one_at_a_time_and_grid() -> None:

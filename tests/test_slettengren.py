@@ -9,17 +9,17 @@ import numpy as np
 import pytest
 
 from synth import AREA, CD, RHO, SynthTruck, make_frame
-from vahead_cli.frame.normalise import Track
-from vahead_cli.methods import get_estimator
-from vahead_cli.methods.slettengren import (
+from vahead_cli.estimation.methods import get_estimator
+from vahead_cli.estimation.pipeline import AnalysisSettings, analyze_frame, estimate_track
+from vahead_cli.estimation.slettengren import (
     SlettengrenSettings,
     coasting_mask,
     critical_grade_from_lumped_pct,
     estimate_track_slettengren,
 )
-from vahead_cli.model import HIGHWAY_SPEED_MPS, critical_grade_pct
-from vahead_cli.pipeline import AnalysisSettings, analyze_frame, estimate_track
-from vahead_cli.results import results_document
+from vahead_cli.frame.normalise import Track
+from vahead_cli.physics import HIGHWAY_SPEED_MPS, critical_grade_pct
+from vahead_cli.runfolder.results import results_document
 
 G = 9.82
 #: A weak synthetic truck: on every grade above 2 % its full-load force (7 kN) is below the

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from vahead_cli.errors import TruthFileError
-from vahead_cli.truth import load_truth, truth_for
+from vahead_cli.runfolder.truth import load_truth, truth_for
 
 GOOD = {"schema": "vahead.truth/1", "targets": {"17": {"mass_kg": 21120, "cd": 0.7, "cr": 0.007}}}
 

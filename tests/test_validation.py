@@ -11,14 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from vahead_cli.cli.main import main
-from vahead_cli.errors import InputFileError
-from vahead_cli.estimate import RobustSettings
-from vahead_cli.evaluate import detector_confusion
-from vahead_cli.frame import DriveFrame, FrameMeta
-from vahead_cli.model import VehicleParams
-from vahead_cli.report.load import load_run
-from vahead_cli.validation import (
+from vahead_cli.apps.validation import (
     TRUTH_COLUMNS,
     FullLoadCurve,
     OwnVehicle,
@@ -32,6 +25,13 @@ from vahead_cli.validation import (
     validate_frame,
     validate_log,
 )
+from vahead_cli.cli.main import main
+from vahead_cli.errors import InputFileError
+from vahead_cli.estimation.estimators import RobustSettings
+from vahead_cli.evaluate import detector_confusion
+from vahead_cli.frame import DriveFrame, FrameMeta
+from vahead_cli.physics import VehicleParams
+from vahead_cli.report.load import load_run
 
 KMH = 1 / 3.6
 

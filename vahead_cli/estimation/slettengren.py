@@ -32,22 +32,22 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from vahead_cli.detect import intervals
-from vahead_cli.estimate import measured_critical_grade_pct
-from vahead_cli.frame.normalise import Track
-from vahead_cli.model import (
-    HIGHWAY_SPEED_MPS,
-    VehicleParams,
-    kappa_per_m,
-    max_power_w,
-    specific_road_load_mps2,
-)
-from vahead_cli.pipeline import (
+from vahead_cli.estimation.detect import intervals
+from vahead_cli.estimation.estimators import measured_critical_grade_pct
+from vahead_cli.estimation.pipeline import (
     SAMPLE_COLUMNS,
     AnalysisSettings,
     CoastingInterval,
     FullPowerInterval,
     TrackResult,
+)
+from vahead_cli.frame.normalise import Track
+from vahead_cli.physics import (
+    HIGHWAY_SPEED_MPS,
+    VehicleParams,
+    kappa_per_m,
+    max_power_w,
+    specific_road_load_mps2,
 )
 
 FloatArray = npt.NDArray[np.float64]

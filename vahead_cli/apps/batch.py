@@ -55,7 +55,7 @@ from vahead_cli.errors import (
     VaheadError,
 )
 from vahead_cli.readers.detect import CAN_FORMATS, LOG_SUFFIXES, detect_format
-from vahead_cli.results import check_run_dir, write_bytes_atomic
+from vahead_cli.runfolder.results import check_run_dir, write_bytes_atomic
 
 Status = Literal["ok", "failed", "error"]
 Record = dict[str, Any]
@@ -171,7 +171,7 @@ class BatchOptions:
 
     #: Signal map (TOML), or None for the built-in map.
     signal_map: Path | None = None
-    #: Estimation method (``vahead_cli.methods``); the default of ``vahead analyze``.
+    #: Estimation method (``vahead_cli.estimation.methods``); the default of ``vahead analyze``.
     method: str = "vahead"
     #: Situation detector (``thesis`` or ``slettengren``), as ``vahead analyze --detector``.
     detector: str = "thesis"
@@ -489,7 +489,7 @@ def run_log(task: LogTask) -> Record:
         ``log``, ``run``, ``status``, ``error``, ``error_type``, ``rows`` (the fleet-table
         rows of its targets), ``drive_duration_s`` [s] and ``wall_s`` [s]: plain values only.
     """
-    from vahead_cli.jobs import analyze_log, truth_beside
+    from vahead_cli.apps.jobs import analyze_log, truth_beside
 
     started = time.perf_counter()
     runs_dir = Path(task.runs_dir)
@@ -1188,10 +1188,10 @@ def run_batch(
         The manifest is corrupt (with ``resume``), another batch writes to ``out_dir``, or
         the outputs cannot be written.
     """
-    from vahead_cli.jobs import estimator_name
-    from vahead_cli.methods import get_estimator
+    from vahead_cli.apps.jobs import estimator_name
+    from vahead_cli.apps.validation import load_vehicle_file
+    from vahead_cli.estimation.methods import get_estimator
     from vahead_cli.readers import load_signal_map
-    from vahead_cli.validation import load_vehicle_file
 
     out = Path(os.path.abspath(out_dir))
     if out.exists() and not out.is_dir():

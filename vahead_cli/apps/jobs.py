@@ -17,13 +17,13 @@ from typing import Any
 
 import pandas as pd
 
+from vahead_cli.apps.validation import load_vehicle_file, with_vehicle
 from vahead_cli.errors import InputFileError, OutputError, VaheadError
-from vahead_cli.methods import get_estimator
-from vahead_cli.pipeline import AnalysisSettings, DriveResult, analyze_frame
+from vahead_cli.estimation.methods import get_estimator
+from vahead_cli.estimation.pipeline import AnalysisSettings, DriveResult, analyze_frame
 from vahead_cli.readers import read_drive
-from vahead_cli.results import check_run_dir, write_run
-from vahead_cli.truth import load_truth
-from vahead_cli.validation import load_vehicle_file, with_vehicle
+from vahead_cli.runfolder.results import check_run_dir, write_run
+from vahead_cli.runfolder.truth import load_truth
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -151,7 +151,7 @@ def render_report(
     """Draw figures, tables and report.html of a run folder; returns the error-table text.
 
     ``estimates``: the table just written into its estimates.csv
-    (:attr:`vahead_cli.results.WrittenRun.estimates`), so the file is not read back.
+    (:attr:`vahead_cli.runfolder.results.WrittenRun.estimates`), so the file is not read back.
     """
     from vahead_cli.report import render_run
 

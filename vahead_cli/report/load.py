@@ -21,6 +21,7 @@ import numpy.typing as npt
 import pandas as pd
 
 from vahead_cli.errors import ResultsError
+from vahead_cli.estimation.pipeline import SAMPLE_COLUMNS
 from vahead_cli.evaluate import (
     ANY_TARGET,
     RESULTS_SCHEMA,
@@ -30,8 +31,7 @@ from vahead_cli.evaluate import (
     parse_targets,
     parse_truth,
 )
-from vahead_cli.pipeline import SAMPLE_COLUMNS
-from vahead_cli.truth import reject_json_constant
+from vahead_cli.runfolder.truth import reject_json_constant
 
 VALIDATION_SCHEMA: Final = "vahead.validation/1"
 SENSITIVITY_SCHEMA: Final = "vahead.sensitivity/1"
@@ -322,7 +322,7 @@ def estimates_as_read(table: pd.DataFrame, path: Path) -> pd.DataFrame:
     ----------
     table
         The table as written: float columns with the values the file holds
-        (:attr:`vahead_cli.results.WrittenRun.estimates`), any other columns as they were.
+        (:attr:`vahead_cli.runfolder.results.WrittenRun.estimates`), any other columns as they were.
     path
         The estimates.csv it was written to (named in messages).
 
@@ -590,7 +590,8 @@ def load_run(run_dir: Path, *, estimates: pd.DataFrame | None = None) -> RunData
         A folder written by ``vahead analyze``/``validate``/``sensitivity --out``.
     estimates
         The table just written into its estimates.csv, with floats as the file holds them
-        (:attr:`vahead_cli.results.WrittenRun.estimates`): used instead of reading the file
+        (:attr:`vahead_cli.runfolder.results.WrittenRun.estimates`): used instead of reading the
+        file
         back, with the same result (:func:`estimates_as_read`).
 
     Returns

@@ -52,8 +52,8 @@ def command(
     nominal run's results.json/estimates.csv and report to --out, prints every run and says
     how far mass and critical grade move.
     """
-    from vahead_cli.jobs import render_report
-    from vahead_cli.sensitivity import sensitivity_log, sensitivity_table
+    from vahead_cli.apps.jobs import render_report
+    from vahead_cli.apps.sensitivity import sensitivity_log, sensitivity_table
 
     result = sensitivity_log(
         list(logs),

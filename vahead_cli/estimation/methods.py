@@ -1,4 +1,4 @@
-"""Estimation methods beside the thesis pass of :mod:`vahead_cli.pipeline`.
+"""Estimation methods beside the thesis pass of :mod:`vahead_cli.estimation.pipeline`.
 
 ``get_estimator(name)`` returns the track estimator of a method/detector name:
 ``"thesis"`` (the thesis method, detector of section 4.1), ``"slettengren"`` (the fixed-limit
@@ -12,12 +12,12 @@ import importlib
 import importlib.util
 
 from vahead_cli.errors import VaheadError
-from vahead_cli.pipeline import TrackEstimator, estimate_track
+from vahead_cli.estimation.pipeline import TrackEstimator, estimate_track
 
 #: name -> (module, attribute) of each track estimator besides the thesis one.
 _METHODS: dict[str, tuple[str, str]] = {
-    "slettengren": ("vahead_cli.methods.slettengren", "estimate_track_slettengren"),
-    "vahead": ("vahead_cli.methods.robust", "estimate_track_robust"),
+    "slettengren": ("vahead_cli.estimation.slettengren", "estimate_track_slettengren"),
+    "vahead": ("vahead_cli.estimation.robust", "estimate_track_robust"),
 }
 
 

@@ -19,9 +19,9 @@ import numpy as np
 import pandas as pd
 
 from vahead_cli import __version__
-from vahead_cli.csvtext import FloatArray, write_csv
 from vahead_cli.errors import OutputError
-from vahead_cli.pipeline import DriveResult, TrackResult
+from vahead_cli.estimation.pipeline import DriveResult, TrackResult
+from vahead_cli.runfolder.csvtext import FloatArray, write_csv
 
 SCHEMA = "vahead.results/1"
 
@@ -262,7 +262,8 @@ def write_csv_atomic(path: Path, frame: pd.DataFrame) -> dict[str, FloatArray]:
     """Write a DataFrame as CSV atomically (floats as ``%.10g``, NaN as empty fields).
 
     The bytes of ``frame.to_csv(index=False, float_format="%.10g")``, formatted with numpy
-    in blocks (:mod:`vahead_cli.csvtext`): pandas' per-value formatting took 11 s for a 10 h
+    in blocks (:mod:`vahead_cli.runfolder.csvtext`): pandas' per-value formatting took 11 s for a
+    10 h
     estimates.csv.
 
     Returns

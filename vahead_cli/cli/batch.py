@@ -81,7 +81,7 @@ def command(
     Each log gets its own run folder under --out/runs/; a log that fails is listed in
     failures.csv and does not stop the batch. See docs/fleet.md.
     """
-    from vahead_cli.batch import BatchOptions, run_batch
+    from vahead_cli.apps.batch import BatchOptions, run_batch
 
     if jobs is not None and scheduler is not None:
         raise click.UsageError("give either --jobs (local processes) or --scheduler (Dask)")

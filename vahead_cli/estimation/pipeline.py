@@ -10,7 +10,7 @@ carried over. Full-power samples before that event use the mass estimate of the 
 
 The pass runs either as numpy array work with the events in Python (the reference, always
 available) or, when numba is installed (the ``fast`` extra), as the compiled loops of
-:mod:`vahead_cli.fused` — passes, events and per-sample outputs in one kernel per track,
+:mod:`vahead_cli.estimation.fused` — passes, events and per-sample outputs in one kernel per track,
 tested equal to the numpy path. ``VAHEAD_JIT=0`` in the environment (read once, at the first
 estimate) keeps the numpy path; ``estimate_track``'s ``compiled`` argument chooses per call.
 """
@@ -27,7 +27,8 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from vahead_cli.detect import (
+from vahead_cli.errors import MissingExtraError
+from vahead_cli.estimation.detect import (
     CoastingAcceptance,
     CoastingSettings,
     FullPowerSettings,
@@ -38,15 +39,14 @@ from vahead_cli.detect import (
     intervals,
     running_maximum,
 )
-from vahead_cli.errors import MissingExtraError
-from vahead_cli.estimate import (
+from vahead_cli.estimation.estimators import (
     EstimatorSettings,
     MassEstimator,
     MaxForceEstimator,
     RobustSettings,
     measured_critical_grade_pct,
 )
-from vahead_cli.filters import (
+from vahead_cli.estimation.filters import (
     CvState,
     KalmanSettings,
     _gain_table,
@@ -55,7 +55,7 @@ from vahead_cli.filters import (
 )
 from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.frame.normalise import NormaliseSettings, Track, own_track, target_tracks
-from vahead_cli.model import (
+from vahead_cli.physics import (
     HIGHWAY_SPEED_MPS,
     VehicleParams,
     critical_grade_pct,
@@ -199,7 +199,7 @@ class DriveResult:
 
 ProgressFn = Callable[[int, int], None]
 #: An estimator of one track: the thesis method (:func:`estimate_track`) or one of
-#: :mod:`vahead_cli.methods`.
+#: :mod:`vahead_cli.estimation.methods`.
 TrackEstimator = Callable[["Track", "AnalysisSettings"], "TrackResult"]
 
 
@@ -362,9 +362,9 @@ def _jit_default() -> bool:
 
 @lru_cache(maxsize=1)
 def _fused_module() -> ModuleType | None:
-    """:mod:`vahead_cli.fused` when numba imports, else None (imported on first use)."""
+    """:mod:`vahead_cli.estimation.fused` when numba imports, else None (imported on first use)."""
     try:
-        from vahead_cli import fused
+        from vahead_cli.estimation import fused
     except ImportError:
         return None
     return fused
@@ -390,7 +390,7 @@ def estimate_track(
 ) -> TrackResult:
     """The thesis method on one track (figures 4.3 and 5.1).
 
-    ``compiled`` chooses the kernels: True the compiled loops of :mod:`vahead_cli.fused`
+    ``compiled`` chooses the kernels: True the compiled loops of :mod:`vahead_cli.estimation.fused`
     (numba), False the numpy array passes, None (default) the compiled ones when numba is
     installed and ``VAHEAD_JIT`` is not ``0``. Both give the same results up to rounding.
     """
@@ -523,7 +523,8 @@ def estimate_track(
     )
 
 
-#: The per-sample columns :func:`vahead_cli.fused.thesis_track` writes, in its order: every
+#: The per-sample columns :func:`vahead_cli.estimation.fused.thesis_track` writes, in its order:
+#: every
 #: column of estimates.csv after the three the track itself gives (speed, accel, grade).
 _KERNEL_COLUMNS = SAMPLE_COLUMNS[3:]
 
@@ -531,7 +532,7 @@ _KERNEL_COLUMNS = SAMPLE_COLUMNS[3:]
 def _estimate_track_fused(
     fused: ModuleType, track: Track, settings: AnalysisSettings
 ) -> TrackResult:
-    """:func:`estimate_track` through the compiled kernel :func:`vahead_cli.fused.thesis_track`.
+    """:func:`estimate_track` through the compiled kernel :func:`~.fused.thesis_track`.
 
     Every threshold goes in as a plain float from the settings; the kernel returns the
     per-sample columns and one row per interval, which become the result's dataclasses here.

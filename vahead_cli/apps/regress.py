@@ -1,9 +1,10 @@
 """CI regression of the estimators' accuracy on stored logs (``vahead regress``, issue 6).
 
 Every log in the searched folders that has a truth file beside it (``<log>.truth.json``, see
-:func:`vahead_cli.jobs.truth_beside`) is analysed by the one code path of ``vahead analyze``
-(:func:`vahead_cli.jobs.analyze_log`) into a temporary folder, and by ``validate`` where the log
-carries own-vehicle truth and :mod:`vahead_cli.validation` is installed. Its error metrics
+:func:`vahead_cli.apps.jobs.truth_beside`) is analysed by the one code path of ``vahead analyze``
+(:func:`vahead_cli.apps.jobs.analyze_log`) into a temporary folder, and by ``validate`` where the
+log
+carries own-vehicle truth and :mod:`vahead_cli.apps.validation` is installed. Its error metrics
 (:data:`METRICS`, computed by :func:`vahead_cli.evaluate.summary_metrics`) are compared with a
 stored baseline; a metric worse than its tolerance is a regression.
 
@@ -53,7 +54,10 @@ from typing import Any, Final, Literal
 import pandas as pd
 
 from vahead_cli import __version__
+from vahead_cli.apps.jobs import analyze_log, estimator_name, truth_beside
 from vahead_cli.errors import InputFileError, ResultsError, VaheadError
+from vahead_cli.estimation.methods import get_estimator
+from vahead_cli.estimation.pipeline import AnalysisSettings
 from vahead_cli.evaluate import (
     Confusion,
     detector_confusions,
@@ -66,10 +70,7 @@ from vahead_cli.evaluate import (
     target_errors,
 )
 from vahead_cli.frame.schema import VALIDATE_COLUMNS
-from vahead_cli.jobs import analyze_log, estimator_name, truth_beside
-from vahead_cli.methods import get_estimator
-from vahead_cli.pipeline import AnalysisSettings
-from vahead_cli.results import check_output_file, write_bytes_atomic, write_json_atomic
+from vahead_cli.runfolder.results import check_output_file, write_bytes_atomic, write_json_atomic
 
 BASELINE_SCHEMA: Final = "vahead.regress-baseline/1"
 #: Default baseline file name inside the first searched folder.
@@ -281,7 +282,7 @@ def discover_logs(roots: Sequence[Path]) -> Discovery:
     """Every log with a truth file beside it under ``roots``, searched recursively.
 
     A log is any file or folder for which ``<name without suffix>.truth.json`` exists beside it
-    (:func:`vahead_cli.jobs.truth_beside`); whether the readers accept it is found out when it
+    (:func:`vahead_cli.apps.jobs.truth_beside`); whether the readers accept it is found out when it
     is run, so a damaged log is reported rather than silently skipped. ROS 2 bag folders are
     logs themselves and are not descended into; hidden entries (``.name``) are skipped. A root
     may itself be a log.
@@ -356,7 +357,7 @@ class RunSpec:
 
     method: str = "vahead"
     detector: str = "thesis"
-    #: None = the defaults of :class:`~vahead_cli.pipeline.AnalysisSettings`.
+    #: None = the defaults of :class:`~vahead_cli.estimation.pipeline.AnalysisSettings`.
     settings: AnalysisSettings | None = None
 
 
@@ -525,11 +526,11 @@ def validation_metrics(path: Path) -> dict[str, float | None]:
 
 
 def _validate_function() -> Callable[..., Any] | None:
-    """``vahead_cli.validation.validate_log`` when installed, else None."""
+    """``vahead_cli.apps.validation.validate_log`` when installed, else None."""
     try:
-        module = importlib.import_module("vahead_cli.validation")
+        module = importlib.import_module("vahead_cli.apps.validation")
     except ModuleNotFoundError as err:
-        if err.name != "vahead_cli.validation":
+        if err.name != "vahead_cli.apps.validation":
             raise
         return None
     fn = getattr(module, "validate_log", None)
@@ -589,7 +590,9 @@ def run_case(case: LogCase, spec: RunSpec) -> LogRun:
             if all(job.result.frame.has(c) for c in VALIDATE_COLUMNS):
                 own = _run_validate(case, spec, Path(tmp) / "validate")
                 if own is None:
-                    note = "vahead_cli.validation is not installed: own-vehicle metrics skipped"
+                    note = (
+                        "vahead_cli.apps.validation is not installed: own-vehicle metrics skipped"
+                    )
                 else:
                     metrics.update(own)
                     validated = True

@@ -67,7 +67,7 @@ def command(
     no regression, 1 = a metric worse than its tolerance or a log that failed, 2 = bad input
     (no logs found, bad baseline).
     """
-    from vahead_cli.regress import LogRun, regress
+    from vahead_cli.apps.regress import LogRun, regress
 
     failed = 0
 

@@ -1,7 +1,7 @@
 """The fleet summary of a ``vahead batch``: figures and one self-contained HTML page.
 
 Input is the three tables of a batch (``targets``, ``logs``, ``failures``; columns as in
-:mod:`vahead_cli.batch`). Every figure function draws into the given Axes or a new Figure and
+:mod:`vahead_cli.apps.batch`). Every figure function draws into the given Axes or a new Figure and
 returns the Figure (Figure API only, no pyplot state); :func:`render_fleet` encodes them as
 PNG and builds ``fleet.html`` (inline CSS, images as data URIs, every text escaped).
 """

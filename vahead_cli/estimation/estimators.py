@@ -13,8 +13,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 import numpy.typing as npt
 
-from vahead_cli.filters import RecursiveLeastSquares, rls_scalar_batch
-from vahead_cli.model import VehicleParams, specific_road_load_mps2
+from vahead_cli.estimation.filters import RecursiveLeastSquares, rls_scalar_batch
+from vahead_cli.physics import VehicleParams, specific_road_load_mps2
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -181,7 +181,7 @@ class RobustSettings:
     ----------
     rho_kg_m3
         Air density [kg/m³] to turn C_air into mass, with the nominal C_d·A of
-        :class:`~vahead_cli.model.VehicleParams` (7.0 m², Table 4.1): 1.225, the ISA
+        :class:`~vahead_cli.physics.VehicleParams` (7.0 m², Table 4.1): 1.225, the ISA
         sea-level value at 15 °C. Table 4.1's 1.125 corresponds to ≈ 40 °C; road air at
         −10…+35 °C spans 1.15–1.34.
     rho_range_kg_m3
@@ -310,7 +310,7 @@ def known_priors(
 ) -> RobustSettings:
     """The robust method's priors where the vehicle's parameters ``known`` are given.
 
-    ``known`` holds names of :class:`~vahead_cli.model.VehicleParams` fields whose value in
+    ``known`` holds names of :class:`~vahead_cli.physics.VehicleParams` fields whose value in
     ``params`` is known for the vehicle (from a vehicle file, or a sensitivity variant).
     ``rho_kg_m3`` gives the mass conversion its density (the interval's range
     ``known_rho_rel_tol`` about it); ``cr_light`` centres the c_r prior there with

@@ -1,7 +1,8 @@
 """Validation on the own vehicle against its own CAN truth (thesis 7.1, ``vahead validate``).
 
 The estimator runs on the own truck as if it were the target (own speed, acceleration from the
-speed, map grade at the own position: :func:`vahead_cli.pipeline.analyze_own`); its estimates
+speed, map grade at the own position: :func:`vahead_cli.estimation.pipeline.analyze_own`); its
+estimates
 are then compared with what the own CAN bus knows:
 
 - **true mass** = median of ``ego_mass_kg`` over the drive;
@@ -40,14 +41,14 @@ import numpy.typing as npt
 import pandas as pd
 
 from vahead_cli.errors import InputFileError, VaheadError
-from vahead_cli.estimate import RobustSettings, known_priors
+from vahead_cli.estimation.estimators import RobustSettings, known_priors
+from vahead_cli.estimation.methods import get_estimator
+from vahead_cli.estimation.pipeline import AnalysisSettings, DriveResult, analyze_own
 from vahead_cli.evaluate import Confusion, detector_confusion, error_pct
 from vahead_cli.frame.drive import DriveFrame
-from vahead_cli.methods import get_estimator
-from vahead_cli.model import VehicleParams, own_net_wheel_power_w
-from vahead_cli.pipeline import AnalysisSettings, DriveResult, analyze_own
+from vahead_cli.physics import VehicleParams, own_net_wheel_power_w
 from vahead_cli.readers import read_drive
-from vahead_cli.results import (
+from vahead_cli.runfolder.results import (
     check_run_dir,
     finite_or_none,
     make_run_dir,
@@ -278,7 +279,7 @@ def parse_vehicle(
 ) -> OwnVehicle:
     """Build an :class:`OwnVehicle` from a parsed vehicle file.
 
-    Keys (all optional): every field of :class:`~vahead_cli.model.VehicleParams`
+    Keys (all optional): every field of :class:`~vahead_cli.physics.VehicleParams`
     (``driveline_efficiency``, ``cd``, ``front_area_m2``, ``rho_kg_m3``, ``cr_light``,
     ``cr_heavy``, ``heavy_mass_kg``, ``g_mps2``); ``cr`` sets both c_r values (no 31 t
     switch); ``full_load_curve`` = ``[[rpm, N·m], ...]`` of the net flywheel torque, at least
@@ -557,7 +558,7 @@ class ValidationRun:
 
 def known_road_load(vehicle: OwnVehicle, robust: RobustSettings) -> RobustSettings:
     """The robust method's priors where the vehicle file knows the own truck
-    (:func:`~vahead_cli.estimate.known_priors` of the keys the file set)."""
+    (:func:`~vahead_cli.estimation.estimators.known_priors` of the keys the file set)."""
     return known_priors(robust, vehicle.params, vehicle.given)
 
 

@@ -36,12 +36,10 @@ import numpy as np
 import numpy.typing as npt
 from scipy.ndimage import minimum_filter1d
 
-from vahead_cli.detect import coasting_candidates, intervals
-from vahead_cli.estimate import RoadLoadFit, RobustSettings, fit_road_load
-from vahead_cli.filters import initial_states, kalman_filter_batch
-from vahead_cli.frame.normalise import Track
-from vahead_cli.model import HIGHWAY_SPEED_MPS, kappa_per_m, wheel_force_n
-from vahead_cli.pipeline import (
+from vahead_cli.estimation.detect import coasting_candidates, intervals
+from vahead_cli.estimation.estimators import RoadLoadFit, RobustSettings, fit_road_load
+from vahead_cli.estimation.filters import initial_states, kalman_filter_batch
+from vahead_cli.estimation.pipeline import (
     AnalysisSettings,
     CoastingInterval,
     FullPowerInterval,
@@ -49,6 +47,8 @@ from vahead_cli.pipeline import (
     _empty_samples,
     _kalman_for,
 )
+from vahead_cli.frame.normalise import Track
+from vahead_cli.physics import HIGHWAY_SPEED_MPS, kappa_per_m, wheel_force_n
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -375,7 +375,7 @@ def _full_power_mask(
 
 
 def _measured(track: Track, settings: AnalysisSettings) -> FloatArray:
-    from vahead_cli.estimate import measured_critical_grade_pct
+    from vahead_cli.estimation.estimators import measured_critical_grade_pct
 
     return measured_critical_grade_pct(
         track.grade_pct,

@@ -1,6 +1,7 @@
 """Compiled kernels of the thesis pass: one loop over the samples instead of many array passes.
 
-The batch pass of :mod:`vahead_cli.pipeline` is some 60–80 numpy passes over each track, four
+The batch pass of :mod:`vahead_cli.estimation.pipeline` is some 60–80 numpy passes over each
+track, four
 IIR filters and a prefix scan, and a Python loop over the events; each array pass is cheap,
 but together they cost ≈ 170 ns per sample. :func:`thesis_track` does the same work in
 compiled loops (numba, the optional ``fast`` extra: ``pip install 'vahead_cli[fast]'``), in
@@ -30,7 +31,7 @@ of numpy's pairwise order.
 
 Every threshold comes in as a plain float from the settings dataclasses (the one source of
 every value); the kernels hold none. They are compiled on first use and cached on disk
-(``cache=True``); ``VAHEAD_JIT=0`` makes :mod:`vahead_cli.pipeline` keep the numpy path.
+(``cache=True``); ``VAHEAD_JIT=0`` makes :mod:`vahead_cli.estimation.pipeline` keep the numpy path.
 """
 
 from __future__ import annotations

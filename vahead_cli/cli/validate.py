@@ -52,8 +52,8 @@ def command(
     full power = no brake and ≥ 95 % of the full-load torque. Writes validation.json,
     results.json, estimates.csv (with the truth columns), confusion.csv and the report to --out.
     """
-    from vahead_cli.jobs import render_report
-    from vahead_cli.validation import validate_log, validation_table
+    from vahead_cli.apps.jobs import render_report
+    from vahead_cli.apps.validation import validate_log, validation_table
 
     out = validate_log(
         list(logs),

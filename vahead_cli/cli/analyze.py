@@ -78,8 +78,8 @@ def command(
     analysed. Writes results.json, estimates.csv, figures/ and
     report.html to --out.
     """
-    from vahead_cli.jobs import analyze_log, truth_beside
-    from vahead_cli.results import check_run_dir
+    from vahead_cli.apps.jobs import analyze_log, truth_beside
+    from vahead_cli.runfolder.results import check_run_dir
 
     paths = list(logs) or [sample_drive()]
     check_run_dir(out_dir, ("slettengren",) if compare else ())

@@ -4,7 +4,7 @@ Richer than the estimator's model (thesis eq. 3.7): a full-load torque curve wit
 power, engine friction vs. engine speed, a 12-speed gearbox with a final drive, driveline
 efficiency, rotational inertia reflected through the current gear, speed-dependent rolling
 resistance, wind, service and auxiliary brakes. Written from scratch: the simulator shares no
-code with ``vahead_cli.model``.
+code with ``vahead_cli.physics``.
 """
 
 from __future__ import annotations

@@ -80,7 +80,8 @@ def render_run(
         Also write every figure as SVG, and embed SVG instead of PNG in report.html.
     estimates
         The table just written into the folder's estimates.csv, floats as the file holds
-        them (:attr:`vahead_cli.results.WrittenRun.estimates`); the report is then the same
+        them (:attr:`vahead_cli.runfolder.results.WrittenRun.estimates`); the report is then the
+        same
         as from the file, without reading it back.
 
     Returns

@@ -1,0 +1,1 @@
+"""Whole jobs on files: analyze, validate, sensitivity, batch and regress."""
