@@ -21,7 +21,7 @@ from contextlib import contextmanager
 from contextvars import ContextVar
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal, Protocol
+from typing import TYPE_CHECKING, Literal, Protocol, TypeAlias, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -47,6 +47,8 @@ if TYPE_CHECKING:
     from vahead_cli.readers.can import CanPlan
 
 PathLike = str | Path
+#: A signal's values: numbers, or text (track ids, classes) as objects.
+SampleValues: TypeAlias = npt.NDArray[np.float64] | npt.NDArray[np.object_]
 FileKind = Literal["message", "csv", "can"]
 
 #: DBC files for reads that do not pass ``dbc`` themselves (:func:`using_dbc`).
@@ -623,9 +625,14 @@ def _in_log_order(
             return t_s, values
     order = np.concatenate([a[0] for a in parts])
     times = np.concatenate([a[1] for a in parts])
-    values = np.concatenate([a[2] for a in parts])
+    values = cast(SampleValues, np.concatenate([a[2] for a in parts]))
     sort = np.argsort(order, kind="stable")
     return (times[sort] - base).astype(np.float64) / 1e9, values[sort]
+
+
+def _concatenated(arrays: list[SampleValues]) -> SampleValues:
+    """The arrays of one signal end to end (float or object, as they came)."""
+    return cast(SampleValues, np.concatenate(arrays))
 
 
 def _has_values(piece: Samples) -> bool:
@@ -657,7 +664,7 @@ def _merge_columns(files: list[FileRead], smap: SignalMap) -> dict[str, MergedSi
             spec=spec,
             source=source,
             t_s=ok[0].t_s if one else np.concatenate([p.t_s for p in ok]),
-            values=ok[0].values if one else np.concatenate([p.values for p in ok]),
+            values=ok[0].values if one else _concatenated([p.values for p in ok]),
             messages=sum(len(p.t_s) for p in ok),
             kind="csv",
         )
