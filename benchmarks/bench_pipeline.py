@@ -17,7 +17,7 @@ memory, ``ru_maxrss``, is its own, imports included):
   estimators), through the compiled kernels of ``vahead_cli.estimation.fused`` (numba, the ``fast``
   extra; skipped when numba is not installed) and through the numpy path
   (``compiled=False``, what ``VAHEAD_JIT=0`` selects);
-* report: ``write_results`` + ``render_run`` (results.json, estimates.csv, figures, HTML);
+* report: ``write_run`` + ``render_run`` (results.json, estimates.csv, figures, HTML);
 * analyze: the whole ``analyze_log`` job, end to end;
 
 each as seconds (best of ``--repeat`` runs inside the subprocess), messages (read) or clock
@@ -312,14 +312,14 @@ def run_stage(stage: str, log: Path, repeat: int) -> dict[str, float]:
         import shutil
 
         from vahead_cli.report import render_run
-        from vahead_cli.runfolder.results import write_results
+        from vahead_cli.runfolder.results import write_run
 
         result = _load(_pickle_path(log, "result"))
         target = WORK / f"{log.name}.report"
 
         def report() -> None:
             shutil.rmtree(target, ignore_errors=True)
-            write_results(target, result, method="thesis")
+            write_run(target, result, method="thesis")
             render_run(target)
 
         out["before_mb"] = _rss_mb()

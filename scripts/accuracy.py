@@ -165,7 +165,7 @@ def evaluate(
     rows = []
     for method in ("thesis", "vahead"):
         res = analyze_frame(frame, settings, estimator=get_estimator(method))
-        doc = results_document(res, method=method)
+        doc = results_document(res, method=method).to_json()
         for tgt in doc["targets"]:
             tr = truth.get(str(tgt["target_id"]))
             if tr is None:

@@ -22,8 +22,9 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from vahead_cli.apps.validation import load_vehicle_file, validate_frame
+from vahead_cli.apps.validation import validate_frame
 from vahead_cli.readers import read_drive
+from vahead_cli.runfolder.vehicle import load_vehicle_file
 from vahead_cli.simulate import load_scenario, simulate, write_drive
 
 FloatArray = npt.NDArray[np.float64]

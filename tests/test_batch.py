@@ -44,6 +44,7 @@ from vahead_cli.report.fleet import (
     mass_distribution_figure,
     render_fleet,
 )
+from vahead_cli.runfolder.document import ResultsDocument
 
 NO_REPORT = BatchOptions(report=False)
 #: The synthetic drives: (sub folder, file, true mass [kg], seed). 300 s hold two hills, so
@@ -209,10 +210,11 @@ def _log_task(log_path: Path, log: str, run: str, runs_dir: Path) -> LogTask:
 def test_task_writes_the_run_folder_of_analyze(fleet: Path, tmp_path: Path) -> None:
     log = fleet / "truck1" / "b.csv"
     record = run_log(_log_task(log, "truck1/b.csv", "b-run", tmp_path / "runs"))
-    direct = analyze_log([log], tmp_path / "direct", method="vahead", report=False).document
+    job = analyze_log([log], tmp_path / "direct", method="vahead", report=False)
+    direct = job.document
 
     assert record["status"] == "ok" and record["error"] is None
-    assert record["rows"] == target_rows(direct, log="truck1/b.csv", run="runs/b-run")
+    assert record["rows"] == target_rows(job.results, log="truck1/b.csv", run="runs/b-run")
     assert record["drive_duration_s"] == pytest.approx(direct["drive"]["duration_s"])
     written = json.loads((tmp_path / "runs" / "b-run" / "results.json").read_text())
     assert written["targets"] == json.loads(json.dumps(direct["targets"]))
@@ -239,7 +241,8 @@ def test_task_replaces_an_old_folder_and_leaves_none_on_failure(
 
 
 def test_target_rows_take_the_robust_keys_when_present() -> None:
-    doc = {
+    raw = {
+        "schema": "vahead.results/1",
         "method": "vahead",
         "targets": [
             {
@@ -255,13 +258,20 @@ def test_target_rows_take_the_robust_keys_when_present() -> None:
                 "trusted_from_s": 42.0,
                 "method": "vahead",
                 "critical_grade_pct": {"estimated": 2.5, "measured": None},
-                "coasting_intervals": [{"accepted": True}, {"accepted": False}, {}],
-                "full_power_intervals": [{}, {}],
+                "coasting_intervals": [
+                    {"t_start_s": 20.0, "t_end_s": 30.0, "accepted": True},
+                    {"t_start_s": 40.0, "t_end_s": 50.0, "accepted": False},
+                    {"t_start_s": 55.0, "t_end_s": 60.0},
+                ],
+                "full_power_intervals": [
+                    {"t_start_s": 61.0, "t_end_s": 62.0},
+                    {"t_start_s": 63.0, "t_end_s": 64.0},
+                ],
             },
             {"target_id": "9", "vehicle_class": "car", "estimated": False},
         ],
     }
-    rows = target_rows(doc, log="x.mcap", run=None)
+    rows = target_rows(ResultsDocument.from_json(raw), log="x.mcap", run=None)
     assert list(rows[0]) == list(TARGET_COLUMNS)
     assert rows[0]["target_id"] == "5"
     assert rows[0]["duration_s"] == pytest.approx(60.5)

@@ -1,4 +1,4 @@
-"""Tests of vahead_cli.evaluate: error metrics, detector confusion, parsing of results."""
+"""Tests of vahead_cli.evaluate: error metrics and detector confusion on typed results."""
 
 from __future__ import annotations
 
@@ -11,24 +11,20 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vahead_cli.errors import ResultsError
 from vahead_cli.evaluate import (
     Confusion,
-    TargetTruth,
     align_nearest,
     detector_confusion,
     detector_confusions,
     error_pct,
     interval_errors,
-    parse_number,
-    parse_targets,
-    parse_truth,
     summary_metrics,
     target_errors,
     time_to_first_s,
-    truth_for,
     truth_tolerance_s,
 )
+from vahead_cli.runfolder.document import TargetRecord
+from vahead_cli.runfolder.truth import TargetTruth, truth_for
 
 
 def _target(**overrides: Any) -> dict[str, Any]:
@@ -66,6 +62,10 @@ def _target(**overrides: Any) -> dict[str, Any]:
     return doc
 
 
+def parse_targets(objects: list[dict[str, Any]]) -> tuple[TargetRecord, ...]:
+    return tuple(TargetRecord.from_json(o, f"r.json: targets[{i}]") for i, o in enumerate(objects))
+
+
 def test_error_pct_is_relative_to_truth() -> None:
     assert error_pct(22000.0, 20000.0) == pytest.approx(10.0)
     assert error_pct(18000.0, 20000.0) == pytest.approx(-10.0)
@@ -80,60 +80,6 @@ def test_truth_for_prefers_own_entry_over_star() -> None:
     assert truth_for(truth, "5") == TargetTruth(mass_kg=10.0)
     assert truth_for(truth, "6") == TargetTruth(mass_kg=99.0)
     assert truth_for({"5": TargetTruth(mass_kg=1.0)}, "6") is None
-
-
-def test_parse_targets_reads_every_field() -> None:
-    (t,) = parse_targets([_target(mass_kg_interval=[25000, 35000])])
-    assert t.target_id == "7" and t.mass_kg == 30000.0 and t.max_power_w == 333333.0
-    assert t.critical_grade_pct_estimated == 2.0 and t.critical_grade_pct_measured == 2.5
-    assert t.time_to_first_power_s is None
-    assert [iv.accepted for iv in t.coasting_intervals] == [True, False]
-    assert t.coasting_intervals[1].mass_kg is None
-    assert t.full_power_intervals[0].max_force_n == 15000.0
-    assert t.mass_kg_interval == (25000.0, 35000.0)
-
-
-def test_parse_targets_null_bounds_become_nan() -> None:
-    (t,) = parse_targets([_target(t_start_s=None, t_end_s=None, target_id=12)])
-    assert t.target_id == "12"
-    assert math.isnan(t.t_start_s) and math.isnan(t.t_end_s)
-
-
-@pytest.mark.parametrize(
-    ("overrides", "fragment"),
-    [
-        ({"mass_kg": "heavy"}, "targets[0].mass_kg is 'heavy'"),
-        ({"mass_kg": True}, "targets[0].mass_kg is True"),
-        ({"target_id": None}, "targets[0].target_id is missing"),
-        ({"critical_grade_pct": 3.0}, "critical_grade_pct is float"),
-        ({"coasting_intervals": {"a": 1}}, "coasting_intervals is dict"),
-        ({"estimated": "yes"}, "estimated is 'yes'"),
-        ({"mass_kg_interval": [1.0]}, "mass_kg_interval is [1.0]"),
-    ],
-)
-def test_parse_targets_refuses_wrong_types(overrides: dict[str, Any], fragment: str) -> None:
-    with pytest.raises(ResultsError, match="expected") as info:
-        parse_targets([_target(**overrides)], where="r.json")
-    assert fragment in str(info.value)
-    assert "\n" not in str(info.value)
-
-
-def test_parse_number_treats_non_finite_as_unknown() -> None:
-    assert parse_number(float("nan"), "x") is None
-    assert parse_number(float("inf"), "x") is None
-    assert parse_number(3, "x") == 3.0
-
-
-def test_parse_truth() -> None:
-    truth = parse_truth(
-        {"schema": "vahead.truth/1", "targets": {"17": {"mass_kg": 21120, "name": "lead"}}}
-    )
-    assert truth == {"17": TargetTruth(mass_kg=21120.0)}
-    assert parse_truth(None) == {}
-    with pytest.raises(ResultsError, match="schema is 'other'"):
-        parse_truth({"schema": "other", "targets": {}})
-    with pytest.raises(ResultsError, match="mass_kg is 'x'"):
-        parse_truth({"targets": {"1": {"mass_kg": "x"}}})
 
 
 def test_target_errors_by_hand() -> None:

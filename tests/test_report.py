@@ -25,9 +25,9 @@ from vahead_cli.errors import ResultsError
 from vahead_cli.estimation.pipeline import SAMPLE_COLUMNS
 from vahead_cli.report import figures as figs
 from vahead_cli.report import load_run, render_run
-from vahead_cli.report.load import estimates_as_read, read_estimates
 from vahead_cli.report.tables import NA, error_tables, errors_csv, run_warnings
-from vahead_cli.runfolder.results import write_csv_atomic
+from vahead_cli.runfolder.files import write_csv_atomic
+from vahead_cli.runfolder.tables import estimates_as_read, read_estimates
 from vahead_cli.simulate import load_scenario, simulate, write_drive
 
 RATE_HZ = 10.0

@@ -132,11 +132,11 @@ def test_critical_grade_needs_no_cda_prior() -> None:
 
 
 def test_results_carry_the_robust_keys(tmp_path: Path) -> None:
-    from vahead_cli.runfolder.results import write_results
+    from vahead_cli.runfolder.results import write_run
 
     frame, _ = make_frame(BASE, duration_s=1200.0, noise=True)
     res = analyze_frame(frame, SETTINGS, estimator=ROBUST)
-    doc = write_results(tmp_path, res, method="vahead")
+    doc = write_run(tmp_path, res, method="vahead").document.to_json()
     tgt = json.loads((tmp_path / "results.json").read_text())["targets"][0]
     assert doc["method"] == "vahead" and tgt["method"] == "vahead"
     for key in ("c_air", "c_r", "force_per_mass_max_mps2", "mass_kg_interval",

@@ -143,7 +143,7 @@ def test_speed_held_by_brakes_is_taken_for_coasting() -> None:
 
 def test_results_document_carries_the_lumped_keys(weak_run) -> None:  # type: ignore[no-untyped-def]
     result = analyze_frame(weak_run[2], estimator=get_estimator("slettengren"))
-    doc = results_document(result, method="thesis", detector="slettengren")
+    doc = results_document(result, method="thesis", detector="slettengren").to_json()
     target = doc["targets"][0]
     assert target["method"] == "slettengren" and doc["detector"] == "slettengren"
     assert target["c_air"] == pytest.approx(result.tracks[0].summary["c_air"])

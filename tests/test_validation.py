@@ -13,14 +13,11 @@ import pytest
 
 from vahead_cli.apps.validation import (
     TRUTH_COLUMNS,
-    FullLoadCurve,
-    OwnVehicle,
     TruthSettings,
     cumulative_confusion,
     derive_truth,
     full_load_from_drive,
     known_road_load,
-    load_vehicle_file,
     upper_concave_hull,
     validate_frame,
     validate_log,
@@ -32,6 +29,7 @@ from vahead_cli.evaluate import detector_confusion
 from vahead_cli.frame import DriveFrame, FrameMeta
 from vahead_cli.physics import VehicleParams
 from vahead_cli.report.load import load_run
+from vahead_cli.runfolder.vehicle import FullLoadCurve, OwnVehicle, load_vehicle_file
 
 KMH = 1 / 3.6
 

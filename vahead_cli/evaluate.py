@@ -2,7 +2,9 @@
 
 Used by the report (error tables) and by ``vahead regress`` (the flat metric dict of
 :func:`summary_metrics`). The inputs are the typed per-target records of ``results.json``
-(:func:`parse_targets`, :func:`parse_truth`) and the per-sample ``estimates.csv`` table.
+(:class:`~vahead_cli.runfolder.document.TargetRecord`), the truth
+(:class:`~vahead_cli.runfolder.truth.TargetTruth` per target id) and the per-sample
+``estimates.csv`` table, all read by :mod:`vahead_cli.runfolder`.
 
 Definitions (also in ``docs/report.md``):
 
@@ -21,82 +23,19 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Final
+from typing import Final
 
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from vahead_cli.errors import ResultsError
+from vahead_cli.runfolder.document import TargetRecord
+from vahead_cli.runfolder.truth import TargetTruth, truth_for
 
 FloatArray = npt.NDArray[np.float64]
 
-RESULTS_SCHEMA: Final = "vahead.results/1"
-TRUTH_SCHEMA: Final = "vahead.truth/1"
-#: Truth key that applies to every target (DESIGN.md, truth file).
-ANY_TARGET: Final = "*"
 #: The two situation detectors of the thesis: F_w = 0 (chapter 4) and F_w = F_w,max (chapter 5).
 DETECTORS: Final = ("coasting", "full_power")
-
-
-@dataclass(frozen=True, kw_only=True)
-class TargetTruth:
-    """True properties of one target (a ``vahead.truth/1`` entry); ``None`` = not given."""
-
-    mass_kg: float | None = None
-    max_power_w: float | None = None
-    cd: float | None = None
-    front_area_m2: float | None = None
-    cr: float | None = None
-
-
-@dataclass(frozen=True, kw_only=True)
-class CoastingInterval:
-    """One detected F_w = 0 candidate interval of a target (results.json)."""
-
-    t_start_s: float
-    t_end_s: float
-    #: Mean κ over the interval [1/m].
-    kappa_mean: float | None
-    #: True when its mean κ was close enough to the median of the stored values.
-    accepted: bool
-    #: Mass estimate [kg] at the interval's end (kept only when accepted).
-    mass_kg: float | None
-
-
-@dataclass(frozen=True, kw_only=True)
-class FullPowerInterval:
-    """One detected F_w = F_w,max interval of a target (results.json)."""
-
-    t_start_s: float
-    t_end_s: float
-    #: Max-force estimate [N] at the interval's end.
-    max_force_n: float | None
-
-
-@dataclass(frozen=True, kw_only=True)
-class TargetResult:
-    """The summary of one target segment from results.json; ``None`` = not estimable."""
-
-    target_id: str
-    vehicle_class: str | None
-    #: Segment bounds [s]; NaN for a target without samples (null in results.json).
-    t_start_s: float
-    t_end_s: float
-    estimated: bool
-    mass_kg: float | None
-    max_force_n: float | None
-    max_power_w: float | None
-    critical_grade_pct_estimated: float | None
-    critical_grade_pct_measured: float | None
-    time_to_first_mass_s: float | None
-    time_to_first_power_s: float | None
-    coasting_intervals: tuple[CoastingInterval, ...] = ()
-    full_power_intervals: tuple[FullPowerInterval, ...] = ()
-    #: Robust method only: [low, high] bounds [kg] and [W], and when the estimate is trusted [s].
-    mass_kg_interval: tuple[float, float] | None = None
-    max_power_w_interval: tuple[float, float] | None = None
-    trusted_from_s: float | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -161,207 +100,6 @@ class Confusion:
         return self.tp / (self.tp + self.fn) if self.tp + self.fn > 0 else None
 
 
-# --------------------------------------------------------------------------- parsing
-
-
-def parse_number(value: Any, where: str) -> float | None:
-    """A JSON number or null as a float, or ``None``; non-finite values are ``None``.
-
-    Parameters
-    ----------
-    value
-        The decoded JSON value.
-    where
-        Names the value in the error message (``"results.json: targets[0].mass_kg"``).
-
-    Raises
-    ------
-    ResultsError
-        The value is neither a number nor null (booleans and strings are refused).
-    """
-    if value is None:
-        return None
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ResultsError(f"{where} is {value!r}, expected a number or null")
-    number = float(value)
-    return number if math.isfinite(number) else None
-
-
-def parse_positive(value: Any, where: str) -> float | None:
-    """As :func:`parse_number`, for a physically positive quantity (a mass, a truth's C_d).
-
-    Raises
-    ------
-    ResultsError
-        The value is not a number or null, or it is zero or negative: a broken file, against
-        which an error percentage would be a made-up number.
-    """
-    number = parse_number(value, where)
-    if number is not None and number <= 0:
-        raise ResultsError(f"{where} is {value!r}, expected a positive number or null")
-    return number
-
-
-def _required_number(value: Any, where: str) -> float:
-    number = parse_number(value, where)
-    if number is None:
-        raise ResultsError(f"{where} is {value!r}, expected a finite number")
-    return number
-
-
-def _time_or_nan(value: Any, where: str) -> float:
-    """A segment bound [s]; null (a target without samples) becomes NaN: no sample lies in it."""
-    number = parse_number(value, where)
-    return math.nan if number is None else number
-
-
-def _pair(value: Any, where: str) -> tuple[float, float] | None:
-    if value is None:
-        return None
-    if not isinstance(value, list | tuple) or len(value) != 2:
-        raise ResultsError(f"{where} is {value!r}, expected [low, high] or null")
-    lo, hi = parse_number(value[0], f"{where}[0]"), parse_number(value[1], f"{where}[1]")
-    return None if lo is None or hi is None else (lo, hi)
-
-
-def _object(value: Any, where: str) -> Mapping[str, Any]:
-    if not isinstance(value, Mapping):
-        raise ResultsError(f"{where} is {type(value).__name__}, expected an object")
-    return value
-
-
-def _list(value: Any, where: str) -> list[Any]:
-    if value is None:
-        return []
-    if not isinstance(value, list):
-        raise ResultsError(f"{where} is {type(value).__name__}, expected a list")
-    return value
-
-
-def parse_targets(raw: Any, *, where: str = "results.json") -> tuple[TargetResult, ...]:
-    """Parse the ``targets`` list of a ``vahead.results/1`` document.
-
-    Parameters
-    ----------
-    raw
-        The decoded ``targets`` value.
-    where
-        The file name for error messages.
-
-    Raises
-    ------
-    ResultsError
-        A target is not an object, lacks ``target_id``/``t_start_s``/``t_end_s``, or a value
-        has the wrong type.
-    """
-    targets = []
-    for i, item in enumerate(_list(raw, f"{where}: targets")):
-        at = f"{where}: targets[{i}]"
-        obj = _object(item, at)
-        if obj.get("target_id") in (None, ""):
-            raise ResultsError(f"{at}.target_id is missing, expected the track id")
-        grade = obj.get("critical_grade_pct")
-        grade_obj = _object(grade, f"{at}.critical_grade_pct") if grade is not None else {}
-        coasting = []
-        for j, iv in enumerate(_list(obj.get("coasting_intervals"), f"{at}.coasting_intervals")):
-            iat = f"{at}.coasting_intervals[{j}]"
-            ivo = _object(iv, iat)
-            accepted = ivo.get("accepted", False)
-            if not isinstance(accepted, bool):
-                raise ResultsError(f"{iat}.accepted is {accepted!r}, expected true or false")
-            coasting.append(
-                CoastingInterval(
-                    t_start_s=_required_number(ivo.get("t_start_s"), f"{iat}.t_start_s"),
-                    t_end_s=_required_number(ivo.get("t_end_s"), f"{iat}.t_end_s"),
-                    kappa_mean=parse_number(ivo.get("kappa_mean"), f"{iat}.kappa_mean"),
-                    accepted=accepted,
-                    mass_kg=parse_number(ivo.get("mass_kg"), f"{iat}.mass_kg"),
-                )
-            )
-        full_power = []
-        fp_list = _list(obj.get("full_power_intervals"), f"{at}.full_power_intervals")
-        for j, iv in enumerate(fp_list):
-            iat = f"{at}.full_power_intervals[{j}]"
-            ivo = _object(iv, iat)
-            full_power.append(
-                FullPowerInterval(
-                    t_start_s=_required_number(ivo.get("t_start_s"), f"{iat}.t_start_s"),
-                    t_end_s=_required_number(ivo.get("t_end_s"), f"{iat}.t_end_s"),
-                    max_force_n=parse_number(ivo.get("max_force_n"), f"{iat}.max_force_n"),
-                )
-            )
-        estimated = obj.get("estimated", True)
-        if not isinstance(estimated, bool):
-            raise ResultsError(f"{at}.estimated is {estimated!r}, expected true or false")
-        vehicle_class = obj.get("vehicle_class")
-        targets.append(
-            TargetResult(
-                target_id=str(obj["target_id"]),
-                vehicle_class=None if vehicle_class is None else str(vehicle_class),
-                t_start_s=_time_or_nan(obj.get("t_start_s"), f"{at}.t_start_s"),
-                t_end_s=_time_or_nan(obj.get("t_end_s"), f"{at}.t_end_s"),
-                estimated=estimated,
-                mass_kg=parse_positive(obj.get("mass_kg"), f"{at}.mass_kg"),
-                max_force_n=parse_number(obj.get("max_force_n"), f"{at}.max_force_n"),
-                max_power_w=parse_number(obj.get("max_power_w"), f"{at}.max_power_w"),
-                critical_grade_pct_estimated=parse_number(
-                    grade_obj.get("estimated"), f"{at}.critical_grade_pct.estimated"
-                ),
-                critical_grade_pct_measured=parse_number(
-                    grade_obj.get("measured"), f"{at}.critical_grade_pct.measured"
-                ),
-                time_to_first_mass_s=parse_number(
-                    obj.get("time_to_first_mass_s"), f"{at}.time_to_first_mass_s"
-                ),
-                time_to_first_power_s=parse_number(
-                    obj.get("time_to_first_power_s"), f"{at}.time_to_first_power_s"
-                ),
-                coasting_intervals=tuple(coasting),
-                full_power_intervals=tuple(full_power),
-                mass_kg_interval=_pair(obj.get("mass_kg_interval"), f"{at}.mass_kg_interval"),
-                max_power_w_interval=_pair(
-                    obj.get("max_power_w_interval"), f"{at}.max_power_w_interval"
-                ),
-                trusted_from_s=parse_number(obj.get("trusted_from_s"), f"{at}.trusted_from_s"),
-            )
-        )
-    return tuple(targets)
-
-
-def parse_truth(raw: Any, *, where: str = "results.json: truth") -> dict[str, TargetTruth]:
-    """Parse a ``vahead.truth/1`` document into target id (or ``"*"``) -> truth.
-
-    Parameters
-    ----------
-    raw
-        The decoded truth document; ``None`` gives an empty dict.
-    where
-        Names the document in error messages.
-
-    Raises
-    ------
-    ResultsError
-        Wrong schema, ``targets`` not an object, or a value that is not a number or null.
-    """
-    if raw is None:
-        return {}
-    doc = _object(raw, where)
-    schema = doc.get("schema", TRUTH_SCHEMA)
-    if schema != TRUTH_SCHEMA:
-        raise ResultsError(f"{where}: schema is {schema!r}, expected {TRUTH_SCHEMA!r}")
-    truth = {}
-    for key, entry in _object(doc.get("targets", {}), f"{where}.targets").items():
-        at = f"{where}.targets[{key!r}]"
-        obj = _object(entry, at)
-        truth[str(key)] = TargetTruth(
-            **{
-                name: parse_positive(obj.get(name), f"{at}.{name}")
-                for name in ("mass_kg", "max_power_w", "cd", "front_area_m2", "cr")
-            }
-        )
-    return truth
-
-
 # --------------------------------------------------------------------------- metrics
 
 
@@ -378,11 +116,6 @@ def error_pct(estimated: float | None, true: float | None) -> float | None:
     if not math.isfinite(true) or true == 0.0:
         return None
     return 100.0 * (estimated - true) / true
-
-
-def truth_for(truth: Mapping[str, TargetTruth], target_id: str) -> TargetTruth | None:
-    """The truth of a target: its own entry, else the ``"*"`` entry, else ``None``."""
-    return truth.get(target_id, truth.get(ANY_TARGET))
 
 
 def time_to_first_s(
@@ -413,7 +146,7 @@ class _Samples:
         self.ids = None if estimates is None else _ids(estimates)
         self.t_s = None if estimates is None else estimates["t_s"].to_numpy(dtype=np.float64)
 
-    def time_to_first_s(self, target: TargetResult, column: str) -> float | None:
+    def time_to_first_s(self, target: TargetRecord, column: str) -> float | None:
         if self.frame is None or self.ids is None or self.t_s is None or column not in self.frame:
             return None
         mine = self.ids == target.target_id
@@ -422,7 +155,7 @@ class _Samples:
 
 
 def target_errors(
-    targets: Sequence[TargetResult],
+    targets: Sequence[TargetRecord],
     truth: Mapping[str, TargetTruth],
     estimates: pd.DataFrame | None = None,
 ) -> list[TargetError]:
@@ -477,22 +210,11 @@ def target_errors(
 
 
 def interval_errors(
-    targets: Sequence[TargetResult], truth: Mapping[str, TargetTruth]
+    targets: Sequence[TargetRecord], truth: Mapping[str, TargetTruth]
 ) -> list[IntervalError]:
-    """The mass estimate of every coasting interval against its target's true mass.
-
-    Parameters
-    ----------
-    targets
-        The targets of results.json.
-    truth
-        Target id (or ``"*"``) -> truth.
-
-    Returns
-    -------
-    list of IntervalError
-        One per coasting interval, accepted or not, grouped by target in the order given.
-    """
+    """The mass estimate of every coasting interval (accepted or not, grouped by target in
+    the order given) against its target's true mass (``targets``, ``truth``: as
+    :func:`target_errors`)."""
     rows = []
     for target in targets:
         true = truth_for(truth, target.target_id)

@@ -55,7 +55,9 @@ from vahead_cli.errors import (
     VaheadError,
 )
 from vahead_cli.readers.detect import CAN_FORMATS, LOG_SUFFIXES, detect_format
-from vahead_cli.runfolder.results import check_run_dir, write_bytes_atomic
+from vahead_cli.runfolder.document import ResultsDocument
+from vahead_cli.runfolder.files import check_run_dir, write_bytes_atomic
+from vahead_cli.runfolder.results import read_results
 
 Status = Literal["ok", "failed", "error"]
 Record = dict[str, Any]
@@ -513,12 +515,11 @@ def run_log(task: LogTask) -> Record:
         )
         _replace_folder(tmp, final)
         tmp = None
-        doc = job.document
         return _record(
             task,
             status="ok",
-            rows=target_rows(doc, log=task.log, run=f"runs/{task.run}"),
-            drive_duration_s=_drive_duration_s(doc),
+            rows=target_rows(job.results, log=task.log, run=f"runs/{task.run}"),
+            drive_duration_s=job.results.duration_s,
             wall_s=time.perf_counter() - started,
         )
     except VaheadError as err:
@@ -588,12 +589,7 @@ def _num(x: object) -> float | None:
     return f if f == f and abs(f) != float("inf") else None
 
 
-def _drive_duration_s(doc: Mapping[str, Any]) -> float | None:
-    drive = doc.get("drive")
-    return _num(drive.get("duration_s")) if isinstance(drive, Mapping) else None
-
-
-def target_rows(doc: Mapping[str, Any], *, log: str, run: str | None) -> list[dict[str, Any]]:
+def target_rows(doc: ResultsDocument, *, log: str, run: str | None) -> list[dict[str, Any]]:
     """The fleet-table rows (:data:`TARGET_COLUMNS`) of one results.json document.
 
     The robust method's keys (``c_air`` [1/m], ``c_r``, ``trusted_from_s`` [s], per-target
@@ -614,48 +610,34 @@ def target_rows(doc: Mapping[str, Any], *, log: str, run: str | None) -> list[di
     list of dict
         One row per target, in the document's order.
     """
-    targets = doc.get("targets")
-    if not isinstance(targets, list):
-        return []
-    doc_method = doc.get("method")
     rows = []
-    for tgt in targets:
-        if not isinstance(tgt, Mapping):
-            continue
-        coasts = [c for c in tgt.get("coasting_intervals") or [] if isinstance(c, Mapping)]
-        accepted = sum(1 for c in coasts if c.get("accepted") is True)
-        grade = tgt.get("critical_grade_pct")
-        grade = grade if isinstance(grade, Mapping) else {}
-        t0, t1 = _num(tgt.get("t_start_s")), _num(tgt.get("t_end_s"))
-        method = tgt.get("method", doc_method)
+    for tgt in doc.targets:
+        accepted = sum(1 for c in tgt.coasting_intervals if c.accepted)
+        t0, t1 = _num(tgt.t_start_s), _num(tgt.t_end_s)
         rows.append(
             {
                 "log": log,
-                "target_id": str(tgt.get("target_id")),
-                "vehicle_class": _str_or_none(tgt.get("vehicle_class")),
+                "target_id": tgt.target_id,
+                "vehicle_class": tgt.vehicle_class,
                 "t_start_s": t0,
                 "t_end_s": t1,
                 "duration_s": t1 - t0 if t0 is not None and t1 is not None else None,
-                "mass_kg": _num(tgt.get("mass_kg")),
-                "max_power_w": _num(tgt.get("max_power_w")),
-                "c_air": _num(tgt.get("c_air")),
-                "c_r": _num(tgt.get("c_r")),
-                "critical_grade_pct_estimated": _num(grade.get("estimated")),
-                "critical_grade_pct_measured": _num(grade.get("measured")),
+                "mass_kg": tgt.mass_kg,
+                "max_power_w": tgt.max_power_w,
+                "c_air": tgt.c_air,
+                "c_r": tgt.c_r,
+                "critical_grade_pct_estimated": tgt.critical_grade.estimated,
+                "critical_grade_pct_measured": tgt.critical_grade.measured,
                 "coasting_accepted": accepted,
-                "coasting_rejected": len(coasts) - accepted,
-                "full_power_intervals": len(tgt.get("full_power_intervals") or []),
-                "trusted_from_s": _num(tgt.get("trusted_from_s")),
-                "method": _str_or_none(method),
-                "estimated": bool(tgt.get("estimated", True)),
+                "coasting_rejected": len(tgt.coasting_intervals) - accepted,
+                "full_power_intervals": len(tgt.full_power_intervals),
+                "trusted_from_s": tgt.trusted_from_s,
+                "method": tgt.method or doc.method,
+                "estimated": tgt.estimated,
                 "run": run,
             }
         )
     return rows
-
-
-def _str_or_none(x: object) -> str | None:
-    return None if x is None else str(x)
 
 
 # --------------------------------------------------------------------------- runners
@@ -971,10 +953,8 @@ def _resumed_record(
     if options_key["report"] and not (folder / "report.html").is_file():
         return None
     try:
-        doc = json.loads((folder / "results.json").read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
-        return None
-    if not isinstance(doc, dict):
+        doc = read_results(folder / "results.json")
+    except ResultsError:
         return None
     return {
         **base,
@@ -983,7 +963,7 @@ def _resumed_record(
         "error": None,
         "error_type": None,
         "rows": target_rows(doc, log=log.log, run=run),
-        "drive_duration_s": _drive_duration_s(doc),
+        "drive_duration_s": doc.duration_s,
     }
 
 
@@ -1189,9 +1169,9 @@ def run_batch(
         the outputs cannot be written.
     """
     from vahead_cli.apps.jobs import estimator_name
-    from vahead_cli.apps.validation import load_vehicle_file
     from vahead_cli.estimation.methods import get_estimator
     from vahead_cli.readers import load_signal_map
+    from vahead_cli.runfolder.vehicle import load_vehicle_file
 
     out = Path(os.path.abspath(out_dir))
     if out.exists() and not out.is_dir():

@@ -17,13 +17,16 @@ from typing import Any
 
 import pandas as pd
 
-from vahead_cli.apps.validation import load_vehicle_file, with_vehicle
+from vahead_cli.apps.validation import with_vehicle
 from vahead_cli.errors import InputFileError, OutputError, VaheadError
 from vahead_cli.estimation.methods import get_estimator
 from vahead_cli.estimation.pipeline import AnalysisSettings, DriveResult, analyze_frame
 from vahead_cli.readers import read_drive
-from vahead_cli.runfolder.results import check_run_dir, write_run
+from vahead_cli.runfolder.document import ResultsDocument
+from vahead_cli.runfolder.files import check_run_dir
+from vahead_cli.runfolder.results import write_run
 from vahead_cli.runfolder.truth import load_truth
+from vahead_cli.runfolder.vehicle import load_vehicle_file
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -31,7 +34,9 @@ class JobOutput:
     """What a job wrote."""
 
     out_dir: Path
+    #: results.json as JSON (``results`` is the typed document).
     document: dict[str, Any]
+    results: ResultsDocument
     result: DriveResult
     #: Terminal text of the error tables (None without truth or without the report).
     error_text: str | None = None
@@ -121,7 +126,11 @@ def analyze_log(
     if report:
         error_text = render_report(out_dir, svg=svg, estimates=written.estimates)
     return JobOutput(
-        out_dir=out_dir, document=written.document, result=result, error_text=error_text
+        out_dir=out_dir,
+        document=written.document.to_json(),
+        results=written.document,
+        result=result,
+        error_text=error_text,
     )
 
 

@@ -63,19 +63,19 @@ from vahead_cli.evaluate import (
     detector_confusions,
     error_pct,
     interval_errors,
-    parse_number,
-    parse_targets,
-    parse_truth,
     summary_metrics,
     target_errors,
 )
 from vahead_cli.frame.schema import VALIDATE_COLUMNS
-from vahead_cli.runfolder.results import check_output_file, write_bytes_atomic, write_json_atomic
+from vahead_cli.runfolder.files import check_output_file, write_bytes_atomic, write_json_atomic
+from vahead_cli.runfolder.parse import parse_number
+from vahead_cli.runfolder.results import read_results
+from vahead_cli.runfolder.tables import read_estimates
+from vahead_cli.runfolder.validation import read_validation
 
 BASELINE_SCHEMA: Final = "vahead.regress-baseline/1"
 #: Default baseline file name inside the first searched folder.
 BASELINE_NAME: Final = "baseline.json"
-VALIDATION_SCHEMA: Final = "vahead.validation/1"
 
 Direction = Literal["lower_is_better", "higher_is_better"]
 Verdict = Literal["ok", "regressed", "vanished", "improved", "appeared", "new"]
@@ -437,16 +437,10 @@ def analysis_metrics(
     ResultsError
         A file is missing or does not match its schema.
     """
-    results_path = run_dir / "results.json"
-    try:
-        doc = json.loads(results_path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as err:
-        raise ResultsError(f"{results_path}: cannot be read ({_one_line(str(err))})") from err
-    if not isinstance(doc, dict):
-        raise ResultsError(f"{results_path}: top level is {type(doc).__name__}, expected object")
-    targets = parse_targets(doc.get("targets"), where=str(results_path))
-    truth = parse_truth(doc.get("truth"), where=f"{results_path}: truth")
-    estimates = _read_csv(run_dir / "estimates.csv")
+    doc = read_results(run_dir / "results.json")
+    targets = doc.targets
+    truth = {} if doc.truth is None else doc.truth.targets
+    estimates = read_estimates(run_dir / "estimates.csv")
     samples_path = truth_samples if truth_samples is not None else run_dir / "truth_samples.csv"
     samples = _read_csv(samples_path) if samples_path.is_file() else None
     summary = summary_metrics(
@@ -455,15 +449,6 @@ def analysis_metrics(
         detector_confusions(estimates, samples),
     )
     return {name: summary[METRIC_BY_NAME[name].source] for name in ANALYSIS_METRICS}
-
-
-def _section(doc: Mapping[str, Any], key: str, where: str) -> Mapping[str, Any]:
-    value = doc.get(key)
-    if value is None:
-        return {}
-    if not isinstance(value, Mapping):
-        raise ResultsError(f"{where}: {key} is {type(value).__name__}, expected an object")
-    return value
 
 
 def _abs(value: float | None) -> float | None:
@@ -482,44 +467,23 @@ def validation_metrics(path: Path) -> dict[str, float | None]:
     ResultsError
         Unreadable file, another schema, or a value that is not a number or null.
     """
-    where = str(path)
-    try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as err:
-        raise ResultsError(f"{where}: cannot be read ({_one_line(str(err))})") from err
-    if not isinstance(doc, Mapping):
-        raise ResultsError(f"{where}: top level is {type(doc).__name__}, expected an object")
-    if doc.get("schema", VALIDATION_SCHEMA) != VALIDATION_SCHEMA:
-        raise ResultsError(f"{where}: schema is {doc.get('schema')!r}, expected validation/1")
-
-    def number(section: str, key: str) -> float | None:
-        return parse_number(_section(doc, section, where).get(key), f"{where}: {section}.{key}")
-
-    grade_est = number("critical_grade_pct", "estimated")
-    grade_meas = number("critical_grade_pct", "measured")
+    doc = read_validation(path)
+    grade_est, grade_meas = doc.critical_grade_pct_estimated, doc.critical_grade_pct_measured
     out: dict[str, float | None] = {
-        "own_mass_error_pct": _abs(
-            error_pct(number("mass_kg", "estimated"), number("mass_kg", "true"))
-        ),
-        "own_max_power_error_pct": _abs(
-            error_pct(number("max_power_w", "estimated"), number("max_power_w", "true"))
-        ),
+        "own_mass_error_pct": _abs(error_pct(doc.mass_kg_estimated, doc.mass_kg_true)),
+        "own_max_power_error_pct": _abs(error_pct(doc.max_power_w_estimated, doc.max_power_w_true)),
         "own_critical_grade_error_pp": None
         if grade_est is None or grade_meas is None
         else abs(grade_est - grade_meas),
     }
-    detectors = _section(doc, "detectors", where)
     for name in ("coasting", "full_power"):
-        raw = _section(detectors, name, f"{where}: detectors")
-        at = f"{where}: detectors.{name}"
-        counts = [parse_number(raw.get(k), f"{at}.{k}") for k in ("tp", "fp", "fn")]
-        if all(c is not None for c in counts):
-            tp, fp, fn = (int(c or 0) for c in counts)
-            conf = Confusion(tp=tp, fp=fp, fn=fn)
+        score = doc.detectors.get(name)
+        precision = recall = None
+        if score is not None and None not in (score.tp, score.fp, score.fn):
+            conf = Confusion(tp=int(score.tp or 0), fp=int(score.fp or 0), fn=int(score.fn or 0))
             precision, recall = conf.precision, conf.recall
-        else:
-            precision = parse_number(raw.get("precision"), f"{at}.precision")
-            recall = parse_number(raw.get("recall"), f"{at}.recall")
+        elif score is not None:
+            precision, recall = score.precision, score.recall
         out[f"own_{name}_precision"] = precision
         out[f"own_{name}_recall"] = recall
     return out

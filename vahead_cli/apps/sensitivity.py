@@ -47,18 +47,14 @@ from vahead_cli.estimation.pipeline import (
 from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.physics import VehicleParams
 from vahead_cli.readers import read_drive
-from vahead_cli.runfolder.results import (
-    check_run_dir,
-    finite_or_none,
-    make_run_dir,
-    results_document,
-    write_csv_atomic,
-    write_json_atomic,
-)
+from vahead_cli.runfolder.files import check_run_dir, make_run_dir
+from vahead_cli.runfolder.parse import finite_or_none
+from vahead_cli.runfolder.results import results_document, write_estimates, write_results_json
+from vahead_cli.runfolder.schemas import SENSITIVITY_SCHEMA
+from vahead_cli.runfolder.sensitivity import write_sensitivity
 
 FloatArray = npt.NDArray[np.float64]
 
-SCHEMA: Final = "vahead.sensitivity/1"
 #: Level names of each parameter, in run order.
 LEVELS: Final = ("min", "nominal", "max")
 
@@ -307,7 +303,7 @@ def run_sensitivity(
     veh = base.vehicle
     robust = detector == "vahead"
     document: dict[str, Any] = {
-        "schema": SCHEMA,
+        "schema": SENSITIVITY_SCHEMA,
         "input": list(frame.meta.source),
         "subject": "own" if own else "targets",
         "target_id": chosen,
@@ -393,12 +389,10 @@ def sensitivity_log(
     nominal = result.nominal.result
     method = "vahead" if detector == "vahead" else "thesis"
     results = results_document(nominal, method=method, detector=detector)
-    estimates = nominal.estimates_table()
     make_run_dir(out_dir)
-    write_csv_atomic(out_dir / "estimates.csv", estimates)
-    write_csv_atomic(out_dir / "sensitivity.csv", result.mass_table)
-    write_json_atomic(out_dir / "results.json", results)
-    write_json_atomic(out_dir / "sensitivity.json", result.document)
+    write_estimates(out_dir / "estimates.csv", nominal.estimates_table())
+    write_sensitivity(out_dir, result.document, result.mass_table)
+    write_results_json(out_dir / "results.json", results)
     return result
 
 

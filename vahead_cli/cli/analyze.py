@@ -79,7 +79,7 @@ def command(
     report.html to --out.
     """
     from vahead_cli.apps.jobs import analyze_log, truth_beside
-    from vahead_cli.runfolder.results import check_run_dir
+    from vahead_cli.runfolder.files import check_run_dir
 
     paths = list(logs) or [sample_drive()]
     check_run_dir(out_dir, ("slettengren",) if compare else ())

@@ -8,8 +8,6 @@ Everything is computed before the first file is written; each file is replaced a
 
 from __future__ import annotations
 
-import os
-import uuid
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
@@ -27,6 +25,7 @@ from vahead_cli.report.tables import (
     errors_text,
     run_warnings,
 )
+from vahead_cli.runfolder.files import write_bytes_atomic
 
 #: Every figure file stem the report may write (stale ones are removed on re-render).
 FIGURE_NAMES: Final = (
@@ -49,22 +48,6 @@ class RenderResult:
     terminal_text: str | None
     #: The warnings shown in the report.
     warnings: tuple[str, ...]
-
-
-def _write(path: Path, data: bytes) -> None:
-    """Write through a fresh temporary file and rename: readers never see half a file.
-
-    ``open(..., "xb")`` rather than ``mkstemp``: the file gets the user's umask (0644 as a
-    rule), not mkstemp's 0600, so a shared run folder stays readable.
-    """
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex}.tmp")
-    try:
-        with open(tmp, "xb") as handle:
-            handle.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 def render_run(
@@ -135,7 +118,7 @@ def _store(run: RunData, files: dict[Path, bytes]) -> None:
     try:
         (run.run_dir / "figures").mkdir(exist_ok=True)
         for path, data in files.items():
-            _write(path, data)
+            write_bytes_atomic(path, data)
         for path in stale:
             if path not in files:
                 path.unlink(missing_ok=True)

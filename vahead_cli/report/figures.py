@@ -21,9 +21,11 @@ import pandas as pd
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from vahead_cli.evaluate import TargetResult, truth_for
 from vahead_cli.report.decimate import decimate
-from vahead_cli.report.load import RunData, Sensitivity
+from vahead_cli.report.load import RunData
+from vahead_cli.runfolder.document import TargetRecord
+from vahead_cli.runfolder.sensitivity import Sensitivity
+from vahead_cli.runfolder.truth import truth_for
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -117,7 +119,7 @@ def _time(run: RunData) -> FloatArray:
     return run.t_s
 
 
-def _segment_mask(run: RunData, target: TargetResult) -> BoolArray:
+def _segment_mask(run: RunData, target: TargetRecord) -> BoolArray:
     """The samples of a target's segment: its id, within its start and end [s].
 
     The times are increasing, so only the samples between start and end are compared by id
@@ -311,7 +313,7 @@ def _bounds_marks(ax: Axes, run: RunData, *, power: bool) -> None:
         bound = target.max_power_w_interval if power else target.mass_kg_interval
         if bound is None:
             continue
-        lo, hi = bound[0] * scale, bound[1] * scale
+        lo, hi = bound.low * scale, bound.high * scale
         x.append(target.t_end_s)
         mid.append((lo + hi) / 2)
         err.append((hi - lo) / 2)

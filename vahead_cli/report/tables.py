@@ -20,7 +20,6 @@ from typing import Final
 import numpy as np
 
 from vahead_cli.evaluate import (
-    ANY_TARGET,
     DETECTORS,
     Confusion,
     IntervalError,
@@ -31,6 +30,7 @@ from vahead_cli.evaluate import (
     target_errors,
 )
 from vahead_cli.report.load import RunData
+from vahead_cli.runfolder.truth import ANY_TARGET
 
 #: Shown for every value that is unknown or not estimable.
 NA: Final = "—"

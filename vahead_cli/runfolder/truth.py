@@ -1,66 +1,121 @@
-"""The truth file ``vahead.truth/1`` (DESIGN.md): known properties of the targets."""
+"""The truth file ``vahead.truth/1`` (DESIGN.md): known properties of the targets.
+
+The file is open: beside the properties vahead scores against (:class:`TargetTruth`) it may
+hold any other keys (the simulator writes the scenario, the own truck and more). Those are
+kept as they are, so the truth results.json embeds is the file's, key for key.
+"""
 
 from __future__ import annotations
 
-import json
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
-from vahead_cli.errors import TruthFileError
+from vahead_cli.errors import ResultsError, TruthFileError
+from vahead_cli.runfolder.files import read_json
+from vahead_cli.runfolder.parse import ErrorClass, as_object
+from vahead_cli.runfolder.schemas import TRUTH_SCHEMA
 
-SCHEMA = "vahead.truth/1"
+#: Truth key that applies to every target (DESIGN.md, truth file).
+ANY_TARGET: Final = "*"
+#: Key endings of a physical quantity: such a value must be a number (or null, not known).
+UNIT_SUFFIXES: Final = ("_kg", "_w", "_m2", "_pct")
 
-#: Properties that are physically positive: a truth of zero or less is a broken file, and an
-#: error percentage against it would be a made-up number.
-POSITIVE_KEYS = ("mass_kg", "max_power_w", "cd", "front_area_m2", "c_air", "cr")
+
+@dataclass(frozen=True, kw_only=True)
+class TargetTruth:
+    """True properties of one target (a ``vahead.truth/1`` entry); ``None`` = not given.
+
+    All are physically positive: a truth of zero or less is a broken file, and an error
+    percentage against it would be a made-up number.
+    """
+
+    mass_kg: float | None = None
+    max_power_w: float | None = None
+    cd: float | None = None
+    front_area_m2: float | None = None
+    cr: float | None = None
+    #: Lumped air drag ρC_dA/(2m) [1/m].
+    c_air: float | None = None
 
 
-def load_truth(path: Path) -> dict[str, Any]:
+#: Properties that are physically positive (the fields of :class:`TargetTruth`).
+POSITIVE_KEYS: Final = tuple(f.name for f in fields(TargetTruth))
+
+
+@dataclass(frozen=True, kw_only=True)
+class TruthDocument:
+    """A ``vahead.truth/1`` document: the typed truth per target and the document itself."""
+
+    #: Target id (or ``"*"``) -> truth.
+    targets: Mapping[str, TargetTruth]
+    #: The JSON document as read (every key kept), written back as it is.
+    document: Mapping[str, Any]
+
+    @classmethod
+    def of(cls, targets: Mapping[str, TargetTruth]) -> TruthDocument:
+        """A document holding just ``targets`` (their given properties)."""
+        entries = {
+            tid: {k: v for k, v in vars(truth).items() if v is not None}
+            for tid, truth in targets.items()
+        }
+        return cls(targets=dict(targets), document={"schema": TRUTH_SCHEMA, "targets": entries})
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON document."""
+        return dict(self.document)
+
+    @classmethod
+    def from_json(cls, raw: Any, *, where: str, error: ErrorClass = ResultsError) -> TruthDocument:
+        """Check a decoded truth document.
+
+        Parameters
+        ----------
+        raw
+            The decoded JSON.
+        where
+            Names the document in messages (a path, ``"results.json: truth"``).
+        error
+            The error class (:class:`TruthFileError` for a truth file).
+
+        Raises
+        ------
+        VaheadError
+            (``error``) Another schema, ``targets`` not an object of objects, a quantity
+            (``*_kg``, ``*_w``, ``*_m2``, ``*_pct``) not a number, or a property of
+            :class:`TargetTruth` not > 0.
+        """
+        if not isinstance(raw, Mapping) or raw.get("schema") != TRUTH_SCHEMA:
+            found = raw.get("schema") if isinstance(raw, Mapping) else type(raw).__name__
+            raise error(f"{where}: expected schema {TRUTH_SCHEMA!r}, found {found!r}")
+        entries = raw.get("targets")
+        if not isinstance(entries, Mapping):
+            raise error(f"{where}: 'targets' must be an object of target id -> properties")
+        targets = {
+            str(tid): _target_truth(props, f"{where}: target {tid!r}", error)
+            for tid, props in entries.items()
+        }
+        return cls(targets=targets, document=raw)
+
+
+def _target_truth(props: Any, where: str, error: ErrorClass) -> TargetTruth:
+    obj = as_object(props, where, error)
+    for key, value in obj.items():
+        number = isinstance(value, int | float) and not isinstance(value, bool)
+        if key.endswith(UNIT_SUFFIXES) and not (number or value is None):
+            raise error(f"{where} {key} must be a number")
+        if key in POSITIVE_KEYS and value is not None and not (number and value > 0):
+            raise error(f"{where} {key} = {value!r} (expected a number > 0)")
+    return TargetTruth(**{k: obj[k] for k in POSITIVE_KEYS if k in obj})
+
+
+def load_truth(path: Path) -> TruthDocument:
     """Read and check a truth file; raise :class:`TruthFileError` with one line if broken."""
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError as err:
-        raise TruthFileError(f"{path}: truth file not found") from err
-    except OSError as err:
-        raise TruthFileError(f"{path}: cannot read truth file ({err.strerror})") from err
-    except UnicodeDecodeError as err:
-        raise TruthFileError(f"{path}: not a text file (byte {err.start} is not UTF-8)") from err
-    try:
-        data = json.loads(text, parse_constant=reject_json_constant)
-    except json.JSONDecodeError as err:
-        raise TruthFileError(f"{path}: not JSON ({err.msg} at line {err.lineno})") from err
-    except ValueError as err:
-        raise TruthFileError(f"{path}: {err}") from err
-    if not isinstance(data, dict) or data.get("schema") != SCHEMA:
-        found = data.get("schema") if isinstance(data, dict) else type(data).__name__
-        raise TruthFileError(f"{path}: expected schema {SCHEMA!r}, found {found!r}")
-    targets = data.get("targets")
-    if not isinstance(targets, dict):
-        raise TruthFileError(f"{path}: 'targets' must be an object of target id -> properties")
-    for tid, props in targets.items():
-        if not isinstance(props, dict):
-            raise TruthFileError(f"{path}: target {tid!r} must be an object")
-        for key, value in props.items():
-            number = isinstance(value, int | float) and not isinstance(value, bool)
-            if key.endswith(("_kg", "_w", "_m2", "_pct")) and not number:
-                raise TruthFileError(f"{path}: target {tid!r} {key} must be a number")
-            if key in POSITIVE_KEYS and not (number and value > 0):
-                raise TruthFileError(
-                    f"{path}: target {tid!r} {key} = {value!r} (expected a number > 0)"
-                )
-    return data
+    raw = read_json(path, error=TruthFileError, what="truth file")
+    return TruthDocument.from_json(raw, where=str(path), error=TruthFileError)
 
 
-def reject_json_constant(name: str) -> float:
-    """``json.loads`` hook (``parse_constant``) for vahead's JSON files: NaN and Infinity are
-    not JSON, and vahead writes null where a value is not known, never a non-finite number."""
-    raise ValueError(f"{name} is not JSON (a value not known is null)")
-
-
-def truth_for(truth: dict[str, Any] | None, target_id: str) -> dict[str, Any] | None:
-    """The truth entry of a target: by its id, else the ``"*"`` entry, else None."""
-    if not truth:
-        return None
-    targets = truth.get("targets", {})
-    entry = targets.get(str(target_id), targets.get("*"))
-    return entry if isinstance(entry, dict) else None
+def truth_for(truth: Mapping[str, TargetTruth], target_id: str) -> TargetTruth | None:
+    """The truth of a target: its own entry, else the ``"*"`` entry, else ``None``."""
+    return truth.get(str(target_id), truth.get(ANY_TARGET))

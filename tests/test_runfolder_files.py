@@ -1,9 +1,7 @@
-"""results.json and estimates.csv of a simulated drive: the file pandas would write, and the
-in-memory table that reads the same as the file."""
+"""The one atomic writer and the checks that a run folder or output file can be written."""
 
 from __future__ import annotations
 
-import json
 import stat
 from pathlib import Path
 from typing import BinaryIO
@@ -13,57 +11,14 @@ import pandas as pd
 import pytest
 
 from vahead_cli.errors import OutputError
-from vahead_cli.estimation.methods import get_estimator
-from vahead_cli.estimation.pipeline import DriveResult, analyze_frame
-from vahead_cli.readers import read_drive
-from vahead_cli.runfolder import results
-from vahead_cli.runfolder.results import (
-    SCHEMA,
+from vahead_cli.runfolder import files
+from vahead_cli.runfolder.files import (
     check_output_file,
     check_run_dir,
+    write_bytes_atomic,
     write_csv_atomic,
     write_json_atomic,
-    write_results,
-    write_run,
 )
-from vahead_cli.simulate import load_scenario, simulate, write_drive
-
-
-@pytest.fixture(scope="module")
-def drive_result(tmp_path_factory: pytest.TempPathFactory) -> DriveResult:
-    folder = tmp_path_factory.mktemp("sim")
-    written = write_drive(simulate(load_scenario("short"), seed=3), folder / "d.mcap")
-    frame = read_drive([written.path])
-    return analyze_frame(frame, estimator=get_estimator("vahead"))
-
-
-def test_estimates_csv_is_what_pandas_writes(drive_result: DriveResult, tmp_path: Path) -> None:
-    run = write_run(tmp_path, drive_result, method="vahead")
-    table = drive_result.estimates_table()
-    text = (tmp_path / "estimates.csv").read_bytes()
-    assert text == table.to_csv(index=False, float_format="%.10g").encode("utf-8")
-    assert np.isfinite(table["kappa"]).sum() > 100  # the drive has estimated samples
-    assert run.document["schema"] == SCHEMA
-    assert json.loads((tmp_path / "results.json").read_text()) == run.document
-
-
-def test_the_table_as_written_reads_as_the_file(drive_result: DriveResult, tmp_path: Path) -> None:
-    run = write_run(tmp_path, drive_result, method="vahead")
-    back = pd.read_csv(tmp_path / "estimates.csv", dtype={"target_id": "string"})
-    assert list(run.estimates.columns) == list(back.columns)
-    for name in back.columns:
-        if run.estimates[name].dtype == np.float64:
-            np.testing.assert_array_equal(run.estimates[name], back[name], err_msg=name)
-    # rounded to ten digits, not the full doubles
-    kappa = drive_result.estimates_table()["kappa"].to_numpy()
-    assert not np.array_equal(run.estimates["kappa"].to_numpy(), kappa, equal_nan=True)
-    np.testing.assert_allclose(run.estimates["kappa"], kappa, rtol=1e-9)
-
-
-def test_write_results_returns_the_document(drive_result: DriveResult, tmp_path: Path) -> None:
-    doc = write_results(tmp_path / "new", drive_result, method="thesis")
-    assert doc["method"] == "thesis"
-    assert (tmp_path / "new" / "estimates.csv").is_file()
 
 
 def test_csv_files_are_replaced_whole_with_the_users_permissions(
@@ -82,7 +37,7 @@ def test_csv_files_are_replaced_whole_with_the_users_permissions(
         handle.write(b"t_s,x\n0,")
         raise OSError("disk full")
 
-    monkeypatch.setattr(results, "write_csv", half_then_fail)
+    monkeypatch.setattr(files, "write_csv", half_then_fail)
     with pytest.raises(OutputError, match=r"t\.csv: cannot write \(disk full\)"):
         write_csv_atomic(path, frame)
     assert path.read_text() == "t_s,x\n0,0.3333333333\n0.05,\n"
@@ -114,7 +69,7 @@ def test_a_run_folder_is_checked_before_any_work(tmp_path: Path) -> None:
 
 def test_an_unwritable_folder_is_named(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     # As root, chmod does not stop writes; os.access is what answers for a read-only disk.
-    monkeypatch.setattr(results.os, "access", lambda path, mode: False)
+    monkeypatch.setattr(files.os, "access", lambda path, mode: False)
     with pytest.raises(OutputError, match=r"the folder is not writable"):
         check_run_dir(tmp_path)
     with pytest.raises(OutputError, match=rf"--junit {tmp_path}/j\.xml: cannot create"):
@@ -129,3 +84,11 @@ def test_an_output_file_path_that_is_a_folder(tmp_path: Path) -> None:
         check_output_file(tmp_path / "file" / "b.json", "--baseline")
     with pytest.raises(OutputError, match=r"file: cannot create the folder \(File exists\)"):
         write_json_atomic(tmp_path / "file" / "b.json", {})
+
+
+def test_json_is_written_whole_with_null_for_non_finite_values(tmp_path: Path) -> None:
+    path = tmp_path / "sub" / "doc.json"
+    write_json_atomic(path, {"a": np.float64(1.5), "b": float("nan"), "c": (1, np.int64(2))})
+    assert path.read_text() == '{\n  "a": 1.5,\n  "b": null,\n  "c": [\n    1,\n    2\n  ]\n}'
+    write_bytes_atomic(path, b"new")
+    assert path.read_bytes() == b"new" and [p.name for p in path.parent.iterdir()] == ["doc.json"]
