@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import stat
 from pathlib import Path
 from typing import BinaryIO
@@ -13,6 +14,7 @@ import pytest
 from vahead_cli.errors import OutputError
 from vahead_cli.runfolder import files
 from vahead_cli.runfolder.files import (
+    DATA_FILES,
     check_output_file,
     check_run_dir,
     write_bytes_atomic,
@@ -92,3 +94,48 @@ def test_json_is_written_whole_with_null_for_non_finite_values(tmp_path: Path) -
     assert path.read_text() == '{\n  "a": 1.5,\n  "b": null,\n  "c": [\n    1,\n    2\n  ]\n}'
     write_bytes_atomic(path, b"new")
     assert path.read_bytes() == b"new" and [p.name for p in path.parent.iterdir()] == ["doc.json"]
+
+
+#: Calls that write a file (or format one to be written).
+WRITERS = frozenset(
+    {"dump", "dumps", "to_csv", "write_text", "write_bytes", "open", "copyfile",
+     "write_bytes_atomic", "write_json_atomic", "write_csv_atomic"}
+)  # fmt: skip
+PACKAGE = Path(files.__file__).resolve().parents[1]
+
+
+def _writes_of_run_files(source: str) -> list[tuple[int, str]]:
+    """(line, file name) of every writer call that names a run file in its arguments."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if not isinstance(node, ast.Call):
+            continue
+        func = node.func
+        name = func.attr if isinstance(func, ast.Attribute) else getattr(func, "id", "")
+        if name not in WRITERS:
+            continue
+        for arg in [*node.args, *(k.value for k in node.keywords)]:
+            for const in ast.walk(arg):
+                value = getattr(const, "value", None)
+                if isinstance(value, str) and value.endswith((*DATA_FILES, ".truth.json", ".toml")):
+                    found.append((node.lineno, value))
+    return found
+
+
+def test_the_check_finds_a_run_file_written_by_hand() -> None:
+    source = 'import json\njson.dump(doc, open(out / "results.json", "w"))\n'
+    assert _writes_of_run_files(source) == [(2, "results.json"), (2, "results.json")]
+    assert _writes_of_run_files('write_estimates(out / "estimates.csv", table)\n') == []
+
+
+def test_no_module_outside_the_run_folder_writes_a_run_file() -> None:
+    """Only vahead_cli.runfolder writes run files; the simulator writes its own truth file
+    (it may import nothing of the estimating side), read back through runfolder.truth."""
+    offenders = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        relative = path.relative_to(PACKAGE)
+        if relative.parts[0] in ("runfolder", "simulate"):
+            continue
+        for line, name in _writes_of_run_files(path.read_text(encoding="utf-8")):
+            offenders.append(f"{relative}:{line} writes {name}")
+    assert offenders == []

@@ -193,9 +193,7 @@ def target_errors(
                 target_id=target.target_id,
                 t_start_s=target.t_start_s,
                 t_end_s=target.t_end_s,
-                mass_kg_estimated=target.mass_kg,
-                mass_kg_true=mass_true,
-                mass_error_pct=error_pct(target.mass_kg, mass_true),
+                **_mass_fields(target.mass_kg, mass_true),
                 max_power_w_estimated=target.max_power_w,
                 max_power_w_true=power_true,
                 max_power_error_pct=error_pct(target.max_power_w, power_true),
@@ -207,6 +205,15 @@ def target_errors(
             )
         )
     return rows
+
+
+def _mass_fields(estimated_kg: float | None, true_kg: float | None) -> dict[str, float | None]:
+    """The mass columns of :class:`TargetError` and :class:`IntervalError`."""
+    return {
+        "mass_kg_estimated": estimated_kg,
+        "mass_kg_true": true_kg,
+        "mass_error_pct": error_pct(estimated_kg, true_kg),
+    }
 
 
 def interval_errors(
@@ -228,9 +235,7 @@ def interval_errors(
                     t_end_s=iv.t_end_s,
                     accepted=iv.accepted,
                     kappa_mean=iv.kappa_mean,
-                    mass_kg_estimated=iv.mass_kg,
-                    mass_kg_true=mass_true,
-                    mass_error_pct=error_pct(iv.mass_kg, mass_true),
+                    **_mass_fields(iv.mass_kg, mass_true),
                 )
             )
     return rows

@@ -47,11 +47,12 @@ from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.physics import own_net_wheel_power_w
 from vahead_cli.readers import read_drive
 from vahead_cli.runfolder.document import ResultsDocument
-from vahead_cli.runfolder.files import check_run_dir, make_run_dir, write_csv_atomic
+from vahead_cli.runfolder.files import check_run_dir, make_run_dir
 from vahead_cli.runfolder.parse import finite_or_none
-from vahead_cli.runfolder.results import results_document, write_results_json
+from vahead_cli.runfolder.results import results_document, write_estimates, write_results_json
 from vahead_cli.runfolder.schemas import VALIDATION_SCHEMA
-from vahead_cli.runfolder.validation import write_validation_json
+from vahead_cli.runfolder.tables import VALIDATION_COLUMNS
+from vahead_cli.runfolder.validation import write_validation
 from vahead_cli.runfolder.vehicle import FullLoadCurve, OwnVehicle, load_vehicle_file
 
 FloatArray = npt.NDArray[np.float64]
@@ -63,16 +64,8 @@ DETECTORS: Final = ("vahead", "thesis", "slettengren")
 #: What ``--detector both`` (section 6.2.1's comparison) and ``--detector all`` run, the first
 #: into ``--out``, each other one into ``--out/<name>``.
 DETECTOR_SETS: Final = {"both": ("thesis", "slettengren"), "all": DETECTORS}
-#: estimates.csv columns a validate run adds (report/load.py VALIDATION_COLUMNS + the power).
-TRUTH_COLUMNS: Final = (
-    "true_coasting",
-    "true_full_power",
-    "engine_torque_pct",
-    "brake_active",
-    "true_mass_kg",
-    "true_max_power_w",
-    "net_wheel_power_w",
-)
+#: estimates.csv columns a validate run adds (those the report reads, and the power).
+TRUTH_COLUMNS: Final = (*VALIDATION_COLUMNS, "net_wheel_power_w")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -597,10 +590,9 @@ def validate_log(
     dirs = tuple([out_dir] + [out_dir / run.detector for run in runs[1:]])
     for run, folder in zip(runs, dirs, strict=True):
         make_run_dir(folder)
-        write_csv_atomic(folder / "estimates.csv", run.estimates)
-        write_csv_atomic(folder / "confusion.csv", run.confusion)
+        write_estimates(folder / "estimates.csv", run.estimates)
         write_results_json(folder / "results.json", run.results)
-        write_validation_json(folder / "validation.json", run.document)
+        write_validation(folder, run.document, run.confusion)
     return ValidationOutput(runs=runs, out_dirs=dirs)
 
 

@@ -141,17 +141,14 @@ def load_run(run_dir: Path, *, estimates: pd.DataFrame | None = None) -> RunData
     if not run_dir.is_dir():
         raise ResultsError(f"{run_dir}: not a folder; expected a run folder with results.json")
     doc = read_results(run_dir / "results.json")
-    estimates_path = run_dir / "estimates.csv"
-    if estimates is None:
-        frame = read_estimates(estimates_path)
-    else:
-        frame = estimates_as_read(estimates, estimates_path)
-    truth_path = run_dir / "truth_samples.csv"
-    truth_samples = read_truth_samples(truth_path) if truth_path.is_file() else None
-    validation_path = run_dir / "validation.json"
-    validation = read_validation(validation_path) if validation_path.is_file() else None
-    sens_json, sens_csv = run_dir / "sensitivity.json", run_dir / "sensitivity.csv"
-    sensitivity = read_sensitivity(sens_json, sens_csv) if sens_json.is_file() else None
+    path = run_dir / "estimates.csv"
+    frame = read_estimates(path) if estimates is None else estimates_as_read(estimates, path)
+    path = run_dir / "truth_samples.csv"
+    truth_samples = read_truth_samples(path) if path.is_file() else None
+    path = run_dir / "validation.json"
+    validation = read_validation(path) if path.is_file() else None
+    path = run_dir / "sensitivity.json"
+    sensitivity = read_sensitivity(path, run_dir / "sensitivity.csv") if path.is_file() else None
     truth: Mapping[str, TargetTruth] = {} if doc.truth is None else doc.truth.targets
     if not truth and validation is not None:
         truth = _truth_from_validation(validation)

@@ -18,8 +18,8 @@ typed fields; any other key of the method is kept in :attr:`TargetRecord.extra`.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
-from typing import Any, Final
+from dataclasses import dataclass, field, fields
+from typing import Any, Final, Self
 
 from vahead_cli.errors import ResultsError
 from vahead_cli.runfolder.files import jsonable
@@ -87,32 +87,43 @@ class WarningRecord:
         return cls(code=code, message=message)
 
 
+class FlatRecord:
+    """A record whose JSON object is its fields in order: numbers (``float``: required,
+    ``float | None``: or null) and flags (``bool``: absent is false)."""
+
+    def to_json(self) -> dict[str, Any]:
+        """The record's object (non-finite numbers as null)."""
+        return {
+            f.name: finite_or_none(v) if isinstance(v := getattr(self, f.name), float) else v
+            for f in fields(self)  # type: ignore[arg-type]
+        }
+
+    @classmethod
+    def from_json(cls, value: Any, where: str) -> Self:
+        """Check the record's object; null is an empty one (then every number is required)."""
+        obj = {} if value is None else as_object(value, where)
+        values: dict[str, Any] = {}
+        for f in fields(cls):  # type: ignore[arg-type]
+            at, raw = f"{where}.{f.name}", obj.get(f.name)
+            if f.type == "bool":
+                values[f.name] = parse_bool(raw, at, default=False)
+            elif f.type == "float":
+                values[f.name] = required_number(raw, at)
+            else:
+                values[f.name] = parse_number(raw, at)
+        return cls(**values)
+
+
 @dataclass(frozen=True, kw_only=True)
-class CriticalGrade:
+class CriticalGrade(FlatRecord):
     """Critical uphill grade [%]: estimated (5.9) and measured (the running maximum)."""
 
     estimated: float | None = None
     measured: float | None = None
 
-    def to_json(self) -> dict[str, float | None]:
-        """``{"estimated", "measured"}``."""
-        return {
-            "estimated": finite_or_none(self.estimated),
-            "measured": finite_or_none(self.measured),
-        }
-
-    @classmethod
-    def from_json(cls, value: Any, where: str) -> CriticalGrade:
-        """Check the object (null gives both unknown)."""
-        obj = {} if value is None else as_object(value, where)
-        return cls(
-            estimated=parse_number(obj.get("estimated"), f"{where}.estimated"),
-            measured=parse_number(obj.get("measured"), f"{where}.measured"),
-        )
-
 
 @dataclass(frozen=True, kw_only=True)
-class CoastingRecord:
+class CoastingRecord(FlatRecord):
     """One detected F_w = 0 candidate interval of a target."""
 
     t_start_s: float
@@ -124,55 +135,15 @@ class CoastingRecord:
     #: Accepted: the mass estimate after its update [kg]; rejected: the mass its own κ implies.
     mass_kg: float | None
 
-    def to_json(self) -> dict[str, Any]:
-        """The interval's object."""
-        return {
-            "t_start_s": finite_or_none(self.t_start_s),
-            "t_end_s": finite_or_none(self.t_end_s),
-            "kappa_mean": finite_or_none(self.kappa_mean),
-            "accepted": self.accepted,
-            "mass_kg": finite_or_none(self.mass_kg),
-        }
-
-    @classmethod
-    def from_json(cls, value: Any, where: str) -> CoastingRecord:
-        """Check one interval object."""
-        obj = as_object(value, where)
-        return cls(
-            t_start_s=required_number(obj.get("t_start_s"), f"{where}.t_start_s"),
-            t_end_s=required_number(obj.get("t_end_s"), f"{where}.t_end_s"),
-            kappa_mean=parse_number(obj.get("kappa_mean"), f"{where}.kappa_mean"),
-            accepted=parse_bool(obj.get("accepted"), f"{where}.accepted", default=False),
-            mass_kg=parse_number(obj.get("mass_kg"), f"{where}.mass_kg"),
-        )
-
 
 @dataclass(frozen=True, kw_only=True)
-class FullPowerRecord:
+class FullPowerRecord(FlatRecord):
     """One detected F_w = F_w,max interval of a target."""
 
     t_start_s: float
     t_end_s: float
     #: Max-force estimate [N] at the interval's end.
     max_force_n: float | None
-
-    def to_json(self) -> dict[str, Any]:
-        """The interval's object."""
-        return {
-            "t_start_s": finite_or_none(self.t_start_s),
-            "t_end_s": finite_or_none(self.t_end_s),
-            "max_force_n": finite_or_none(self.max_force_n),
-        }
-
-    @classmethod
-    def from_json(cls, value: Any, where: str) -> FullPowerRecord:
-        """Check one interval object."""
-        obj = as_object(value, where)
-        return cls(
-            t_start_s=required_number(obj.get("t_start_s"), f"{where}.t_start_s"),
-            t_end_s=required_number(obj.get("t_end_s"), f"{where}.t_end_s"),
-            max_force_n=parse_number(obj.get("max_force_n"), f"{where}.max_force_n"),
-        )
 
 
 #: The keys every target has, in the order results.json holds them.

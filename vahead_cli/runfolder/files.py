@@ -24,6 +24,17 @@ from vahead_cli.errors import OutputError
 from vahead_cli.runfolder.csvtext import FloatArray, write_csv
 from vahead_cli.runfolder.parse import ErrorClass
 
+#: The run files: the data files of a run folder that only :mod:`vahead_cli.runfolder` writes
+#: and reads (the truth and vehicle files are run files too; ``truth_samples.csv`` is a copy
+#: of the simulator's per-sample truth, the report's files are the report's own output).
+DATA_FILES = (
+    "results.json",
+    "estimates.csv",
+    "validation.json",
+    "confusion.csv",
+    "sensitivity.json",
+    "sensitivity.csv",
+)
 #: The files a run folder holds (analyze, validate, sensitivity and the report write them).
 RUN_FILES = (
     "results.json",
@@ -134,6 +145,19 @@ def write_json_atomic(path: Path, doc: Mapping[str, Any]) -> None:
     _write_atomic(path, json_text(doc).encode("utf-8"))
 
 
+def write_document(path: Path, doc: Mapping[str, Any], schema: str) -> None:
+    """Write a JSON document of the given schema (:func:`write_json_atomic`).
+
+    Raises
+    ------
+    ValueError
+        ``doc["schema"]`` is another schema (a programming error, not bad input).
+    """
+    if doc.get("schema") != schema:
+        raise ValueError(f"{path.name}: expected a {schema} document, got {doc.get('schema')!r}")
+    write_json_atomic(path, doc)
+
+
 def write_csv_atomic(path: Path, frame: pd.DataFrame) -> dict[str, FloatArray]:
     """Write a DataFrame as CSV atomically (floats as ``%.10g``, NaN as empty fields).
 
@@ -199,8 +223,8 @@ def reject_json_constant(name: str) -> float:
     raise ValueError(f"{name} is not JSON (a value not known is null)")
 
 
-def read_json(path: Path, *, error: ErrorClass, what: str) -> Any:
-    """Read a JSON file strictly (NaN and Infinity refused).
+def read_text_file(path: Path, *, error: ErrorClass, what: str) -> str:
+    """The UTF-8 text of an input file.
 
     Parameters
     ----------
@@ -214,16 +238,28 @@ def read_json(path: Path, *, error: ErrorClass, what: str) -> Any:
     Raises
     ------
     VaheadError
-        (``error``) Missing, unreadable, not UTF-8 text, not JSON or holding NaN/Infinity.
+        (``error``) Missing, unreadable or not UTF-8 text.
     """
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        return Path(path).read_text(encoding="utf-8")
     except FileNotFoundError as err:
         raise error(f"{path}: {what} not found") from err
     except OSError as err:
         raise error(f"{path}: cannot read the {what} ({err.strerror or err})") from err
     except UnicodeDecodeError as err:
         raise error(f"{path}: not a text file (byte {err.start} is not UTF-8)") from err
+
+
+def read_json(path: Path, *, error: ErrorClass, what: str) -> Any:
+    """Read a JSON file strictly (NaN and Infinity refused; arguments as
+    :func:`read_text_file`).
+
+    Raises
+    ------
+    VaheadError
+        (``error``) As :func:`read_text_file`, or not JSON, or holding NaN/Infinity.
+    """
+    text = read_text_file(path, error=error, what=what)
     try:
         return json.loads(text, parse_constant=reject_json_constant)
     except json.JSONDecodeError as err:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Required, TypedDict, Unpack
 
 import pandas as pd
 
@@ -117,26 +118,28 @@ def _truth_warnings(result: DriveResult, truth: TruthDocument | None) -> list[st
     ]
 
 
-def results_document(
-    result: DriveResult,
-    *,
-    method: str,
-    detector: str = "thesis",
-    truth: TruthDocument | None = None,
-    vehicle_file: Path | None = None,
-) -> ResultsDocument:
-    """The results.json document of an analysis.
+class RunLabels(TypedDict, total=False):
+    """What results.json records of how a run was made, besides its result."""
 
-    ``vehicle_file``: the vehicle file whose parameters ``params`` holds (recorded as
-    ``vehicle_file``, null without one).
-    """
+    #: ``--method`` (required) and ``--detector`` (default ``"thesis"``).
+    method: Required[str]
+    detector: str
+    #: The truth file given (embedded as ``truth``).
+    truth: TruthDocument | None
+    #: The vehicle file whose parameters ``params`` holds (null without one).
+    vehicle_file: Path | None
+
+
+def results_document(result: DriveResult, **labels: Unpack[RunLabels]) -> ResultsDocument:
+    """The results.json document of an analysis (``labels``: :class:`RunLabels`)."""
+    truth, vehicle_file = labels.get("truth"), labels.get("vehicle_file")
     meta = result.frame.meta
     t = result.frame.t_s
     return ResultsDocument(
         input=tuple(meta.source),
         vahead_version=__version__,
-        method=method,
-        detector=detector,
+        method=labels["method"],
+        detector=labels.get("detector", "thesis"),
         subject=result.subject,
         params=result.settings.flat(),
         vehicle_file=str(vehicle_file) if vehicle_file is not None else None,
@@ -190,26 +193,15 @@ def write_estimates(path: Path, table: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(columns, copy=False)
 
 
-def write_run(
-    out_dir: Path,
-    result: DriveResult,
-    *,
-    method: str,
-    detector: str = "thesis",
-    truth: TruthDocument | None = None,
-    vehicle_file: Path | None = None,
-) -> WrittenRun:
-    """Write results.json and estimates.csv into ``out_dir`` (``vehicle_file``: as
-    :func:`results_document`).
+def write_run(out_dir: Path, result: DriveResult, **labels: Unpack[RunLabels]) -> WrittenRun:
+    """Write results.json and estimates.csv into ``out_dir`` (``labels``: :class:`RunLabels`).
 
     Returns
     -------
     WrittenRun
         The document and the table as written (floats as they read back from the file).
     """
-    doc = results_document(
-        result, method=method, detector=detector, truth=truth, vehicle_file=vehicle_file
-    )
+    doc = results_document(result, **labels)
     make_run_dir(out_dir)
     estimates = write_estimates(out_dir / "estimates.csv", result.estimates_table())
     write_results_json(out_dir / "results.json", doc)

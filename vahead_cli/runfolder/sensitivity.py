@@ -11,7 +11,7 @@ from typing import Any
 import pandas as pd
 
 from vahead_cli.errors import ResultsError
-from vahead_cli.runfolder.files import read_json, write_csv_atomic, write_json_atomic
+from vahead_cli.runfolder.files import read_json, write_csv_atomic, write_document
 from vahead_cli.runfolder.parse import (
     as_object,
     parse_number,
@@ -49,17 +49,10 @@ class Sensitivity:
 
 
 def write_sensitivity(out_dir: Path, document: Mapping[str, Any], mass_table: pd.DataFrame) -> None:
-    """Write sensitivity.csv (``t_s`` and the mass [kg] of each run) and sensitivity.json.
-
-    Raises
-    ------
-    ValueError
-        The document is not a ``vahead.sensitivity/1`` one (a programming error).
-    """
-    if document.get("schema") != SENSITIVITY_SCHEMA:
-        raise ValueError(f"expected a {SENSITIVITY_SCHEMA} document, got {document.get('schema')}")
+    """Write sensitivity.csv (``t_s`` and the mass [kg] of each run) and sensitivity.json
+    (``ValueError`` for a document of another schema)."""
     write_csv_atomic(out_dir / "sensitivity.csv", mass_table)
-    write_json_atomic(out_dir / "sensitivity.json", document)
+    write_document(out_dir / "sensitivity.json", document, SENSITIVITY_SCHEMA)
 
 
 def _run(raw: Any, at: str) -> SensitivityRun:

@@ -12,8 +12,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import pandas as pd
+
 from vahead_cli.errors import ResultsError
-from vahead_cli.runfolder.files import read_json, write_json_atomic
+from vahead_cli.runfolder.files import read_json, write_csv_atomic, write_document
 from vahead_cli.runfolder.parse import as_object, parse_number, section
 from vahead_cli.runfolder.schemas import VALIDATION_SCHEMA
 
@@ -42,17 +44,11 @@ class Validation:
     detectors: Mapping[str, DetectorScore] = field(default_factory=dict)
 
 
-def write_validation_json(path: Path, document: Mapping[str, Any]) -> None:
-    """Write a validation.json (atomically).
-
-    Raises
-    ------
-    ValueError
-        The document is not a ``vahead.validation/1`` one (a programming error).
-    """
-    if document.get("schema") != VALIDATION_SCHEMA:
-        raise ValueError(f"expected a {VALIDATION_SCHEMA} document, got {document.get('schema')}")
-    write_json_atomic(path, document)
+def write_validation(folder: Path, document: Mapping[str, Any], confusion: pd.DataFrame) -> None:
+    """Write confusion.csv (cumulative tp/fp/fn per detector over time) and validation.json
+    (``ValueError`` for a document of another schema)."""
+    write_csv_atomic(folder / "confusion.csv", confusion)
+    write_document(folder / "validation.json", document, VALIDATION_SCHEMA)
 
 
 def read_validation(path: Path) -> Validation:

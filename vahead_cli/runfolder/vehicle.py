@@ -19,6 +19,7 @@ import numpy.typing as npt
 
 from vahead_cli.errors import InputFileError
 from vahead_cli.physics import VehicleParams
+from vahead_cli.runfolder.files import read_text_file
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -170,13 +171,7 @@ def load_vehicle_file(path: Path, base: VehicleParams | None = None) -> OwnVehic
     InputFileError
         Missing, unreadable, not TOML, or a key or value :func:`parse_vehicle` refuses.
     """
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError as err:
-        raise InputFileError(f"{path}: vehicle file not found") from err
-    except (OSError, UnicodeDecodeError) as err:
-        raise InputFileError(f"{path}: cannot read the vehicle file ({err})") from err
+    text = read_text_file(path, error=InputFileError, what="vehicle file")
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:

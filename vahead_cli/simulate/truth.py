@@ -14,11 +14,12 @@ Definitions (thesis section 5.2; all at v = 80 km/h):
 
 from __future__ import annotations
 
-from typing import Any, Final
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from vahead_cli.runfolder.schemas import TRUTH_SCHEMA as TRUTH_SCHEMA
 from vahead_cli.simulate.scenario import Environment
 from vahead_cli.simulate.sensors import TRUCK_LEAD
 from vahead_cli.simulate.simulation import SimulatedDrive
@@ -31,8 +32,6 @@ from vahead_cli.simulate.vehicle import (
     max_wheel_force_n,
     rolling_coefficient,
 )
-
-TRUTH_SCHEMA: Final = "vahead.truth/1"
 
 
 def vehicle_truth(vehicle: VehicleParams, environment: Environment) -> dict[str, Any]:
