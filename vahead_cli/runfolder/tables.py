@@ -21,8 +21,6 @@ from vahead_cli.estimation.pipeline import SAMPLE_COLUMNS
 #: estimates.csv columns every run has (DESIGN.md): the time, the target and the pipeline's
 #: per-sample columns, in that order.
 ESTIMATE_COLUMNS: Final = ("t_s", "target_id", *SAMPLE_COLUMNS)
-#: Columns the pipeline adds for the figures; used when present.
-OPTIONAL_ESTIMATE_COLUMNS: Final = ("ego_speed_mps", "road_grade_pct", "target_range_m")
 #: Own-vehicle truth columns of a ``vahead validate`` run.
 VALIDATION_COLUMNS: Final = (
     "true_coasting",
