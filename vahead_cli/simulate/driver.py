@@ -44,6 +44,10 @@ class DriverParams:
     dsc_offset_mps: float = 5.0 / 3.6
     #: Downhill speed control: deceleration demand per m/s of overspeed [1/s].
     dsc_gain_per_s: float = 0.5
+    #: Downhill speed control: deceleration demand per metre of integrated overspeed [1/s²];
+    #: 0 = proportional only (≈ 1 km/h above its set speed on a 3 % descent). A PI as in
+    #: truck cruise controls with a brake set speed holds it (0.05: settles in ~30 s).
+    dsc_ki_per_s2: float = 0.0
     #: ACC brakes when faster than its reference by more than this [m/s].
     acc_brake_margin_mps: float = 1.0
     #: ACC: deceleration demand per m/s beyond the margin [1/s].
@@ -80,6 +84,7 @@ class DriverParams:
             "coast_entry_delay_s",
             "coast_exit_error_mps",
             "dsc_offset_mps",
+            "dsc_ki_per_s2",
             "acc_brake_margin_mps",
             "shift_hold_s",
         ):

@@ -53,6 +53,13 @@ class Environment:
         Standard deviation of the gusts [m/s] (Ornstein–Uhlenbeck process per truck).
     wind_gust_time_constant_s
         Correlation time of the gusts [s].
+    front_time_s
+        Start of a weather front [s from the drive start]; ``None`` = no front.
+    front_ramp_s
+        The front's change is a linear ramp over this long [s] (0 = a step).
+    front_wind_change_mps, front_temperature_change_c, front_pressure_change_pa
+        Change of the mean head wind [m/s], of the temperature [°C] and of the pressure [Pa]
+        across the front (the air density follows from temperature and pressure).
     """
 
     temperature_c: float = 15.0
@@ -60,11 +67,41 @@ class Environment:
     wind_mean_mps: float = 0.0
     wind_gust_mps: float = 0.8
     wind_gust_time_constant_s: float = 5.0
+    front_time_s: float | None = None
+    #: A cold front passes a point in minutes: its wind shift and temperature drop take
+    #: 2–10 min (surface observations of frontal passages).
+    front_ramp_s: float = 120.0
+    #: Typical frontal passage: wind shift of a few m/s, −3 … −8 °C, +1 … +3 hPa.
+    front_wind_change_mps: float = 0.0
+    front_temperature_change_c: float = 0.0
+    front_pressure_change_pa: float = 0.0
 
     @property
     def rho_kg_m3(self) -> float:
-        """Air density [kg/m³]."""
+        """Air density at the start of the drive [kg/m³]."""
         return air_density_kg_m3(self.temperature_c, self.pressure_pa)
+
+    def front_fraction(self, t_s: float) -> float:
+        """How far the front has passed at ``t_s`` [s]: 0 before it, 1 after its ramp."""
+        if self.front_time_s is None or t_s < self.front_time_s:
+            return 0.0
+        if self.front_ramp_s <= 0.0 or t_s >= self.front_time_s + self.front_ramp_s:
+            return 1.0
+        return (t_s - self.front_time_s) / self.front_ramp_s
+
+    def mean_wind_mps(self, t_s: float) -> float:
+        """Mean head wind at ``t_s`` [m/s] (without gusts)."""
+        return self.wind_mean_mps + self.front_fraction(t_s) * self.front_wind_change_mps
+
+    def rho_at_kg_m3(self, t_s: float) -> float:
+        """Air density at ``t_s`` [kg/m³], across the front from temperature and pressure."""
+        f = self.front_fraction(t_s)
+        if f == 0.0:
+            return self.rho_kg_m3
+        return air_density_kg_m3(
+            self.temperature_c + f * self.front_temperature_change_c,
+            self.pressure_pa + f * self.front_pressure_change_pa,
+        )
 
     def problems(self) -> list[str]:
         """Invalid values, as ``"key = value (expected ...)"`` lines."""
@@ -81,6 +118,21 @@ class Environment:
             out.append(
                 f"wind_gust_time_constant_s = {self.wind_gust_time_constant_s!r} (expected > 0)"
             )
+        if self.front_time_s is not None and not (
+            math.isfinite(self.front_time_s) and self.front_time_s >= 0
+        ):
+            out.append(f"front_time_s = {self.front_time_s!r} (expected >= 0 or absent)")
+        if not (math.isfinite(self.front_ramp_s) and self.front_ramp_s >= 0):
+            out.append(f"front_ramp_s = {self.front_ramp_s!r} (expected >= 0)")
+        after = dataclasses.replace(
+            self,
+            temperature_c=self.temperature_c + self.front_temperature_change_c,
+            pressure_pa=self.pressure_pa + self.front_pressure_change_pa,
+            wind_mean_mps=self.wind_mean_mps + self.front_wind_change_mps,
+            front_time_s=None,
+        )
+        if self.front_time_s is not None:
+            out.extend(f"{p} after the front" for p in after.problems())
         return out
 
 
@@ -103,6 +155,18 @@ class Traffic:
     slow_vehicle_duration_s: tuple[float, float] = (60.0, 150.0)
     #: No event before this time [s] (let the estimators start on the first target).
     first_event_s: float = 120.0
+    #: The target follows its own leader all drive (a vehicle the own radar cannot see)
+    #: with its ACC; the leader's speed varies, so the target's throttle is modulated around
+    #: light load, it coasts and retards when closing in — as trucks in traffic drive.
+    target_leader: bool = False
+    #: Mean speed of the leader [m/s] (77 km/h: a truck ahead at the 80 km/h limit − margin).
+    leader_speed_mps: float = 77.0 / 3.6
+    #: Standard deviation of the leader's speed variations [m/s] (OU process; ±5 km/h).
+    leader_speed_sd_mps: float = 1.4
+    #: Correlation time of the leader's speed [s] (a slowdown/speed-up every minute or so).
+    leader_time_constant_s: float = 40.0
+    #: Leader acceleration limits [m/s²] (a heavy truck: −1.0 … +0.4 m/s² in traffic).
+    leader_accel_limits_mps2: tuple[float, float] = (-1.0, 0.4)
 
     def problems(self) -> list[str]:
         """Invalid values, as ``"key = value (expected ...)"`` lines."""
@@ -117,6 +181,15 @@ class Traffic:
                 out.append(f"{name} = [{lo!r}, {hi!r}] (expected 0 < lo <= hi)")
         if not (math.isfinite(self.first_event_s) and self.first_event_s >= 0):
             out.append(f"first_event_s = {self.first_event_s!r} (expected >= 0)")
+        if not (math.isfinite(self.leader_speed_mps) and 5.0 <= self.leader_speed_mps <= 40.0):
+            out.append(f"leader_speed_mps = {self.leader_speed_mps!r} (expected 5 to 40 m/s)")
+        if not (math.isfinite(self.leader_speed_sd_mps) and 0.0 <= self.leader_speed_sd_mps <= 5):
+            out.append(f"leader_speed_sd_mps = {self.leader_speed_sd_mps!r} (expected 0 to 5)")
+        if not self.leader_time_constant_s > 0:
+            out.append(f"leader_time_constant_s = {self.leader_time_constant_s!r} (expected > 0)")
+        lo, hi = self.leader_accel_limits_mps2
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < 0 < hi):
+            out.append(f"leader_accel_limits_mps2 = [{lo!r}, {hi!r}] (expected lo < 0 < hi)")
         return out
 
 
@@ -148,6 +221,12 @@ class SensorParams:
     map_error_pct: float = 0.08
     #: Correlation length of the smooth map error [m].
     map_error_length_m: float = 400.0
+    #: Slow map grade bias along the road (a second OU process), 1σ [%]; 0 = off (default).
+    #: Survey-grade maps of Swedish roads are within ~0.1 % over kilometres; older
+    #: navigation maps are off by 0.2–0.5 % over whole hills.
+    map_bias_pct: float = 0.0
+    #: Correlation length of the map bias [m] (a hill's length: kilometres).
+    map_bias_length_m: float = 3000.0
     #: Map grade resolution [%].
     map_resolution_pct: float = 0.01
     #: Wheel-speed noise before quantisation, 1σ [km/h].

@@ -14,6 +14,7 @@ from typing import Any, Final
 import numpy as np
 import numpy.typing as npt
 
+from vahead_cli.simulate.processes import ornstein_uhlenbeck
 from vahead_cli.simulate.road import RoadProfile
 from vahead_cli.simulate.scenario import SensorParams
 from vahead_cli.simulate.truck import VehicleTrace
@@ -165,28 +166,38 @@ def map_grade(
     road: RoadProfile,
     params: SensorParams,
     rng: np.random.Generator,
+    bias_rng: np.random.Generator,
 ) -> TopicData:
-    """Map grade at the own front [%]: point grade + smooth map error + white noise, rounded."""
+    """Map grade at the own front [%]: point grade + smooth map errors + white noise, rounded.
+
+    The smooth error (``map_error_pct``, ``map_error_length_m``) draws from ``rng``; the
+    slower bias along the road (``map_bias_pct``, ``map_bias_length_m``, off by default) from
+    ``bias_rng``, so switching it on leaves every other draw as it was.
+    """
     t_ns = sample_times_ns(duration_s, rate_hz)
     dt_ns = round(dt_s * 1e9)
     k = np.minimum(t_ns // dt_ns, len(own_position_m) - 1)
     x = own_position_m[k]
     n_err = int(road.length_m / MAP_ERROR_STEP_M) + 2
-    phi = math.exp(-MAP_ERROR_STEP_M / max(params.map_error_length_m, 1e-9))
-    shocks = rng.normal(0.0, params.map_error_pct * math.sqrt(1.0 - phi * phi), n_err)
-    error = np.empty(n_err)
-    value = float(rng.normal(0.0, params.map_error_pct))
-    for i, shock in enumerate(shocks.tolist()):
-        value = phi * value + shock
-        error[i] = value
     x_err = np.arange(n_err, dtype=np.float64) * MAP_ERROR_STEP_M
+    error = map_error_pct(rng, n_err, params.map_error_pct, params.map_error_length_m)
     grade = (
         road.grade_at(x)
         + np.interp(x, x_err, error)
         + rng.normal(0.0, params.map_noise_pct, len(t_ns))
     )
+    if params.map_bias_pct > 0.0:
+        bias = map_error_pct(bias_rng, n_err, params.map_bias_pct, params.map_bias_length_m)
+        grade = grade + np.interp(x, x_err, bias)
     grade = _quantise(grade, params.map_resolution_pct)
     return TopicData(topic=topic, t_ns=t_ns, fields={"grade_pct": grade})
+
+
+def map_error_pct(rng: np.random.Generator, n: int, sd_pct: float, length_m: float) -> FloatArray:
+    """A smooth map grade error [%] every ``MAP_ERROR_STEP_M`` metres (OU along the road)."""
+    phi = math.exp(-MAP_ERROR_STEP_M / max(length_m, 1e-9))
+    values = ornstein_uhlenbeck(rng, n, sd=sd_pct, phi=phi, skip_initial=True)
+    return np.asarray(values, dtype=np.float64)
 
 
 def own_can(

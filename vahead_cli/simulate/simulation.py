@@ -20,6 +20,7 @@ import pandas as pd
 from vahead_cli.frame.schema import COLUMNS
 from vahead_cli.messages import BUILTIN_FIELDS, CAMERA, EGO, MAP, RADAR
 from vahead_cli.simulate import sensors
+from vahead_cli.simulate.processes import ornstein_uhlenbeck
 from vahead_cli.simulate.road import RoadProfile, build_route
 from vahead_cli.simulate.scenario import Scenario
 from vahead_cli.simulate.sensors import NO_LEAD, TRUCK_LEAD, TopicData
@@ -56,6 +57,7 @@ TRACK_ID_STEP: Final = (1, 9)
 # Independent random streams (appending a stream keeps the others' draws unchanged).
 _STREAM_WIND_TARGET, _STREAM_WIND_OWN, _STREAM_TRAFFIC, _STREAM_IDS = 1, 2, 3, 4
 _STREAM_RADAR, _STREAM_CAMERA, _STREAM_MAP, _STREAM_CAN = 5, 6, 7, 8
+_STREAM_MAP_BIAS, _STREAM_LEADER = 9, 10
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -66,6 +68,14 @@ class Track:
     kind: str
     t_start_s: float
     t_end_s: float
+
+
+@dataclass(frozen=True, kw_only=True)
+class Leader:
+    """The target's own leader: rear position [m] and speed [m/s] per step (virtual)."""
+
+    rear_m: list[float]
+    speed_mps: list[float]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -96,6 +106,8 @@ class SimulatedDrive:
     radar_topic: TopicData
     camera_topic: TopicData
     map_topic: TopicData
+    #: The target's own leader (``traffic.target_leader``), or ``None``.
+    leader: Leader | None = None
 
     @property
     def t_s(self) -> FloatArray:
@@ -163,10 +175,9 @@ def simulate(scenario: Scenario, seed: int = 0) -> SimulatedDrive:
     scenario.checked(f"scenario {scenario.name!r}")
     n = round(scenario.duration_s / DT_S)
     duration_s = n * DT_S
-    env = scenario.environment
     needed_m = OWN_START_M + scenario.initial_gap_m + 500.0 + 45.0 * duration_s
     road = build_route(scenario.route).extended(needed_m)
-    rho = env.rho_kg_m3
+    rho = _densities(scenario, n)
 
     def stream(index: int) -> np.random.Generator:
         return np.random.default_rng([seed, index])
@@ -202,7 +213,8 @@ def simulate(scenario: Scenario, seed: int = 0) -> SimulatedDrive:
         x0_m=OWN_START_M + scenario.initial_gap_m + scenario.target.length_m,
         v0_mps=v0,
     )
-    _drive_target(target, slow_events, slow_speeds.tolist(), n)
+    leader = _leader(stream(_STREAM_LEADER), scenario, n, target.x)
+    _drive_target(target, slow_events, slow_speeds.tolist(), leader)
     target_trace = target.trace()
 
     own = Truck(
@@ -254,6 +266,7 @@ def simulate(scenario: Scenario, seed: int = 0) -> SimulatedDrive:
         road=road,
         params=params,
         rng=stream(_STREAM_MAP),
+        bias_rng=stream(_STREAM_MAP_BIAS),
         **common,
     )
     ego_topic = sensors.own_can(
@@ -283,21 +296,54 @@ def simulate(scenario: Scenario, seed: int = 0) -> SimulatedDrive:
         radar_topic=radar_topic,
         camera_topic=camera_topic,
         map_topic=map_topic,
+        leader=leader,
     )
 
 
 def _gusts(rng: np.random.Generator, scenario: Scenario, n: int) -> list[float]:
-    """Mean head wind + Ornstein–Uhlenbeck gusts per step [m/s]."""
+    """Mean head wind (across a front, if any) + Ornstein–Uhlenbeck gusts per step [m/s]."""
     env = scenario.environment
     phi = math.exp(-DT_S / env.wind_gust_time_constant_s)
-    shocks = rng.normal(0.0, env.wind_gust_mps * math.sqrt(1.0 - phi * phi), n).tolist()
-    value = float(rng.normal(0.0, env.wind_gust_mps))
-    mean = env.wind_mean_mps
-    out = [0.0] * n
+    gusts = ornstein_uhlenbeck(rng, n, sd=env.wind_gust_mps, phi=phi, skip_initial=False)
+    if env.front_time_s is None:
+        mean = env.wind_mean_mps
+        return [mean + g for g in gusts]
+    return [env.mean_wind_mps(k * DT_S) + g for k, g in enumerate(gusts)]
+
+
+def _densities(scenario: Scenario, n: int) -> list[float]:
+    """Air density per step [kg/m³] (constant unless a front passes)."""
+    env = scenario.environment
+    if env.front_time_s is None:
+        return [env.rho_kg_m3] * n
+    return [env.rho_at_kg_m3(k * DT_S) for k in range(n)]
+
+
+def _leader(
+    rng: np.random.Generator, scenario: Scenario, n: int, target_front_m: float
+) -> Leader | None:
+    """The leader the target's ACC follows all drive (``traffic.target_leader``), or ``None``.
+
+    Its speed tracks an Ornstein–Uhlenbeck reference around ``leader_speed_mps`` within the
+    acceleration limits; it starts at the target's desired ACC gap, at the reference speed.
+    """
+    traffic = scenario.traffic
+    if not traffic.target_leader:
+        return None
+    phi = math.exp(-DT_S / traffic.leader_time_constant_s)
+    wobble = ornstein_uhlenbeck(rng, n, sd=traffic.leader_speed_sd_mps, phi=phi, skip_initial=False)
+    lo, hi = traffic.leader_accel_limits_mps2
+    driver = scenario.target_driver
+    v = traffic.leader_speed_mps + wobble[0]
+    x = target_front_m + driver.standstill_gap_m + driver.time_gap_s * driver.set_speed_mps
+    rear, speed = [0.0] * n, [0.0] * n
     for k in range(n):
-        out[k] = mean + value
-        value = phi * value + shocks[k]
-    return out
+        rear[k], speed[k] = x, v
+        # a first-order speed follower (time constant 5 s) within the accel limits
+        accel = min(hi, max(lo, (traffic.leader_speed_mps + wobble[k] - v) / 5.0))
+        x += v * DT_S + 0.5 * accel * DT_S * DT_S
+        v = max(0.0, v + accel * DT_S)
+    return Leader(rear_m=rear, speed_mps=speed)
 
 
 def _schedule(
@@ -323,14 +369,17 @@ def _schedule(
 
 
 def _drive_target(
-    target: Truck, slow_events: list[tuple[float, float]], slow_speeds: list[float], n: int
+    target: Truck,
+    slow_events: list[tuple[float, float]],
+    slow_speeds: list[float],
+    leader: Leader | None,
 ) -> None:
-    """Step the target; during slow-vehicle episodes its ACC follows that vehicle."""
+    """Step the target; its ACC follows its leader, or a slower vehicle during an episode."""
     step_of = [(int(s / DT_S), int(e / DT_S)) for s, e in slow_events]
     event = 0
     slow_rear = 0.0
     inf = math.inf
-    for k in range(n):
+    for k in range(target.n_steps):
         gap, lead_v = inf, 0.0
         if event < len(step_of):
             k_start, k_end = step_of[event]
@@ -342,6 +391,8 @@ def _drive_target(
                 gap = slow_rear - target.x
             elif k >= k_end:
                 event += 1
+        if leader is not None and leader.rear_m[k] - target.x < gap:
+            gap, lead_v = leader.rear_m[k] - target.x, leader.speed_mps[k]
         target.step(gap, lead_v)
 
 

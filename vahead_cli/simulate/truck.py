@@ -109,7 +109,7 @@ class Truck:
     wind_mps
         Head-wind component per step [m/s] (mean + gusts), at least ``n_steps`` values.
     rho_kg_m3
-        Air density [kg/m³].
+        Air density per step [kg/m³], at least ``n_steps`` values.
     dt_s
         Step [s].
     n_steps
@@ -125,7 +125,7 @@ class Truck:
         driver: DriverParams,
         road: RoadProfile,
         wind_mps: list[float],
-        rho_kg_m3: float,
+        rho_kg_m3: list[float],
         dt_s: float,
         n_steps: int,
         x0_m: float,
@@ -143,7 +143,8 @@ class Truck:
         m = vehicle.mass_kg
         self._m = m
         self._mg = m * GRAVITY_MPS2
-        self._half_rho_cda = 0.5 * rho_kg_m3 * vehicle.cd * vehicle.front_area_m2
+        cd, area = vehicle.cd, vehicle.front_area_m2
+        self._half_rho_cda = [0.5 * rho * cd * area for rho in rho_kg_m3]
         self._length = vehicle.length_m
         self._total_ratio = [g * vehicle.final_drive_ratio for g in vehicle.gear_ratios]
         # rpm per m/s in each gear
@@ -167,10 +168,16 @@ class Truck:
         self._coasting = False
         self._f_aux = 0.0
         self._f_srv = 0.0
+        self._dsc_integ = 0.0
         self.last_accel = 0.0
-        self.torque_nm, self._integ = self._steady_torque(rho_kg_m3)
+        self.torque_nm, self._integ = self._steady_torque(rho_kg_m3[0])
         # records: one tuple per step, in the order of _RECORD_FIELDS
         self._rows: list[tuple[float, ...]] = []
+
+    @property
+    def n_steps(self) -> int:
+        """Number of steps the truck records."""
+        return self._n
 
     def _steady_torque(self, rho_kg_m3: float) -> tuple[float, float]:
         """Engine torque [N·m] and throttle [-] that hold the initial speed (no transient)."""
@@ -240,7 +247,13 @@ class Truck:
         # --- brake demand [m/s²]: downhill speed control and ACC overspeed
         decel = 0.0
         over = v - v_set - drv.dsc_offset_mps
-        if over > 0.0:
+        if drv.dsc_ki_per_s2 > 0.0:
+            integ = self._dsc_integ + over * dt
+            self._dsc_integ = integ if integ > 0.0 else 0.0
+            demand = drv.dsc_gain_per_s * over + drv.dsc_ki_per_s2 * self._dsc_integ
+            if demand > 0.0:
+                decel = demand
+        elif over > 0.0:
             decel = drv.dsc_gain_per_s * over
         over = v - v_ref - drv.acc_brake_margin_mps
         if over > 0.0:
@@ -376,7 +389,7 @@ class Truck:
         # --- resistances and the step
         wind = self._wind[k]
         v_air = v + wind
-        f_air = self._half_rho_cda * v_air * abs(v_air)
+        f_air = self._half_rho_cda[k] * v_air * abs(v_air)
         f_roll = self._mg * veh.cr0 * (1.0 + veh.cr_speed_slope_spm * v) * cosine
         f_grade = self._mg * sine
         wheel = drive - brake

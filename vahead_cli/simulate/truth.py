@@ -10,6 +10,14 @@ Definitions (thesis section 5.2; all at v = 80 km/h):
 - ``cr``: c_r at 80 km/h (``cr0`` and ``cr_speed_slope_spm`` give c_r(v));
 - ``c_air`` = ρC_dA/(2m) [1/m] with the true ρ and the static mass;
 - ``effective_mass_kg``: static mass plus rotating inertia in top gear.
+
+Drives that use the conditions added for the trust issue (an ACC leader of the target, a
+downhill PI, an absolute friction map, a weather front, a map bias) also record per target
+``driver`` (``"cruise"``, ``"cruise_dsc"`` or ``"acc_following"``), ``time_gap_s``,
+``friction_force_80kmh_n`` (the engine's drag at the wheels in top gear at 80 km/h, what an
+in-gear coast adds), ``map_bias_pct``, and, when a front passes, ``rho_kg_m3`` and ``wind_mps``
+as the means over the target's track (``critical_grade_pct`` with those). Other drives' truth
+files stay as they were.
 """
 
 from __future__ import annotations
@@ -19,7 +27,7 @@ from typing import Any, Final
 import numpy as np
 import pandas as pd
 
-from vahead_cli.simulate.scenario import Environment
+from vahead_cli.simulate.scenario import Environment, Scenario
 from vahead_cli.simulate.sensors import TRUCK_LEAD
 from vahead_cli.simulate.simulation import SimulatedDrive
 from vahead_cli.simulate.truck import MODES, VehicleTrace
@@ -28,6 +36,8 @@ from vahead_cli.simulate.vehicle import (
     VehicleParams,
     critical_grade_pct,
     effective_mass_kg,
+    engine_speed_rpm,
+    friction_torque_nm,
     max_wheel_force_n,
     rolling_coefficient,
 )
@@ -35,10 +45,20 @@ from vahead_cli.simulate.vehicle import (
 TRUTH_SCHEMA: Final = "vahead.truth/1"
 
 
-def vehicle_truth(vehicle: VehicleParams, environment: Environment) -> dict[str, Any]:
-    """The truth keys of one truck (see the module docstring for the definitions)."""
+def vehicle_truth(
+    vehicle: VehicleParams,
+    environment: Environment,
+    *,
+    rho_kg_m3: float | None = None,
+    wind_mps: float | None = None,
+) -> dict[str, Any]:
+    """The truth keys of one truck (see the module docstring for the definitions).
+
+    ``rho_kg_m3`` and ``wind_mps`` replace the environment's start values (a front's means).
+    """
     force_n, gear = max_wheel_force_n(vehicle, SPEED_80_KMH_MPS)
-    rho = environment.rho_kg_m3
+    rho = environment.rho_kg_m3 if rho_kg_m3 is None else rho_kg_m3
+    wind = environment.wind_mean_mps if wind_mps is None else wind_mps
     mass = vehicle.mass_kg
     return {
         "mass_kg": mass,
@@ -52,12 +72,12 @@ def vehicle_truth(vehicle: VehicleParams, environment: Environment) -> dict[str,
         "critical_grade_pct": critical_grade_pct(
             vehicle,
             rho_kg_m3=rho,
-            wind_mps=environment.wind_mean_mps,
+            wind_mps=wind,
             speed_mps=SPEED_80_KMH_MPS,
         ),
         "coast_mode": vehicle.coast_mode,
         "rho_kg_m3": rho,
-        "wind_mps": environment.wind_mean_mps,
+        "wind_mps": wind,
         "rated_power_w": vehicle.rated_power_w,
         "max_torque_nm": vehicle.plateau_torque_nm,
         "max_force_n": force_n,
@@ -76,15 +96,19 @@ def truth_dict(drive: SimulatedDrive) -> dict[str, Any]:
     """
     scenario = drive.scenario
     target = vehicle_truth(scenario.target, scenario.environment)
-    targets = {
-        track.track_id: {
-            **target,
+    extended = uses_extended_conditions(scenario)
+    targets = {}
+    for track in drive.truck_tracks:
+        entry = target
+        if extended:
+            track_truth = _track_truth(scenario, track.t_start_s, track.t_end_s)
+            entry = {**track_truth, **conditions(scenario)}
+        targets[track.track_id] = {
+            **entry,
             "vehicle_class": "truck",
             "t_start_s": track.t_start_s,
             "t_end_s": track.t_end_s,
         }
-        for track in drive.truck_tracks
-    }
     return {
         "schema": TRUTH_SCHEMA,
         "targets": targets,
@@ -94,6 +118,55 @@ def truth_dict(drive: SimulatedDrive) -> dict[str, Any]:
         "duration_s": drive.duration_s,
         "start_time": scenario.start_time,
     }
+
+
+def uses_extended_conditions(scenario: Scenario) -> bool:
+    """Whether the drive uses a condition whose truth keys older truth files lack."""
+    return (
+        scenario.traffic.target_leader
+        or scenario.target_driver.dsc_ki_per_s2 > 0.0
+        or scenario.target.friction_map_nm is not None
+        or scenario.environment.front_time_s is not None
+        or scenario.sensors.map_bias_pct > 0.0
+    )
+
+
+def conditions(scenario: Scenario) -> dict[str, Any]:
+    """The target's driver, its engine drag at the wheels and the map bias (truth keys)."""
+    vehicle = scenario.target
+    driver = scenario.target_driver
+    if scenario.traffic.target_leader:
+        kind = "acc_following"
+    elif driver.dsc_ki_per_s2 > 0.0:
+        kind = "cruise_dsc"
+    else:
+        kind = "cruise"
+    top = vehicle.top_gear
+    rpm = engine_speed_rpm(vehicle, SPEED_80_KMH_MPS, top)
+    ratio = vehicle.gear_ratios[top] * vehicle.final_drive_ratio
+    drag_n = (
+        float(friction_torque_nm(vehicle, rpm))
+        * ratio
+        / (vehicle.wheel_radius_m * vehicle.driveline_efficiency)
+    )
+    return {
+        "driver": kind,
+        "time_gap_s": driver.time_gap_s,
+        "dsc_offset_mps": driver.dsc_offset_mps,
+        "friction_force_80kmh_n": drag_n,
+        "map_bias_pct": scenario.sensors.map_bias_pct,
+    }
+
+
+def _track_truth(scenario: Scenario, t_start_s: float, t_end_s: float) -> dict[str, Any]:
+    """:func:`vehicle_truth` with ρ and the mean wind averaged over ``[t_start_s, t_end_s)``."""
+    env = scenario.environment
+    if env.front_time_s is None:
+        return vehicle_truth(scenario.target, env)
+    t = np.arange(t_start_s, t_end_s, 1.0)
+    rho = float(np.mean([env.rho_at_kg_m3(x) for x in t]))
+    wind = float(np.mean([env.mean_wind_mps(x) for x in t]))
+    return vehicle_truth(scenario.target, env, rho_kg_m3=rho, wind_mps=wind)
 
 
 def truth_frame(drive: SimulatedDrive) -> pd.DataFrame:

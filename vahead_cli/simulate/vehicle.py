@@ -32,6 +32,11 @@ RPM_TO_RADPS: Final = 2.0 * math.pi / 60.0
 
 #: A 12-speed automated truck gearbox (Volvo I-Shift AT2412-like ratios, 14.94 ... 1.00).
 GEARBOX_12_SPEED: Final = (14.94, 11.73, 9.04, 7.09, 5.54, 4.35, 3.44, 2.70, 2.08, 1.63, 1.27, 1.00)
+#: Motoring friction map of a 13 l truck diesel, T_f = c0 + c1·n + c2·n² [N·m], n in 1000 rpm:
+#: the quadratic through 120 N·m at 600 rpm, 185 N·m at 1200 rpm and 300 N·m at 1900 rpm
+#: (measured heavy-duty friction maps, e.g. Chen–Flynn FMEP fits, rise about quadratically;
+#: 13 l: FMEP ≈ 1.2 bar at idle to 2.9 bar at rated speed, T_f = FMEP·V_d/(4π)).
+FRICTION_13L_NM: Final = (86.0, 30.9, 43.0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -70,6 +75,9 @@ class VehicleParams:
     friction_f0: float = 0.03
     friction_f1: float = 0.02
     friction_f2: float = 0.01
+    #: Absolute friction map T_f = c0 + c1·n + c2·n² [N·m], n in 1000 rpm; replaces the
+    #: f0–f2 fractions when given (e.g. :data:`FRICTION_13L_NM`, 120 → 300 N·m).
+    friction_map_nm: tuple[float, float, float] | None = None
     #: Engine + flywheel rotational inertia [kg·m²] (13–16 l truck diesel: 3–4 kg·m²).
     engine_inertia_kgm2: float = 3.5
     #: First-order time constant of a rising engine torque [s] (turbo lag); cuts are instant.
@@ -195,6 +203,10 @@ class VehicleParams:
             or list(ratios) != sorted(ratios, reverse=True)
         ):
             out.append(f"gear_ratios = {list(ratios)} (expected positive, decreasing)")
+        if self.friction_map_nm is not None and not all(
+            math.isfinite(c) and c >= 0 for c in self.friction_map_nm
+        ):
+            out.append(f"friction_map_nm = {list(self.friction_map_nm)} (expected numbers >= 0)")
         if self.coast_mode not in COAST_MODES:
             out.append(f"coast_mode = {self.coast_mode!r} (expected one of {COAST_MODES})")
         if self.cr0 * (1.0 + self.cr_speed_slope_spm * 40.0) > 0.05:
@@ -278,6 +290,9 @@ def full_load_torque_nm(vehicle: VehicleParams, rpm: FloatArray | float) -> Floa
 def friction_torque_nm(vehicle: VehicleParams, rpm: FloatArray | float) -> FloatArray:
     """Engine friction (drag) torque [N·m] vs. engine speed [rpm]; a quadratic in rpm."""
     n_k = np.asarray(rpm, dtype=np.float64) / 1000.0
+    if vehicle.friction_map_nm is not None:
+        c0, c1, c2 = vehicle.friction_map_nm
+        return np.asarray(c0 + c1 * n_k + c2 * n_k**2, dtype=np.float64)
     value = vehicle.plateau_torque_nm * (
         vehicle.friction_f0 + vehicle.friction_f1 * n_k + vehicle.friction_f2 * n_k**2
     )
