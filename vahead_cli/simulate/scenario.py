@@ -398,6 +398,27 @@ def _validation(
     )
 
 
+def _validation_acc() -> Scenario:
+    """Truck A of Table 7.1 as the own vehicle, itself following with ACC most of the drive.
+
+    The truck ahead follows its own leader (77 ± 5 km/h), the own truck follows it at 1.8 s
+    with a set speed of 86 km/h: its throttle is modulated around light load, it coasts and
+    retards when closing in, and true coasts are rare — as for a truck in traffic (issue 18).
+    """
+    base = _validation("truck-a-acc", mass_kg=42000.0, net_hp=490.0, final_drive=2.85, cr0=0.0055)
+    # A truck ahead with less power per mass than the own: the own ACC closes in on climbs too.
+    target = dataclasses.replace(
+        base.target, mass_kg=44000.0, rated_power_w=0.85 * base.own.rated_power_w
+    )
+    return dataclasses.replace(
+        base,
+        target=target,
+        traffic=dataclasses.replace(base.traffic, target_leader=True, slow_vehicles=0),
+        target_driver=dataclasses.replace(base.target_driver, set_speed_mps=84.0 / 3.6),
+        own_driver=dataclasses.replace(base.own_driver, set_speed_mps=86.0 / 3.6, time_gap_s=1.8),
+    )
+
+
 def _short() -> Scenario:
     """Three minutes over one climb and one descent, with one cut-in: for tests and samples."""
     return Scenario(
@@ -421,6 +442,7 @@ BUILTIN_SCENARIOS: Final[dict[str, Callable[[], Scenario]]] = {
     "truck-c": lambda: _validation(
         "truck-c", mass_kg=57000.0, net_hp=560.0, final_drive=3.08, cr0=0.0055
     ),
+    "truck-a-acc": _validation_acc,
     "short": _short,
 }
 
