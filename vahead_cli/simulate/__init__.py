@@ -1,9 +1,11 @@
 """Simulated drives with exact ground truth: an own truck following a target truck.
 
 The physics is richer than the estimator's model (thesis eq. 3.7) and written from scratch:
-engine map, 12-speed gearbox with shift interruptions, rotating inertia, driveline losses,
-wind, speed-dependent rolling resistance, brakes, a cruise/ACC/eco-roll driver, cut-ins,
-and noisy radar, camera, map and CAN sensors. See ``docs/simulator.md``.
+engine map with a friction map, 12-speed gearbox with shift interruptions, rotating inertia,
+driveline losses, wind with gusts and fronts, speed-dependent rolling resistance, brakes, a
+cruise/ACC/eco-roll driver with downhill speed control, targets that follow their own
+leader, cut-ins, and noisy radar, camera, map (with a bias along the road) and CAN sensors.
+See ``docs/simulator.md``.
 
 >>> from vahead_cli.simulate import load_scenario, simulate, write_drive
 >>> drive = simulate(load_scenario("short"), seed=1)            # doctest: +SKIP
@@ -26,10 +28,10 @@ from vahead_cli.simulate.scenario import (
     scenario_from_dict,
     scenario_from_toml,
 )
-from vahead_cli.simulate.simulation import SimulatedDrive, Track, simulate
+from vahead_cli.simulate.simulation import Leader, SimulatedDrive, Track, simulate
 from vahead_cli.simulate.truck import MODES, VehicleTrace
 from vahead_cli.simulate.truth import TRUTH_SCHEMA, truth_dict, truth_frame, vehicle_truth
-from vahead_cli.simulate.vehicle import VehicleParams
+from vahead_cli.simulate.vehicle import FRICTION_13L_NM, VehicleParams
 from vahead_cli.simulate.writers import (
     FORMATS,
     WrittenDrive,
@@ -41,11 +43,13 @@ from vahead_cli.simulate.writers import (
 __all__ = [
     "BUILTIN_SCENARIOS",
     "FORMATS",
+    "FRICTION_13L_NM",
     "HP_W",
     "MODES",
     "TRUTH_SCHEMA",
     "DriverParams",
     "Environment",
+    "Leader",
     "RoadProfile",
     "RouteSpec",
     "Scenario",
