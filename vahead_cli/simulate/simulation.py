@@ -20,11 +20,13 @@ import pandas as pd
 from vahead_cli.frame.schema import COLUMNS
 from vahead_cli.messages import BUILTIN_FIELDS, CAMERA, EGO, MAP, RADAR
 from vahead_cli.simulate import sensors
+from vahead_cli.simulate.driver import DriverParams
 from vahead_cli.simulate.processes import ornstein_uhlenbeck
 from vahead_cli.simulate.road import RoadProfile, build_route
 from vahead_cli.simulate.scenario import Scenario
 from vahead_cli.simulate.sensors import NO_LEAD, TRUCK_LEAD, TopicData
 from vahead_cli.simulate.truck import Truck, VehicleTrace
+from vahead_cli.simulate.vehicle import VehicleParams
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -184,50 +186,18 @@ def simulate(scenario: Scenario, seed: int = 0) -> SimulatedDrive:
 
     target_wind = _gusts(stream(_STREAM_WIND_TARGET), scenario, n)
     own_wind = _gusts(stream(_STREAM_WIND_OWN), scenario, n)
-    traffic_rng = stream(_STREAM_TRAFFIC)
-    slow_events = _schedule(
-        traffic_rng,
-        scenario.traffic.slow_vehicles,
-        scenario.traffic.slow_vehicle_duration_s,
-        scenario.traffic.first_event_s,
-        duration_s,
-    )
-    slow_speeds = traffic_rng.uniform(*scenario.traffic.slow_vehicle_speed_mps, len(slow_events))
-    cut_ins = _schedule(
-        traffic_rng,
-        scenario.traffic.cut_ins,
-        scenario.traffic.cut_in_duration_s,
-        scenario.traffic.first_event_s,
-        duration_s,
+    slow_events, slow_speeds, cut_ins = _traffic_events(
+        stream(_STREAM_TRAFFIC), scenario, duration_s
     )
 
     v0 = scenario.target_driver.set_speed_mps
-    target = Truck(
-        vehicle=scenario.target,
-        driver=scenario.target_driver,
-        road=road,
-        wind_mps=target_wind,
-        rho_kg_m3=rho,
-        dt_s=DT_S,
-        n_steps=n,
-        x0_m=OWN_START_M + scenario.initial_gap_m + scenario.target.length_m,
-        v0_mps=v0,
-    )
+    x0_target = OWN_START_M + scenario.initial_gap_m + scenario.target.length_m
+    target = _truck(scenario.target, scenario.target_driver, road, target_wind, rho, x0_target, v0)
     leader = _leader(stream(_STREAM_LEADER), scenario, n, target.x)
-    _drive_target(target, slow_events, slow_speeds.tolist(), leader)
+    _drive_target(target, slow_events, slow_speeds, leader)
     target_trace = target.trace()
 
-    own = Truck(
-        vehicle=scenario.own,
-        driver=scenario.own_driver,
-        road=road,
-        wind_mps=own_wind,
-        rho_kg_m3=rho,
-        dt_s=DT_S,
-        n_steps=n,
-        x0_m=OWN_START_M,
-        v0_mps=v0,
-    )
+    own = _truck(scenario.own, scenario.own_driver, road, own_wind, rho, OWN_START_M, v0)
     lead_key, range_m, lead_speed = _drive_own(own, target_trace, scenario, cut_ins, n)
     own_trace = own.trace()
 
@@ -300,6 +270,29 @@ def simulate(scenario: Scenario, seed: int = 0) -> SimulatedDrive:
     )
 
 
+def _truck(
+    vehicle: VehicleParams,
+    driver: DriverParams,
+    road: RoadProfile,
+    wind_mps: list[float],
+    rho_kg_m3: list[float],
+    x0_m: float,
+    v0_mps: float,
+) -> Truck:
+    """A truck stepped at :data:`DT_S` for as many steps as ``wind_mps`` has values."""
+    return Truck(
+        vehicle=vehicle,
+        driver=driver,
+        road=road,
+        wind_mps=wind_mps,
+        rho_kg_m3=rho_kg_m3,
+        dt_s=DT_S,
+        n_steps=len(wind_mps),
+        x0_m=x0_m,
+        v0_mps=v0_mps,
+    )
+
+
 def _gusts(rng: np.random.Generator, scenario: Scenario, n: int) -> list[float]:
     """Mean head wind (across a front, if any) + Ornstein–Uhlenbeck gusts per step [m/s]."""
     env = scenario.environment
@@ -344,6 +337,25 @@ def _leader(
         x += v * DT_S + 0.5 * accel * DT_S * DT_S
         v = max(0.0, v + accel * DT_S)
     return Leader(rear_m=rear, speed_mps=speed)
+
+
+def _traffic_events(
+    rng: np.random.Generator, scenario: Scenario, duration_s: float
+) -> tuple[list[tuple[float, float]], list[float], list[tuple[float, float]]]:
+    """Slow-vehicle episodes, their speeds [m/s] and cut-ins as ``(start_s, end_s)``."""
+    traffic = scenario.traffic
+    slow_events = _schedule(
+        rng,
+        traffic.slow_vehicles,
+        traffic.slow_vehicle_duration_s,
+        traffic.first_event_s,
+        duration_s,
+    )
+    slow_speeds = rng.uniform(*traffic.slow_vehicle_speed_mps, len(slow_events)).tolist()
+    cut_ins = _schedule(
+        rng, traffic.cut_ins, traffic.cut_in_duration_s, traffic.first_event_s, duration_s
+    )
+    return slow_events, slow_speeds, cut_ins
 
 
 def _schedule(

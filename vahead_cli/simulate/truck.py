@@ -220,19 +220,9 @@ class Truck:
         h_rear = elev[j] + (xr - j) * (elev[j + 1] - elev[j])
         return (h_front - h_rear) / self._length
 
-    def step(self, gap_m: float, lead_speed_mps: float) -> None:
-        """Advance one step with the vehicle ahead at ``gap_m`` [m] (``inf`` = none)."""
-        k = self._k
-        if k >= self._n:
-            raise IndexError(f"truck stepped beyond its {self._n} recorded steps")
-        veh = self.vehicle
+    def _reference_speed(self, v: float, gap_m: float, lead_speed_mps: float) -> float:
+        """Cruise set speed, or the ACC's reference behind the vehicle ahead [m/s]."""
         drv = self.driver
-        dt = self._dt
-        v = self.v
-        sine = self._sine(self.x)
-        cosine = math.sqrt(1.0 - sine * sine)
-
-        # --- reference speed: cruise, or ACC behind the vehicle ahead
         v_set = drv.set_speed_mps
         v_ref = v_set
         if gap_m < math.inf:
@@ -242,13 +232,15 @@ class Truck:
                 v_ref = v_set
             elif v_ref < 0.0:
                 v_ref = 0.0
-        error = v_ref - v
+        return v_ref
 
-        # --- brake demand [m/s²]: downhill speed control and ACC overspeed
+    def _brake_demand(self, v: float, v_ref: float) -> float:
+        """Deceleration demand [m/s²]: downhill speed control and ACC overspeed."""
+        drv = self.driver
         decel = 0.0
-        over = v - v_set - drv.dsc_offset_mps
+        over = v - drv.set_speed_mps - drv.dsc_offset_mps
         if drv.dsc_ki_per_s2 > 0.0:
-            integ = self._dsc_integ + over * dt
+            integ = self._dsc_integ + over * self._dt
             self._dsc_integ = integ if integ > 0.0 else 0.0
             demand = drv.dsc_gain_per_s * over + drv.dsc_ki_per_s2 * self._dsc_integ
             if demand > 0.0:
@@ -260,10 +252,12 @@ class Truck:
             acc_decel = drv.acc_brake_gain_per_s * over
             if acc_decel > decel:
                 decel = acc_decel
-        braking = decel > 0.0
-        shifting = self._shift_left > 0.0
+        return decel
 
-        # --- throttle: PI with conditional integration, eco-roll coasting
+    def _throttle(self, error: float, braking: bool, shifting: bool) -> float:
+        """Throttle [-]: PI with conditional integration, eco-roll coasting."""
+        drv = self.driver
+        dt = self._dt
         if braking:
             throttle = 0.0
             self._coasting = False
@@ -292,11 +286,17 @@ class Truck:
                     throttle = 0.0
             else:
                 self._coast_timer = 0.0
-        freewheel = self._coasting and self._freewheel
+        return throttle
 
-        # --- gearbox: shifts with a torque interruption; preselection while freewheeling
+    def _gearbox(
+        self, v: float, throttle: float, shifting: bool, freewheel: bool
+    ) -> tuple[float, bool, bool]:
+        """Engine speed [rpm], clutch closed, shifting: shifts with a torque interruption,
+        preselection while freewheeling."""
+        veh = self.vehicle
+        drv = self.driver
+        dt = self._dt
         rpm_per_mps = self._rpm_per_mps
-        engine = self.engine
         if shifting:
             self._shift_left -= dt
             target_rpm = rpm_per_mps[self._shift_to] * v
@@ -306,37 +306,78 @@ class Truck:
                 self._shift_left = 0.0
                 self.gear = self._shift_to
                 self._hold = 0.0
-            clutch = False
-        elif freewheel:
+            return rpm, False, shifting
+        if freewheel:
             self.gear = self._part_load_gear(v)
             rpm = self.rpm + (veh.idle_speed_rpm - self.rpm) * self._alpha_rpm
-            clutch = False
-        else:
-            gear = self.gear
-            rpm = rpm_per_mps[gear] * v
-            self._hold += dt
-            full = throttle >= 0.95
-            up_rpm = drv.upshift_full_rpm if full else drv.upshift_part_rpm
-            down_rpm = drv.downshift_full_rpm if full else drv.downshift_part_rpm
-            target = gear
-            if self._hold >= drv.shift_hold_s or rpm < veh.idle_speed_rpm + 100.0:
-                if rpm > up_rpm and gear < len(rpm_per_mps) - 1:
-                    if rpm_per_mps[gear + 1] * v >= down_rpm + GEAR_MARGIN_RPM:
-                        target = gear + 1
-                elif rpm < down_rpm and gear > 0:
-                    target = gear - 1
-                    while target > 0 and rpm_per_mps[target] * v < down_rpm + GEAR_MARGIN_RPM:
-                        target -= 1
-            if target != gear and veh.shift_duration_s > 0.0:
-                self._shift_left = veh.shift_duration_s
-                self._shift_from_rpm = rpm
-                self._shift_to = target
-                shifting = True
-                clutch = False
+            return rpm, False, shifting
+        gear = self.gear
+        rpm = rpm_per_mps[gear] * v
+        self._hold += dt
+        full = throttle >= 0.95
+        up_rpm = drv.upshift_full_rpm if full else drv.upshift_part_rpm
+        down_rpm = drv.downshift_full_rpm if full else drv.downshift_part_rpm
+        target = gear
+        if self._hold >= drv.shift_hold_s or rpm < veh.idle_speed_rpm + 100.0:
+            if rpm > up_rpm and gear < len(rpm_per_mps) - 1:
+                if rpm_per_mps[gear + 1] * v >= down_rpm + GEAR_MARGIN_RPM:
+                    target = gear + 1
+            elif rpm < down_rpm and gear > 0:
+                target = gear - 1
+                while target > 0 and rpm_per_mps[target] * v < down_rpm + GEAR_MARGIN_RPM:
+                    target -= 1
+        if target != gear and veh.shift_duration_s > 0.0:
+            self._shift_left = veh.shift_duration_s
+            self._shift_from_rpm = rpm
+            self._shift_to = target
+            return rpm, False, True
+        self.gear = target
+        return rpm_per_mps[target] * v, True, shifting
+
+    def _brake_forces(self, braking: bool, decel: float, v: float) -> tuple[float, float]:
+        """Retarder and service-brake forces [N], rate limited towards their commands."""
+        veh = self.vehicle
+        f_aux = self._f_aux
+        f_srv = self._f_srv
+        if braking or f_aux > 0.0 or f_srv > 0.0:
+            aux_cmd = srv_cmd = 0.0
+            if braking:
+                demand = decel * self._m
+                aux_cap = min(veh.aux_brake_max_force_n, veh.aux_brake_max_power_w / max(v, 1.0))
+                aux_cmd = min(demand, aux_cap)
+                srv_cmd = min(demand - aux_cmd, veh.service_brake_max_decel_mps2 * self._m)
+            step_n = veh.brake_rate_nps * self._dt
+            if aux_cmd > f_aux:
+                f_aux = min(aux_cmd, f_aux + step_n)
             else:
-                self.gear = target
-                rpm = rpm_per_mps[target] * v
-                clutch = True
+                f_aux = max(aux_cmd, f_aux - step_n)
+            if srv_cmd > f_srv:
+                f_srv = min(srv_cmd, f_srv + step_n)
+            else:
+                f_srv = max(srv_cmd, f_srv - step_n)
+            self._f_aux, self._f_srv = f_aux, f_srv
+        return f_aux, f_srv
+
+    def step(self, gap_m: float, lead_speed_mps: float) -> None:
+        """Advance one step with the vehicle ahead at ``gap_m`` [m] (``inf`` = none)."""
+        k = self._k
+        if k >= self._n:
+            raise IndexError(f"truck stepped beyond its {self._n} recorded steps")
+        veh = self.vehicle
+        dt = self._dt
+        v = self.v
+        sine = self._sine(self.x)
+        cosine = math.sqrt(1.0 - sine * sine)
+
+        v_ref = self._reference_speed(v, gap_m, lead_speed_mps)
+        error = v_ref - v
+        decel = self._brake_demand(v, v_ref)
+        braking = decel > 0.0
+        shifting = self._shift_left > 0.0
+        throttle = self._throttle(error, braking, shifting)
+        freewheel = self._coasting and self._freewheel
+        rpm, clutch, shifting = self._gearbox(v, throttle, shifting, freewheel)
+        engine = self.engine
 
         # --- engine torque
         friction = engine.friction(rpm)
@@ -364,26 +405,7 @@ class Truck:
         self.torque_nm = torque
         self.rpm = rpm
 
-        # --- brakes, rate limited towards their commands
-        f_aux = self._f_aux
-        f_srv = self._f_srv
-        if braking or f_aux > 0.0 or f_srv > 0.0:
-            aux_cmd = srv_cmd = 0.0
-            if braking:
-                demand = decel * self._m
-                aux_cap = min(veh.aux_brake_max_force_n, veh.aux_brake_max_power_w / max(v, 1.0))
-                aux_cmd = min(demand, aux_cap)
-                srv_cmd = min(demand - aux_cmd, veh.service_brake_max_decel_mps2 * self._m)
-            step_n = veh.brake_rate_nps * dt
-            if aux_cmd > f_aux:
-                f_aux = min(aux_cmd, f_aux + step_n)
-            else:
-                f_aux = max(aux_cmd, f_aux - step_n)
-            if srv_cmd > f_srv:
-                f_srv = min(srv_cmd, f_srv + step_n)
-            else:
-                f_srv = max(srv_cmd, f_srv - step_n)
-            self._f_aux, self._f_srv = f_aux, f_srv
+        f_aux, f_srv = self._brake_forces(braking, decel, v)
         brake = f_aux + f_srv
 
         # --- resistances and the step
