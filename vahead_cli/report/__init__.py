@@ -8,6 +8,7 @@ Everything is computed before the first file is written; each file is replaced a
 
 from __future__ import annotations
 
+import json
 import os
 import uuid
 from dataclasses import dataclass
@@ -21,14 +22,17 @@ from vahead_cli.report.figures import build_figures, figure_bytes
 from vahead_cli.report.html import EmbeddedFigure, render_html
 from vahead_cli.report.load import RunData, load_run
 from vahead_cli.report.tables import (
+    RunExtras,
     error_tables,
     errors_csv,
     errors_markdown,
     errors_text,
+    run_extras,
     run_warnings,
 )
 
-#: Every figure file stem the report may write (stale ones are removed on re-render).
+#: Every figure file stem the report may write besides ``target_<id>`` (stale ones are
+#: removed on re-render).
 FIGURE_NAMES: Final = (
     "road_grade",
     "kappa",
@@ -36,7 +40,29 @@ FIGURE_NAMES: Final = (
     "critical_grade",
     "validation",
     "sensitivity",
+    "predictions",
 )
+#: The columns of DIR/predictions.csv and DIR/climbs.csv (docs/DESIGN.md).
+PREDICTION_COLUMNS: Final = {
+    "predictions": (
+        "t_s",
+        "target_id",
+        "horizon_s",
+        "predicted_speed_mps",
+        "predicted_speed_low_mps",
+        "predicted_speed_high_mps",
+    ),
+    "climbs": (
+        "target_id",
+        "climb_start_m",
+        "climb_end_m",
+        "issued_t_s",
+        "predicted_min_speed_mps",
+        "predicted_min_at_m",
+        "actual_min_speed_mps",
+        "actual_min_at_m",
+    ),
+}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -96,7 +122,8 @@ def render_run(
         outputs cannot be written.
     """
     run = load_run(Path(run_dir), estimates=estimates)
-    specs = build_figures(run)
+    extras = read_extras(run.run_dir)
+    specs = build_figures(run, extras)
     outputs: dict[Path, bytes] = {}
     embedded = []
     figures_dir = run.run_dir / "figures"
@@ -114,7 +141,7 @@ def render_run(
         )
     tables = error_tables(run)
     warnings = run_warnings(run, tables)
-    page = render_html(run, figures=embedded, tables=tables, warnings=warnings)
+    page = render_html(run, figures=embedded, tables=tables, warnings=warnings, extras=extras)
     written = {run.run_dir / "report.html": page.encode("utf-8")}
     text = None
     if tables is not None:
@@ -127,11 +154,45 @@ def render_run(
     return RenderResult(paths=tuple(written), terminal_text=text, warnings=tuple(warnings))
 
 
+def read_extras(run_dir: Path) -> RunExtras:
+    """The cards, truth quantities and prediction tables of a run folder (:class:`RunExtras`).
+
+    results.json was checked by :func:`load_run`; predictions.csv and climbs.csv are read
+    when both exist.
+
+    Raises
+    ------
+    ResultsError
+        A file cannot be read, or a prediction table lacks a column of docs/DESIGN.md.
+    """
+    doc = json.loads((run_dir / "results.json").read_text(encoding="utf-8"))
+    tables = {}
+    for name, columns in PREDICTION_COLUMNS.items():
+        path = run_dir / f"{name}.csv"
+        if not path.is_file():
+            return run_extras(doc)
+        try:
+            frame = pd.read_csv(
+                path, dtype={"target_id": str}, keep_default_na=False, na_values=[""]
+            )
+        except (OSError, ValueError) as err:
+            raise ResultsError(f"{path}: cannot be read ({err})") from err
+        missing = [c for c in columns if c not in frame]
+        if missing:
+            raise ResultsError(
+                f"{path}: column(s) {', '.join(missing)} missing; has {', '.join(frame.columns)}"
+            )
+        tables[name] = frame
+    return run_extras(doc, predictions=tables["predictions"], climbs=tables["climbs"])
+
+
 def _store(run: RunData, files: dict[Path, bytes]) -> None:
     stale = [run.run_dir / name for name in ("errors.md", "errors.csv")]
     stale += [
         run.run_dir / "figures" / f"{n}.{ext}" for n in FIGURE_NAMES for ext in ("png", "svg")
     ]
+    stale += list((run.run_dir / "figures").glob("target_*.png"))
+    stale += list((run.run_dir / "figures").glob("target_*.svg"))
     try:
         (run.run_dir / "figures").mkdir(exist_ok=True)
         for path, data in files.items():
@@ -143,4 +204,12 @@ def _store(run: RunData, files: dict[Path, bytes]) -> None:
         raise ResultsError(f"{run.run_dir}: cannot write the report ({err})") from err
 
 
-__all__ = ["FIGURE_NAMES", "RenderResult", "RunData", "load_run", "render_run"]
+__all__ = [
+    "FIGURE_NAMES",
+    "RenderResult",
+    "RunData",
+    "RunExtras",
+    "load_run",
+    "read_extras",
+    "render_run",
+]

@@ -11,7 +11,7 @@ segment (no line joins two targets) and truth is drawn over each segment it appl
 from __future__ import annotations
 
 import io
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Final
 
@@ -24,6 +24,7 @@ from matplotlib.figure import Figure
 from vahead_cli.evaluate import TargetResult, truth_for
 from vahead_cli.report.decimate import decimate
 from vahead_cli.report.load import RunData, Sensitivity
+from vahead_cli.report.tables import INTERVAL_LEVELS, RunExtras, truth_value
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -44,11 +45,42 @@ DECIMATE_ABOVE: Final = 20_000
 #: Buckets across the time axis: two per pixel column of a figure (WIDTH_IN x DPI pixels).
 LINE_BUCKETS: Final = int(2 * WIDTH_IN * DPI)
 
-COASTING_COLOR: Final = "tab:green"
-FULL_POWER_COLOR: Final = "tab:red"
-ESTIMATE_COLOR: Final = "tab:blue"
-TRUTH_COLOR: Final = "black"
+#: One colour per quantity, the same in every figure (and the page's cards).
+PALETTE: Final = {
+    "mass": "tab:blue",
+    "power": "tab:purple",
+    "force": "tab:purple",
+    "critical_grade": "tab:orange",
+    "grade_measured": "tab:brown",
+    "road_own": "tab:brown",
+    "road_target": "tab:cyan",
+    "kappa": "tab:cyan",
+    "kappa_raw": "0.72",
+    "coasting": "tab:green",
+    "rejected": "0.45",
+    "full_power": "tab:red",
+    "truth": "black",
+    "torque": "tab:olive",
+    "brakes": "0.45",
+    "speed": "0.35",
+    "prediction": "tab:pink",
+}
+COASTING_COLOR: Final = PALETTE["coasting"]
+FULL_POWER_COLOR: Final = PALETTE["full_power"]
+ESTIMATE_COLOR: Final = PALETTE["mass"]
+TRUTH_COLOR: Final = PALETTE["truth"]
 SHADE_ALPHA: Final = 0.18
+#: Fill opacity of the 90 % and the 50 % interval bands (the 50 % band sits on the 90 %).
+BAND_ALPHA: Final = {"90": 0.13, "50": 0.22}
+#: Head room above the highest value drawn, as a share of the y span: room for the target ids.
+HEAD_ROOM: Final = 0.2
+#: Per-target zoom figures drawn at most (the first heavy targets in time order): the report's
+#: cost must not grow with the drive's length (issue 20).
+MAX_TARGET_FIGURES: Final = 6
+#: Climbs of the prediction figure drawn at most (the first in time order), for the same reason.
+MAX_CLIMB_PANELS: Final = 6
+#: A segment's id is written on it when it spans at least this share of the time axis.
+MIN_LABEL_SHARE: Final = 0.025
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -117,17 +149,23 @@ def _time(run: RunData) -> FloatArray:
     return run.t_s
 
 
-def _segment_mask(run: RunData, target: TargetResult) -> BoolArray:
-    """The samples of a target's segment: its id, within its start and end [s].
-
-    The times are increasing, so only the samples between start and end are compared by id
-    (comparing a whole 10 h column of ids per target took 10 ms each).
-    """
+def _segment_slice(run: RunData, target: TargetResult) -> slice:
+    """The rows between a target's start and end [s] (times increase: two binary searches)."""
     t_s = _time(run)
     first = int(np.searchsorted(t_s, target.t_start_s, side="left"))
     last = int(np.searchsorted(t_s, target.t_end_s, side="right"))
-    mask = np.zeros(t_s.size, dtype=bool)
-    mask[first:last] = run.target_ids[first:last] == target.target_id
+    return slice(first, last)
+
+
+def _segment_mask(run: RunData, target: TargetResult) -> BoolArray:
+    """The samples of a target's segment: its id, within its start and end [s].
+
+    Only the samples between start and end are compared by id (comparing a whole 10 h
+    column of ids per target took 10 ms each).
+    """
+    rows = _segment_slice(run, target)
+    mask = np.zeros(_time(run).size, dtype=bool)
+    mask[rows] = run.target_ids[rows] == target.target_id
     return mask
 
 
@@ -143,28 +181,27 @@ def _runs(t_s: FloatArray, mask: BoolArray) -> list[tuple[float, float]]:
     ]
 
 
-def _shade(ax: Axes, t_s: FloatArray, mask: BoolArray, color: str, label: str | None) -> None:
-    spans = _runs(t_s, mask)
+def _bars(ax: Axes, spans: Sequence[tuple[float, float]], **style: object) -> None:
+    """Full-height shaded spans (start [s], width [s]) in one artist."""
     if spans:
         ax.broken_barh(
             spans,
             (0.0, 1.0),
             transform=ax.get_xaxis_transform(),
-            color=color,
-            alpha=SHADE_ALPHA,
             linewidth=0,
-            label=label,
+            **style,  # type: ignore[arg-type]
         )
 
 
 def _shade_situations(ax: Axes, run: RunData, *, labels: bool) -> None:
     t_s = _time(run)
     for name, color, label in (
-        ("coasting", COASTING_COLOR, "detected coasting (F_w = 0)"),
-        ("full_power", FULL_POWER_COLOR, "detected full power (F_w = F_w,max)"),
+        ("coasting", PALETTE["coasting"], "detected coasting (F_w = 0)"),
+        ("full_power", PALETTE["full_power"], "detected full power (F_w = F_w,max)"),
     ):
         mask = _column(run.estimates, name) > 0.5
-        _shade(ax, t_s, mask, color, label if labels else None)
+        style = {"color": color, "alpha": SHADE_ALPHA, "label": label if labels else None}
+        _bars(ax, _runs(t_s, mask), **style)
 
 
 def _legend(ax: Axes, *, right_axis: bool = False) -> None:
@@ -175,7 +212,7 @@ def _legend(ax: Axes, *, right_axis: bool = False) -> None:
             handles,
             labels,
             loc="upper left",
-            bbox_to_anchor=(1.12 if right_axis else 1.01, 1.0),
+            bbox_to_anchor=(1.1 if right_axis else 1.01, 1.0),
             fontsize="small",
             frameon=False,
         )
@@ -195,25 +232,51 @@ def _note(ax: Axes, text: str) -> None:
     )
 
 
-def _zero_based(ax: Axes) -> None:
-    """Y from 0 (or the lowest value below it) to 12 % above the highest value drawn.
+def _zero_based(ax: Axes) -> tuple[float, float]:
+    """Y from 0 (or the lowest value below it) to :data:`HEAD_ROOM` above the highest drawn.
 
-    Zero-based like the thesis's figures, so the size of a difference reads true; the margin
-    keeps a line at the top from hiding under the frame.
+    Zero-based like the thesis's figures, so the size of a difference reads true. Called
+    after the estimates, the truth and the marks are drawn and before any interval band, so
+    the axes are set by the estimates and the truth, never by an interval's bounds.
+
+    Returns
+    -------
+    tuple of float
+        The limits set.
     """
     bottom, top = float(ax.dataLim.y0), float(ax.dataLim.y1)
     if not (np.isfinite(top) and np.isfinite(bottom)):
         ax.set_ylim(0.0, 1.0)
-        return
+        return 0.0, 1.0
     low, high = min(bottom, 0.0), max(top, 0.0)
     span = high - low if high > low else 1.0
-    ax.set_ylim(low - (0.05 * span if low < 0 else 0.0), high + 0.12 * span)
+    limits = (low - (0.05 * span if low < 0 else 0.0), high + HEAD_ROOM * span)
+    ax.set_ylim(*limits)
+    return limits
 
 
 def _time_limits(ax: Axes, run: RunData) -> None:
     t_s = _time(run)
     if t_s.size > 1:
         ax.set_xlim(float(t_s[0]), float(t_s[-1]))
+
+
+def _first_full_power_end(target: TargetResult) -> float | None:
+    """End [s] of a target's first full-power interval: its max force is estimated from then."""
+    ends = [iv.t_end_s for iv in target.full_power_intervals]
+    return min(ends) if ends else None
+
+
+def _segment_values(
+    run: RunData, target: TargetResult, column: str, *, scale: float, after_full_power: bool
+) -> tuple[FloatArray, FloatArray]:
+    """A target's times [s] and values of one column, NaN before the estimate exists."""
+    mask = _segment_mask(run, target)
+    t_s, values = _time(run)[mask], _column(run.estimates, column)[mask] * scale
+    if after_full_power:
+        start = _first_full_power_end(target)
+        values = np.where(t_s >= start, values, np.nan) if start is not None else values * np.nan
+    return t_s, values
 
 
 def _plot_segments(
@@ -223,21 +286,28 @@ def _plot_segments(
     *,
     scale: float,
     label: str,
-    color: str = ESTIMATE_COLOR,
+    color: str,
     linestyle: str = "-",
+    after_full_power: bool = False,
 ) -> bool:
-    """Plot one estimate column segment by segment; True when anything finite was drawn."""
-    t_s, values = _time(run), _column(run.estimates, column) * scale
+    """Plot one estimate column segment by segment; True when anything finite was drawn.
+
+    With ``after_full_power`` a target's values are drawn only from the end of its first
+    full-power interval (max force, power and critical grade exist only from then).
+    """
     drawn = False
+    span = _span(_time(run))
     for target in run.targets:
-        mask = _segment_mask(run, target)
-        if not np.any(np.isfinite(values[mask])):
+        t_s, values = _segment_values(
+            run, target, column, scale=scale, after_full_power=after_full_power
+        )
+        if not np.any(np.isfinite(values)):
             continue
         _line(
             ax,
-            t_s[mask],
-            values[mask],
-            _span(t_s),
+            t_s,
+            values,
+            span,
             color=color,
             linestyle=linestyle,
             linewidth=1.6,
@@ -280,6 +350,13 @@ def _true_power(run: RunData) -> Callable[[str], float | None]:
     return value
 
 
+def _true_from(values: Mapping[str, float]) -> Callable[[str], float | None]:
+    def value(target_id: str) -> float | None:
+        return truth_value(values, target_id)
+
+    return value
+
+
 def _interval_marks(ax: Axes, run: RunData) -> None:
     """Each coasting interval's mass [t] at its end: filled if accepted, hollow if rejected."""
     for accepted in (True, False):
@@ -297,27 +374,85 @@ def _interval_marks(ax: Axes, run: RunData) -> None:
                 "o",
                 linestyle="none",
                 markersize=5,
-                markeredgecolor=COASTING_COLOR,
-                markerfacecolor=COASTING_COLOR if accepted else "none",
-                label="accepted interval" if accepted else "rejected interval",
+                markeredgecolor=PALETTE["coasting"],
+                markerfacecolor=PALETTE["coasting"] if accepted else "none",
+                label="accepted coast's mass" if accepted else "rejected coast's mass",
             )
 
 
-def _bounds_marks(ax: Axes, run: RunData, *, power: bool) -> None:
-    """The robust method's [low, high] bound per target, as an error bar at the segment end."""
-    x, mid, err = [], [], []
-    scale = 1e-3
+def _band_start(
+    run: RunData, target: TargetResult, column: str, *, after_full_power: bool
+) -> float | None:
+    """First time [s] a target's estimate in ``column`` is drawn (its band starts there)."""
+    t_s, values = _segment_values(run, target, column, scale=1.0, after_full_power=after_full_power)
+    finite = np.flatnonzero(np.isfinite(values))
+    return float(t_s[finite[0]]) if finite.size else None
+
+
+def _bands(
+    ax: Axes,
+    run: RunData,
+    extras: RunExtras,
+    quantity: str,
+    *,
+    column: str,
+    scale: float,
+    color: str,
+    after_full_power: bool = False,
+) -> None:
+    """The final 50 % and 90 % intervals of each target as shaded bands, clipped to the axes.
+
+    A band spans the time from the target's first estimate to its segment's end; call after
+    the y limits are set (:func:`_zero_based`): the bands never move them.
+    """
+    low_lim, high_lim = ax.get_ylim()
+    labelled: set[str] = set()
     for target in run.targets:
-        bound = target.max_power_w_interval if power else target.mass_kg_interval
-        if bound is None:
+        card = extras.cards.get(target.target_id)
+        start = _band_start(run, target, column, after_full_power=after_full_power)
+        if card is None or start is None:
             continue
-        lo, hi = bound[0] * scale, bound[1] * scale
-        x.append(target.t_end_s)
-        mid.append((lo + hi) / 2)
-        err.append((hi - lo) / 2)
-    if x:
-        ax.errorbar(
-            x, mid, yerr=err, fmt="none", ecolor="tab:purple", capsize=4, label="[low, high] bound"
+        for level in INTERVAL_LEVELS[::-1]:
+            pair = card.interval(quantity, level)
+            if pair is None:
+                continue
+            lo = float(np.clip(pair[0] * scale, low_lim, high_lim))
+            hi = float(np.clip(pair[1] * scale, low_lim, high_lim))
+            ax.fill_between(
+                [start, target.t_end_s],
+                [lo, lo],
+                [hi, hi],
+                color=color,
+                alpha=BAND_ALPHA[level],
+                linewidth=0,
+                label=None if level in labelled else f"{level} % interval (final)",
+            )
+            labelled.add(level)
+    ax.set_ylim(low_lim, high_lim)
+
+
+def _segment_ids(ax: Axes, run: RunData) -> None:
+    """Each target's id written on its segment (top of the axes), with faint boundaries."""
+    t_s = _time(run)
+    if t_s.size < 2 or not run.targets:
+        return
+    width = float(t_s[-1] - t_s[0]) or 1.0
+    for target in run.targets:
+        if not (np.isfinite(target.t_start_s) and np.isfinite(target.t_end_s)):
+            continue
+        ax.axvline(target.t_start_s, color="0.85", linewidth=0.6, zorder=0)
+        if (target.t_end_s - target.t_start_s) / width < MIN_LABEL_SHARE:
+            continue
+        ax.text(
+            (target.t_start_s + target.t_end_s) / 2,
+            0.97,
+            target.target_id,
+            transform=ax.get_xaxis_transform(),
+            ha="center",
+            va="top",
+            fontsize="small",
+            color="0.2" if target.estimated else "0.6",
+            clip_on=True,
         )
 
 
@@ -341,11 +476,13 @@ def _torque_brakes(ax: Axes, run: RunData) -> None:
     brakes = _column(run.estimates, "brake_active")
     drawn = False
     if np.any(np.isfinite(torque)):
-        _line(ax, t_s, torque, _span(t_s), color="tab:orange", linewidth=1.0, label="engine torque")
+        style = {"color": PALETTE["torque"], "linewidth": 1.0, "label": "engine torque"}
+        _line(ax, t_s, torque, _span(t_s), **style)
         drawn = True
     if np.any(np.isfinite(brakes)):
         applied = np.asarray(-100.0 * (brakes > 0.5), dtype=np.float64)
-        _line(ax, t_s, applied, _span(t_s), color="tab:gray", linewidth=1.0, label="brakes")
+        style = {"color": PALETTE["brakes"], "linewidth": 1.0, "label": "brakes"}
+        _line(ax, t_s, applied, _span(t_s), **style)
         drawn = True
     _shade_situations(ax, run, labels=True)
     ax.axhline(0.0, color="0.6", linewidth=0.6)
@@ -357,11 +494,23 @@ def _torque_brakes(ax: Axes, run: RunData) -> None:
     _legend(ax)
 
 
+def _kappa_gates(run: RunData) -> tuple[float, float]:
+    """The coasting detector's κ window [1/m]: the run's parameters, else thesis 4.1."""
+    params = run.info.params
+    low, high = params.get("coasting.kappa_min_per_m"), params.get("coasting.kappa_max_per_m")
+    if isinstance(low, int | float) and isinstance(high, int | float):
+        return float(low), float(high)
+    return KAPPA_BAND_PER_M
+
+
 # --------------------------------------------------------------------------- figures
 
 
 def road_grade_figure(run: RunData, *, ax: Axes | None = None) -> Figure:
     """Road grade [%] along the drive: at the own vehicle and at the target (thesis fig 6.2).
+
+    The own vehicle's grade is drawn wide and light, the target's thin and dashed on top, so
+    both stay visible where they agree (the target's is the own one's, a range later).
 
     Parameters
     ----------
@@ -383,11 +532,11 @@ def road_grade_figure(run: RunData, *, ax: Axes | None = None) -> Figure:
     )
     span = _span(t_s)
     if np.any(np.isfinite(own)):
-        label = "road grade at the own vehicle"
-        _line(ax, t_s, own, span, color="tab:brown", linewidth=1.2, label=label)
+        style = {"color": PALETTE["road_own"], "linewidth": 3.0, "alpha": 0.55}
+        _line(ax, t_s, own, span, label="road grade at the own vehicle", **style)
     if np.any(np.isfinite(target)):
-        label = "road grade at the target"
-        _line(ax, t_s, target, span, color=ESTIMATE_COLOR, linewidth=1.0, label=label)
+        style = {"color": PALETTE["road_target"], "linewidth": 1.0, "linestyle": "--"}
+        _line(ax, t_s, target, span, label="road grade at the target", **style)
     if not (np.any(np.isfinite(own)) or np.any(np.isfinite(target))):
         _note(ax, "no road grade in estimates.csv")
     ax.axhline(0.0, color="0.6", linewidth=0.6)
@@ -411,30 +560,34 @@ def _kappa_limits(kappa: FloatArray, marks: Sequence[float]) -> tuple[float, flo
     return lo - pad, hi + pad
 
 
+def _recurrent_kappa(target: TargetResult) -> float | None:
+    """Median of a target's accepted intervals' mean κ [1/m] (the recurrent coasting value)."""
+    accepted = [iv.kappa_mean for iv in target.coasting_intervals if iv.accepted and iv.kappa_mean]
+    return float(np.median(accepted)) if accepted else None
+
+
 def _kappa_axes(ax: Axes, run: RunData) -> None:
     t_s = _time(run)
     raw, filtered = _column(run.estimates, "kappa"), _column(run.estimates, "kappa_filtered")
     _shade_situations(ax, run, labels=True)
     span = _span(t_s)
-    _line(ax, t_s, raw, span, color="0.7", linewidth=0.6, label="κ measured (eq. 4.1)")
-    _line(ax, t_s, filtered, span, color=ESTIMATE_COLOR, linewidth=1.2, label="κ̂ Kalman filtered")
+    style = {"color": PALETTE["kappa_raw"], "linewidth": 0.6}
+    _line(ax, t_s, raw, span, label="κ measured (eq. 4.1)", **style)
+    style = {"color": PALETTE["kappa"], "linewidth": 1.2}
+    _line(ax, t_s, filtered, span, label="κ̂ Kalman filtered", **style)
     values, starts, ends = [], [], []
     for target in run.targets:
-        accepted = [
-            iv.kappa_mean
-            for iv in target.coasting_intervals
-            if iv.accepted and iv.kappa_mean is not None
-        ]
-        if accepted:
-            values.append(float(np.median(accepted)))
+        recurrent = _recurrent_kappa(target)
+        if recurrent is not None:
+            values.append(recurrent)
             starts.append(target.t_start_s)
             ends.append(target.t_end_s)
     if values:
         ax.hlines(values, starts, ends, colors="black", linestyles="--", linewidth=1.4)
         ax.plot([], [], "k--", label="recurrent coasting κ (median of accepted intervals)")
-    for bound in KAPPA_BAND_PER_M:
+    for bound in _kappa_gates(run):
         ax.axhline(bound, color="0.4", linestyle=":", linewidth=0.8)
-    ax.plot([], [], color="0.4", linestyle=":", label="coasting κ window (thesis 4.1)")
+    ax.plot([], [], color="0.4", linestyle=":", label="coasting κ gate (thesis 4.1)")
     ax.set_ylim(*_kappa_limits(filtered, values))
     ax.ticklabel_format(axis="y", style="sci", scilimits=(0, 0))
     ax.set_xlabel("time [s]")
@@ -443,6 +596,7 @@ def _kappa_axes(ax: Axes, run: RunData) -> None:
     ax.grid(True, alpha=0.3)
     if not np.any(np.isfinite(filtered)) and not np.any(np.isfinite(raw)):
         _note(ax, "no κ values in estimates.csv")
+    _segment_ids(ax, run)
     _legend(ax)
 
 
@@ -475,49 +629,73 @@ def kappa_figure(run: RunData, *, fig: Figure | None = None) -> Figure:
     return fig
 
 
-def _mass_axes(ax: Axes, run: RunData, *, own_truth: bool) -> None:
-    drawn = _plot_segments(ax, run, "mass_kg", scale=1e-3, label="estimated mass")
-    if own_truth and _has_values(run, "true_mass_kg"):
-        true = _column(run.estimates, "true_mass_kg") / 1000.0
-        t_s = _time(run)
-        style = {"color": TRUTH_COLOR, "linestyle": "--", "label": "true mass (CAN)"}
-        _line(ax, t_s, true, _span(t_s), **style)
-    else:
+def _own_truth_line(ax: Axes, run: RunData, column: str, label: str) -> bool:
+    """The own vehicle's CAN truth [t or kW] over time, dashed; True when drawn."""
+    if not (run.has_own_truth and _has_values(run, column)):
+        return False
+    t_s = _time(run)
+    true = _column(run.estimates, column) / 1000.0
+    _line(ax, t_s, true, _span(t_s), color=TRUTH_COLOR, linestyle="--", label=label)
+    return True
+
+
+def _mass_axes(ax: Axes, run: RunData, extras: RunExtras) -> None:
+    color = PALETTE["mass"]
+    drawn = _plot_segments(ax, run, "mass_kg", scale=1e-3, label="estimated mass", color=color)
+    if not _own_truth_line(ax, run, "true_mass_kg", "true mass (CAN)"):
         _truth_lines(ax, run, _true_mass(run), scale=1e-3, label="true mass")
     _interval_marks(ax, run)
-    _bounds_marks(ax, run, power=False)
     if not drawn:
         _note(ax, "no mass estimate in this run")
     ax.set_ylabel("mass [t]")
     _zero_based(ax)
+    _bands(ax, run, extras, "mass_kg", column="mass_kg", scale=1e-3, color=color)
     ax.grid(True, alpha=0.3)
+    _segment_ids(ax, run)
     _legend(ax)
 
 
-def _power_axes(ax: Axes, run: RunData, *, own_truth: bool) -> None:
-    drawn = _plot_segments(ax, run, "max_power_w", scale=1e-3, label="estimated max power")
-    if own_truth and _has_values(run, "true_max_power_w"):
-        true = _column(run.estimates, "true_max_power_w") / 1000.0
-        t_s = _time(run)
-        style = {"color": TRUTH_COLOR, "linestyle": "--", "label": "true max power (CAN)"}
-        _line(ax, t_s, true, _span(t_s), **style)
-    else:
+def _power_axes(ax: Axes, run: RunData, extras: RunExtras) -> None:
+    color = PALETTE["power"]
+    drawn = _plot_segments(
+        ax,
+        run,
+        "max_power_w",
+        scale=1e-3,
+        label="estimated max power",
+        color=color,
+        after_full_power=True,
+    )
+    if not _own_truth_line(ax, run, "true_max_power_w", "true max power (CAN)"):
         _truth_lines(ax, run, _true_power(run), scale=1e-3, label="true max power")
-    _bounds_marks(ax, run, power=True)
     if not drawn:
         _note(ax, "no max-power estimate in this run")
     ax.set_ylabel("max power [kW]")
     _zero_based(ax)
+    _bands(
+        ax,
+        run,
+        extras,
+        "max_power_w",
+        column="max_power_w",
+        scale=1e-3,
+        color=color,
+        after_full_power=True,
+    )
     _hp_axis(ax)
     ax.grid(True, alpha=0.3)
+    _segment_ids(ax, run)
     _legend(ax, right_axis=True)
 
 
-def mass_power_figure(run: RunData, *, fig: Figure | None = None) -> Figure:
+def mass_power_figure(
+    run: RunData, *, fig: Figure | None = None, extras: RunExtras | None = None
+) -> Figure:
     """Mass [t] and max power [kW, hp] per target segment against truth (thesis fig 6.3).
 
     Dots mark each coasting interval's mass at its end (filled = accepted, hollow = rejected);
-    the dashed line is the truth of the segment's target (by id or ``"*"``).
+    the dashed line is the truth of the segment's target (by id or ``"*"``); shaded bands are
+    each target's final 50 % and 90 % intervals (from ``extras``), clipped to the axes.
 
     Parameters
     ----------
@@ -525,17 +703,20 @@ def mass_power_figure(run: RunData, *, fig: Figure | None = None) -> Figure:
         The run.
     fig
         An empty Figure to draw into; a new one when ``None``.
+    extras
+        Cards (intervals) of the run; no bands when ``None``.
 
     Returns
     -------
     Figure
         Two panels: mass above, max power below.
     """
+    extras = extras or RunExtras()
     fig = _new_figure(fig, 2)
     mass_ax, power_ax = _stack(fig, 2)
-    _mass_axes(mass_ax, run, own_truth=False)
+    _mass_axes(mass_ax, run, extras)
     mass_ax.set_title("Mass estimate per target segment (thesis fig. 6.3, top)")
-    _power_axes(power_ax, run, own_truth=False)
+    _power_axes(power_ax, run, extras)
     power_ax.set_title("Max engine power estimate (net, at 80 km/h) per segment (fig. 6.3, bottom)")
     power_ax.set_xlabel("time [s]")
     for ax in (mass_ax, power_ax):
@@ -543,14 +724,14 @@ def mass_power_figure(run: RunData, *, fig: Figure | None = None) -> Figure:
     return fig
 
 
-def _grade_axes(ax: Axes, run: RunData) -> None:
+def _grade_axes(ax: Axes, run: RunData, extras: RunExtras) -> None:
     measured = _plot_segments(
         ax,
         run,
         "critical_grade_pct_measured",
         scale=1.0,
-        label="measured",
-        color="tab:orange",
+        label="measured (steepest grade still accelerating)",
+        color=PALETTE["grade_measured"],
     )
     estimated = _plot_segments(
         ax,
@@ -558,19 +739,34 @@ def _grade_axes(ax: Axes, run: RunData) -> None:
         "critical_grade_pct_estimated",
         scale=1.0,
         label="estimated (eq. 5.9, at 80 km/h)",
-        color=ESTIMATE_COLOR,
-        linestyle="--",
+        color=PALETTE["critical_grade"],
+        after_full_power=True,
     )
+    truth = _true_from(extras.true_critical_grade_pct)
+    _truth_lines(ax, run, truth, scale=1.0, label="true critical grade")
     if not (measured or estimated):
         _note(ax, "no critical grade in this run")
     _zero_based(ax)
+    _bands(
+        ax,
+        run,
+        extras,
+        "critical_grade_pct",
+        column="critical_grade_pct_estimated",
+        scale=1.0,
+        color=PALETTE["critical_grade"],
+        after_full_power=True,
+    )
     ax.set_ylabel("critical uphill grade [%]")
     ax.grid(True, alpha=0.3)
+    _segment_ids(ax, run)
     _legend(ax)
 
 
-def critical_grade_figure(run: RunData, *, ax: Axes | None = None) -> Figure:
-    """Estimated vs measured critical uphill grade [%] per segment (thesis fig 6.4).
+def critical_grade_figure(
+    run: RunData, *, ax: Axes | None = None, extras: RunExtras | None = None
+) -> Figure:
+    """Estimated vs measured (and true) critical uphill grade [%] per segment (thesis fig 6.4).
 
     Parameters
     ----------
@@ -578,6 +774,8 @@ def critical_grade_figure(run: RunData, *, ax: Axes | None = None) -> Figure:
         The run.
     ax
         Axes to draw into; a new figure when ``None``.
+    extras
+        The truth file's critical grade and the cards' intervals; none when ``None``.
 
     Returns
     -------
@@ -585,18 +783,21 @@ def critical_grade_figure(run: RunData, *, ax: Axes | None = None) -> Figure:
         The figure holding the axes.
     """
     fig, ax = _axes_figure(ax)
-    _grade_axes(ax, run)
+    _grade_axes(ax, run, extras or RunExtras())
     ax.set_xlabel("time [s]")
     ax.set_title("Critical uphill grade: estimated vs measured (thesis fig. 6.4)")
     _time_limits(ax, run)
     return fig
 
 
-def validation_figure(run: RunData, *, fig: Figure | None = None) -> Figure:
+def validation_figure(
+    run: RunData, *, fig: Figure | None = None, extras: RunExtras | None = None
+) -> Figure:
     """The four-panel validation figure of thesis figs 7.1–7.3 (own vehicle vs CAN truth).
 
     Panels: mass vs true; max power vs true; engine torque and brakes with the detected
-    situations shaded; critical grade estimated vs measured.
+    situations shaded; critical grade estimated vs measured. Intervals as in
+    :func:`mass_power_figure`.
 
     Parameters
     ----------
@@ -604,25 +805,176 @@ def validation_figure(run: RunData, *, fig: Figure | None = None) -> Figure:
         A validate run (validation.json or own-vehicle truth columns).
     fig
         An empty Figure to draw into; a new one when ``None``.
+    extras
+        Cards (intervals) of the run; no bands when ``None``.
 
     Returns
     -------
     Figure
         Four stacked panels.
     """
+    extras = extras or RunExtras()
     fig = _new_figure(fig, 4)
     mass_ax, power_ax, force_ax, grade_ax = _stack(fig, 4)
-    _mass_axes(mass_ax, run, own_truth=True)
+    _mass_axes(mass_ax, run, extras)
     mass_ax.set_title("Mass estimation for the own vehicle (thesis figs. 7.1–7.3)")
-    _power_axes(power_ax, run, own_truth=True)
+    _power_axes(power_ax, run, extras)
     power_ax.set_title("Maximum engine power estimation for the own vehicle")
     _torque_brakes(force_ax, run)
-    _grade_axes(grade_ax, run)
+    _grade_axes(grade_ax, run, extras)
     grade_ax.set_title("Critical uphill grade: estimated vs measured")
     grade_ax.set_xlabel("time [s]")
     for ax in (mass_ax, power_ax, force_ax, grade_ax):
         _time_limits(ax, run)
     return fig
+
+
+# --------------------------------------------------------------------------- per target
+
+
+def _coast_spans(target: TargetResult, accepted: bool) -> list[tuple[float, float]]:
+    return [
+        (iv.t_start_s, iv.t_end_s - iv.t_start_s)
+        for iv in target.coasting_intervals
+        if iv.accepted is accepted
+    ]
+
+
+def _target_kappa(ax: Axes, run: RunData, target: TargetResult) -> None:
+    """κ of one target with the detector's gates and its accepted and rejected coasts."""
+    rows = _segment_slice(run, target)
+    t_s = _time(run)[rows]
+    raw = _column(run.estimates, "kappa")[rows]
+    filtered = _column(run.estimates, "kappa_filtered")[rows]
+    span = (target.t_start_s, target.t_end_s)
+    _bars(
+        ax,
+        _coast_spans(target, True),
+        color=PALETTE["coasting"],
+        alpha=0.28,
+        label="accepted coast",
+    )
+    _bars(
+        ax,
+        _coast_spans(target, False),
+        facecolor="none",
+        edgecolor=PALETTE["rejected"],
+        hatch="///",
+        label="rejected coast",
+    )
+    _line(ax, t_s, raw, span, color=PALETTE["kappa_raw"], linewidth=0.6, label="κ measured")
+    _line(ax, t_s, filtered, span, color=PALETTE["kappa"], linewidth=1.3, label="κ̂ filtered")
+    means = [(iv, iv.kappa_mean) for iv in target.coasting_intervals if iv.kappa_mean is not None]
+    for iv, kappa in means:
+        color = PALETTE["coasting"] if iv.accepted else PALETTE["rejected"]
+        ax.hlines(kappa, iv.t_start_s, iv.t_end_s, colors=color, linewidth=2.4)
+    recurrent = _recurrent_kappa(target)
+    if recurrent is not None:
+        ax.axhline(
+            recurrent, color="black", linestyle="--", linewidth=1.2, label="recurrent coasting κ"
+        )
+    for bound in _kappa_gates(run):
+        ax.axhline(bound, color="0.4", linestyle=":", linewidth=0.9)
+    ax.plot([], [], color="0.4", linestyle=":", label="coasting κ gate")
+    ax.set_ylim(*_kappa_limits(filtered, [k for _, k in means]))
+    ax.ticklabel_format(axis="y", style="sci", scilimits=(0, 0))
+    ax.set_ylabel("κ [1/m]")
+    ax.grid(True, alpha=0.3)
+    if not np.any(np.isfinite(filtered)):
+        _note(ax, "no κ for this target")
+    _legend(ax)
+
+
+def _target_force(ax: Axes, run: RunData, target: TargetResult, extras: RunExtras) -> None:
+    """F_nom and the max-force estimate of one target with its full-power runs."""
+    rows = _segment_slice(run, target)
+    t_s = _time(run)[rows]
+    span = (target.t_start_s, target.t_end_s)
+    spans = [(iv.t_start_s, iv.t_end_s - iv.t_start_s) for iv in target.full_power_intervals]
+    _bars(ax, spans, color=PALETTE["full_power"], alpha=SHADE_ALPHA, label="full-power run")
+    nominal = _column(run.estimates, "f_nominal_n")[rows] / 1000.0
+    style = {"color": PALETTE["force"], "linewidth": 0.6, "alpha": 0.45}
+    _line(ax, t_s, nominal, span, label="F_nom (eq. 5.2)", **style)
+    _, force = _segment_values(run, target, "max_force_n", scale=1e-3, after_full_power=True)
+    mask = _segment_mask(run, target)[rows]
+    force_t = t_s[mask]
+    _line(
+        ax,
+        force_t,
+        force,
+        span,
+        color=PALETTE["force"],
+        linewidth=1.8,
+        label="estimated max force F_w,max",
+    )
+    for iv in target.full_power_intervals:
+        if iv.max_force_n is not None:
+            ax.hlines(
+                iv.max_force_n / 1000.0,
+                iv.t_start_s,
+                iv.t_end_s,
+                colors=PALETTE["full_power"],
+                linewidth=2.4,
+            )
+    true = truth_value(extras.true_max_force_n, target.target_id)
+    if true is not None:
+        ax.axhline(true / 1000.0, color=TRUTH_COLOR, linestyle="--", label="true max force")
+    finite = nominal[np.isfinite(nominal)]
+    marks = [v for v in (*force[np.isfinite(force)], (true or 0.0) / 1000.0)]
+    if finite.size:
+        marks += [float(v) for v in np.quantile(finite, [0.01, 0.99])]
+    high = max([0.0, *marks]) or 1.0
+    low = min([0.0, *marks])
+    ax.set_ylim(low - 0.05 * (high - low), high + 0.12 * (high - low))
+    ax.set_ylabel("force [kN]")
+    ax.set_xlabel("time [s]")
+    ax.grid(True, alpha=0.3)
+    _legend(ax)
+
+
+def target_figure(
+    run: RunData,
+    target: TargetResult,
+    *,
+    fig: Figure | None = None,
+    extras: RunExtras | None = None,
+) -> Figure:
+    """A zoom on one target: κ with the coasting gates and its accepted and rejected coasts,
+    and the force envelope (F_nom, max force) with its full-power runs.
+
+    Parameters
+    ----------
+    run
+        The run.
+    target
+        One of ``run.targets``.
+    fig
+        An empty Figure to draw into; a new one when ``None``.
+    extras
+        The truth file's max force; none when ``None``.
+
+    Returns
+    -------
+    Figure
+        Two panels over the target's segment.
+    """
+    fig = _new_figure(fig, 2)
+    kappa_ax, force_ax = _stack(fig, 2)
+    kind = target.vehicle_class or "vehicle"
+    _target_kappa(kappa_ax, run, target)
+    kappa_ax.set_title(f"Target {target.target_id} ({kind}): κ and its coasts")
+    _target_force(force_ax, run, target, extras or RunExtras())
+    force_ax.set_title(f"Target {target.target_id}: driving-force envelope and full-power runs")
+    if np.isfinite(target.t_start_s) and target.t_end_s > target.t_start_s:
+        force_ax.set_xlim(target.t_start_s, target.t_end_s)
+    return fig
+
+
+def zoom_targets(run: RunData) -> list[TargetResult]:
+    """The targets that get a zoom figure: the first :data:`MAX_TARGET_FIGURES` estimated
+    (heavy) targets with samples, in time order."""
+    heavy = [t for t in run.targets if t.estimated and t.t_end_s > t.t_start_s]
+    return heavy[:MAX_TARGET_FIGURES]
 
 
 def _close(a: float, b: float) -> bool:
@@ -665,7 +1017,7 @@ def sensitivity_figure(run: RunData, *, fig: Figure | None = None) -> Figure:
     Returns
     -------
     Figure
-        Two panels; the nominal run is the thick green line in both.
+        Two panels; the nominal run is the thick blue line in both, the truth dashed.
 
     Raises
     ------
@@ -699,11 +1051,12 @@ def sensitivity_figure(run: RunData, *, fig: Figure | None = None) -> Figure:
                 t_s,
                 mass_t,
                 _span(t_s),
-                color=COASTING_COLOR if nominal else None,
+                color=PALETTE["mass"] if nominal else None,
                 linewidth=2.6 if nominal else 1.2,
                 zorder=3 if nominal else 2,
                 label=f"{text} (nominal)" if nominal and label != "nominal" else text,
             )
+        _truth_lines(ax, run, _true_mass(run), scale=1e-3, label="true mass")
         if not labels:
             _note(ax, "no run varies only this parameter")
         ax.set_title(title)
@@ -725,23 +1078,180 @@ def sensitivity_figure(run: RunData, *, fig: Figure | None = None) -> Figure:
     return fig
 
 
-def build_figures(run: RunData) -> list[FigureSpec]:
+# --------------------------------------------------------------------------- predictions
+
+#: m/s -> km/h, for the speed axes only (a reader thinks of road speeds in km/h).
+KMH_PER_MPS: Final = 3.6
+
+
+def _climb_axes(ax: Axes, run: RunData, climb: pd.Series, predictions: pd.DataFrame) -> None:
+    """One climb: the target's speed after the prediction was issued, against the prediction
+    at each horizon with its 90 % band and the predicted and actual minimum speeds [km/h]."""
+    target_id, issued_s = str(climb["target_id"]), float(climb["issued_t_s"])
+    ids = run.target_ids
+    t_s = _time(run)
+    first = int(np.searchsorted(t_s, issued_s - 10.0, side="left"))
+    last = int(np.searchsorted(t_s, issued_s + 130.0, side="right"))
+    rows = slice(first, last)
+    same = ids[rows] == target_id
+    speed = _column(run.estimates, "target_speed_mps")[rows] * KMH_PER_MPS
+    x = t_s[rows] - issued_s
+    _line(
+        ax,
+        x[same],
+        speed[same],
+        (-10.0, 130.0),
+        color=PALETTE["speed"],
+        linewidth=1.4,
+        label="actual target speed",
+    )
+    issued = predictions[
+        (predictions["target_id"] == target_id) & (np.abs(predictions["t_s"] - issued_s) < 0.5)
+    ].sort_values("horizon_s")
+    horizon = issued["horizon_s"].to_numpy(dtype=np.float64)
+    predicted = issued["predicted_speed_mps"].to_numpy(dtype=np.float64) * KMH_PER_MPS
+    ax.plot(horizon, predicted, "o-", color=PALETTE["prediction"], label="predicted speed")
+    for value, style, label in (
+        (climb["predicted_min_speed_mps"], "--", "predicted minimum"),
+        (climb["actual_min_speed_mps"], ":", "actual minimum"),
+    ):
+        if pd.notna(value):
+            color = PALETTE["prediction"] if style == "--" else PALETTE["speed"]
+            ax.axhline(float(value) * KMH_PER_MPS, color=color, linestyle=style, label=label)
+    _zero_based(ax)
+    low_lim, high_lim = ax.get_ylim()
+    if horizon.size:
+        low = np.clip(
+            issued["predicted_speed_low_mps"].to_numpy(np.float64) * KMH_PER_MPS, low_lim, high_lim
+        )
+        high = np.clip(
+            issued["predicted_speed_high_mps"].to_numpy(np.float64) * KMH_PER_MPS, low_lim, high_lim
+        )
+        ax.fill_between(
+            horizon,
+            low,
+            high,
+            color=PALETTE["prediction"],
+            alpha=BAND_ALPHA["90"],
+            linewidth=0,
+            label="90 % band",
+        )
+    ax.set_ylim(low_lim, high_lim)
+    ax.set_xlim(-10.0, 130.0)
+    ax.set_title(
+        f"target {target_id}, climb {float(climb['climb_start_m']):.0f}–"
+        f"{float(climb['climb_end_m']):.0f} m",
+        fontsize="medium",
+    )
+    ax.set_xlabel("time after the prediction [s]")
+    ax.set_ylabel("speed [km/h]")
+    ax.grid(True, alpha=0.3)
+
+
+def prediction_figure(
+    run: RunData, predictions: pd.DataFrame, climbs: pd.DataFrame, *, fig: Figure | None = None
+) -> Figure:
+    """Predicted vs actual speed of the target, one panel per climb (the first
+    :data:`MAX_CLIMB_PANELS`), from DIR/predictions.csv and DIR/climbs.csv.
+
+    Parameters
+    ----------
+    run
+        The run.
+    predictions, climbs
+        The two tables (columns as docs/DESIGN.md lists them).
+    fig
+        An empty Figure to draw into; a new one when ``None``.
+
+    Returns
+    -------
+    Figure
+        One panel per climb, two columns, one legend below.
+    """
+    shown = climbs.sort_values("issued_t_s").head(MAX_CLIMB_PANELS)
+    count = max(len(shown), 1)
+    rows = (count + 1) // 2
+    if fig is None:
+        fig = Figure(figsize=(WIDTH_IN, 1.0 + 2.8 * rows), dpi=DPI, layout="constrained")
+    axes = fig.subplots(rows, 2, squeeze=False)
+    flat = [axes[i, j] for i in range(rows) for j in range(2)]
+    for ax, (_, climb) in zip(flat, shown.iterrows(), strict=False):
+        _climb_axes(ax, run, climb, predictions)
+    for ax in flat[len(shown) :]:
+        ax.set_axis_off()
+    if shown.empty:
+        flat[0].set_axis_on()
+        _note(flat[0], "climbs.csv holds no climb")
+    handles, labels = flat[0].get_legend_handles_labels()
+    if handles:
+        fig.legend(
+            handles, labels, loc="outside lower center", ncols=3, frameon=False, fontsize="small"
+        )
+    return fig
+
+
+# --------------------------------------------------------------------------- all
+
+
+def _target_specs(run: RunData, extras: RunExtras) -> list[FigureSpec]:
+    specs = []
+    heavy = [t for t in run.targets if t.estimated]
+    for target in zoom_targets(run):
+        more = len(heavy) - MAX_TARGET_FIGURES
+        specs.append(
+            FigureSpec(
+                name=f"target_{safe_name(target.target_id)}",
+                title=f"Target {target.target_id}: coasts and full-power runs",
+                caption=(
+                    "Top: κ with the coasting detector's gates (dotted); green spans are "
+                    "accepted coasts, hatched grey rejected ones, each with its mean κ; dashed: "
+                    "the recurrent coasting κ. Bottom: F_nom and the max-force estimate (from "
+                    "the end of the first full-power run) with the full-power runs in red."
+                    + (
+                        f" Zooms of the first {MAX_TARGET_FIGURES} heavy targets; {more} more "
+                        "are in estimates.csv."
+                        if more > 0
+                        else ""
+                    )
+                ),
+                figure=target_figure(run, target, extras=extras),
+            )
+        )
+    return specs
+
+
+def build_figures(run: RunData, extras: RunExtras | None = None) -> list[FigureSpec]:
     """Every figure that applies to the run, in report order.
 
-    Always: road grade, κ, mass/power, critical grade. With validation data: the four-panel
-    validation figure. With sensitivity data: the sensitivity figure.
+    Mass/power and critical grade first, then a zoom per heavy target (at most
+    :data:`MAX_TARGET_FIGURES`), κ and road grade over the drive; with validation data the
+    four-panel validation figure, with sensitivity data the sensitivity figure, with
+    predictions.csv and climbs.csv the prediction figure.
     """
+    extras = extras or RunExtras()
     specs = [
         FigureSpec(
-            name="road_grade",
-            title="Road grade",
+            name="mass_power",
+            title="Mass and max power per target",
             caption=(
-                "Road grade at the own vehicle and at the target over time; positive is uphill. "
-                "The thesis method seeks coasting only below −0.9 % and full power only above "
-                "+0.4 %."
+                "Estimates restart at each new target (its id on top). Dashed: truth (when "
+                "known). Dots: each coasting interval's mass, filled if accepted, hollow if "
+                "rejected. Shaded: the final 50 % (darker) and 90 % intervals, cut at the axes. "
+                "Power is drawn from the end of the first full-power run."
             ),
-            figure=road_grade_figure(run),
+            figure=mass_power_figure(run, extras=extras),
         ),
+        FigureSpec(
+            name="critical_grade",
+            title="Critical uphill grade",
+            caption=(
+                "Estimated from mass and max force at 80 km/h (eq. 5.9), from the end of the "
+                "first full-power run, vs measured: the steepest grade so far on which the "
+                "target still accelerated. Dashed: the truth file's critical grade."
+            ),
+            figure=critical_grade_figure(run, extras=extras),
+        ),
+        *_target_specs(run, extras),
         FigureSpec(
             name="kappa",
             title="κ and the detected situations",
@@ -755,22 +1265,14 @@ def build_figures(run: RunData) -> list[FigureSpec]:
             figure=kappa_figure(run),
         ),
         FigureSpec(
-            name="mass_power",
-            title="Mass and max power per target",
+            name="road_grade",
+            title="Road grade",
             caption=(
-                "Estimates restart at each new target. Dashed: truth (when known). Dots: each "
-                "coasting interval's mass, filled if accepted, hollow if rejected."
+                "Road grade at the own vehicle (wide) and at the target (dashed) over time; "
+                "positive is uphill. The thesis method seeks coasting only below −0.9 % and "
+                "full power only above +0.4 %."
             ),
-            figure=mass_power_figure(run),
-        ),
-        FigureSpec(
-            name="critical_grade",
-            title="Critical uphill grade",
-            caption=(
-                "Estimated from mass and max force at 80 km/h (eq. 5.9) vs measured: the "
-                "steepest grade so far on which the target still accelerated."
-            ),
-            figure=critical_grade_figure(run),
+            figure=road_grade_figure(run),
         ),
     ]
     if run.validation is not None or run.has_own_truth:
@@ -780,10 +1282,10 @@ def build_figures(run: RunData) -> list[FigureSpec]:
                 title="Validation against the own vehicle's CAN truth",
                 caption=(
                     "Own vehicle estimated as if it were the target: mass and max power against "
-                    "CAN truth, the detected situations against torque and brakes, and the "
-                    "critical grade."
+                    "CAN truth with their intervals, the detected situations against torque and "
+                    "brakes, and the critical grade."
                 ),
-                figure=validation_figure(run),
+                figure=validation_figure(run, extras=extras),
             )
         )
     if run.sensitivity is not None:
@@ -793,12 +1295,30 @@ def build_figures(run: RunData) -> list[FigureSpec]:
                 title="Sensitivity to C_dA and c_r",
                 caption=(
                     "The mass estimate re-run with C_d, A and c_r at their limits (Table 7.2). "
-                    "Thick green: nominal values."
+                    "Thick blue: nominal values; dashed: the true mass."
                 ),
                 figure=sensitivity_figure(run),
             )
         )
+    if extras.predictions is not None and extras.climbs is not None:
+        specs.append(
+            FigureSpec(
+                name="predictions",
+                title="Predicted vs actual speed on the climbs",
+                caption=(
+                    "Per climb (the first ones): the target's speed after the prediction was "
+                    "issued, the predicted speed at 10–120 s ahead with its 90 % band, and the "
+                    "predicted and actual minimum speeds on the climb."
+                ),
+                figure=prediction_figure(run, extras.predictions, extras.climbs),
+            )
+        )
     return specs
+
+
+def safe_name(text: str) -> str:
+    """``text`` as a file-name part: letters, digits, ``-`` and ``_`` kept, others ``_``."""
+    return "".join(c if c.isalnum() or c in "-_" else "_" for c in text) or "_"
 
 
 def figure_bytes(fig: Figure, fmt: str) -> bytes:

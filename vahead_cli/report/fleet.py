@@ -19,7 +19,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from vahead_cli.report.figures import DPI, ESTIMATE_COLOR, HP_W, WIDTH_IN, figure_bytes
+from vahead_cli.report.figures import DPI, ESTIMATE_COLOR, HP_W, PALETTE, WIDTH_IN, figure_bytes
 from vahead_cli.report.html import STYLE, escape, html_table
 
 FloatArray = npt.NDArray[np.float64]
@@ -33,8 +33,8 @@ S_PER_H: Final = 3600.0
 MAX_FAILURE_ROWS: Final = 200
 #: Quantiles of the spread shown beside each median: the central 80 % of the fleet.
 SPREAD_QUANTILES: Final = (0.1, 0.9)
-POWER_COLOR: Final = "tab:orange"
-GRADE_COLOR: Final = "tab:purple"
+POWER_COLOR: Final = PALETTE["power"]
+GRADE_COLOR: Final = PALETTE["critical_grade"]
 TARGET_COLOR: Final = "tab:gray"
 FAILURE_COLOR: Final = "tab:red"
 OK_COLOR: Final = "tab:green"

@@ -13,12 +13,14 @@ from __future__ import annotations
 import csv
 import io
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Final
+from typing import Any, Final
 
 import numpy as np
+import pandas as pd
 
+from vahead_cli.errors import ResultsError
 from vahead_cli.evaluate import (
     ANY_TARGET,
     DETECTORS,
@@ -539,3 +541,250 @@ def run_warnings(run: RunData, tables: ErrorTables | None) -> list[str]:
         if not np.isfinite(masses).any():
             add("sensitivity.csv holds no mass estimate in any run")
     return warnings
+
+
+# --------------------------------------------------------------------------- target cards
+
+
+#: The quantities that may carry 50 % / 90 % intervals in results.json (``intervals``).
+INTERVAL_QUANTITIES: Final = ("mass_kg", "max_power_w", "c_air", "critical_grade_pct")
+#: Interval levels [%] as results.json keys them, narrow first.
+INTERVAL_LEVELS: Final = ("50", "90")
+#: Older per-target keys holding a central 90 % interval (robust method).
+LEGACY_INTERVAL_KEYS: Final = {
+    "mass_kg": "mass_kg_interval",
+    "max_power_w": "max_power_w_interval",
+    "c_air": "c_air_interval",
+}
+
+Interval = tuple[float, float]
+
+
+@dataclass(frozen=True, kw_only=True)
+class TargetWarning:
+    """A per-target warning of results.json: a violated assumption or a prior-dominated answer."""
+
+    code: str
+    message: str
+
+
+@dataclass(frozen=True, kw_only=True)
+class TargetCard:
+    """What a reader asks first about one target, from its results.json entry.
+
+    ``None`` marks a value that is unknown (not estimable or not in the file).
+    """
+
+    target_id: str
+    vehicle_class: str | None
+    #: True when the target was estimated (a heavy vehicle).
+    heavy: bool
+    t_start_s: float | None
+    t_end_s: float | None
+    mass_kg: float | None
+    max_power_w: float | None
+    #: Critical uphill grade from eq. 5.9 [%] and the steepest grade climbed so far [%].
+    critical_grade_pct: float | None
+    critical_grade_pct_measured: float | None
+    #: Quantity (:data:`INTERVAL_QUANTITIES`) -> level ("50"/"90") -> (low, high), SI units.
+    intervals: dict[str, dict[str, Interval]]
+    #: First time [s] the 90 % mass interval is within ±25 %; ``None`` = not yet / unknown.
+    trusted_from_s: float | None
+    warnings: tuple[TargetWarning, ...]
+
+    def interval(self, quantity: str, level: str) -> Interval | None:
+        """The (low, high) interval of ``quantity`` at ``level`` (``"50"``/``"90"``), or None."""
+        return self.intervals.get(quantity, {}).get(level)
+
+
+def _number(value: Any, where: str) -> float | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ResultsError(f"{where} is {value!r}, expected a number or null")
+    number = float(value)
+    return number if math.isfinite(number) else None
+
+
+def _pair(value: Any, where: str) -> Interval | None:
+    if value is None:
+        return None
+    if not isinstance(value, list | tuple) or len(value) != 2:
+        raise ResultsError(f"{where} is {value!r}, expected [low, high] or null")
+    low, high = _number(value[0], f"{where}[0]"), _number(value[1], f"{where}[1]")
+    if low is None or high is None:
+        return None
+    if low > high:
+        raise ResultsError(f"{where} is {value!r}: low above high")
+    return (low, high)
+
+
+def _intervals(entry: Mapping[str, Any], where: str) -> dict[str, dict[str, Interval]]:
+    raw = entry.get("intervals")
+    if raw is not None and not isinstance(raw, Mapping):
+        raise ResultsError(f"{where}.intervals is {raw!r}, expected an object or null")
+    out: dict[str, dict[str, Interval]] = {}
+    for quantity in INTERVAL_QUANTITIES:
+        levels = (raw or {}).get(quantity) or {}
+        if not isinstance(levels, Mapping):
+            raise ResultsError(f"{where}.intervals.{quantity} is {levels!r}, expected an object")
+        found = {
+            level: pair
+            for level in INTERVAL_LEVELS
+            if (pair := _pair(levels.get(level), f"{where}.intervals.{quantity}.{level}"))
+        }
+        legacy = LEGACY_INTERVAL_KEYS.get(quantity)
+        if "90" not in found and legacy is not None:
+            pair = _pair(entry.get(legacy), f"{where}.{legacy}")
+            if pair is not None:
+                found["90"] = pair
+        if found:
+            out[quantity] = found
+    return out
+
+
+def _target_warnings(entry: Mapping[str, Any], where: str) -> tuple[TargetWarning, ...]:
+    raw = entry.get("warnings") or []
+    if not isinstance(raw, list):
+        raise ResultsError(f"{where}.warnings is {raw!r}, expected a list of {{code, message}}")
+    out = []
+    for k, item in enumerate(raw):
+        if isinstance(item, str):
+            out.append(TargetWarning(code="", message=item))
+            continue
+        if not isinstance(item, Mapping) or not isinstance(item.get("message"), str):
+            raise ResultsError(f"{where}.warnings[{k}] is {item!r}, expected {{code, message}}")
+        out.append(TargetWarning(code=str(item.get("code") or ""), message=item["message"]))
+    return tuple(out)
+
+
+def _card(entry: Any, where: str) -> TargetCard:
+    if not isinstance(entry, Mapping):
+        raise ResultsError(f"{where} is {entry!r}, expected an object")
+    grade = entry.get("critical_grade_pct")
+    if not isinstance(grade, Mapping):
+        grade = {"estimated": grade, "measured": None}
+    vehicle = entry.get("vehicle_class")
+    return TargetCard(
+        target_id=str(entry.get("target_id")),
+        vehicle_class=None if vehicle is None else str(vehicle),
+        heavy=bool(entry.get("estimated", True)),
+        t_start_s=_number(entry.get("t_start_s"), f"{where}.t_start_s"),
+        t_end_s=_number(entry.get("t_end_s"), f"{where}.t_end_s"),
+        mass_kg=_number(entry.get("mass_kg"), f"{where}.mass_kg"),
+        max_power_w=_number(entry.get("max_power_w"), f"{where}.max_power_w"),
+        critical_grade_pct=_number(grade.get("estimated"), f"{where}.critical_grade_pct"),
+        critical_grade_pct_measured=_number(
+            grade.get("measured"), f"{where}.critical_grade_pct.measured"
+        ),
+        intervals=_intervals(entry, where),
+        trusted_from_s=_number(entry.get("trusted_from_s"), f"{where}.trusted_from_s"),
+        warnings=_target_warnings(entry, where),
+    )
+
+
+def target_cards(doc: Mapping[str, Any]) -> list[TargetCard]:
+    """One card per target of a results.json document, in file (time) order.
+
+    Parameters
+    ----------
+    doc
+        The decoded results.json (``vahead.results/1``).
+
+    Returns
+    -------
+    list of TargetCard
+        Every target; :attr:`TargetCard.heavy` tells the estimated ones.
+
+    Raises
+    ------
+    ResultsError
+        ``targets`` is not a list, or a field read here has the wrong type.
+    """
+    targets = doc.get("targets") or []
+    if not isinstance(targets, list):
+        raise ResultsError(f"results.json: targets is {type(targets).__name__}, expected a list")
+    return [_card(entry, f"results.json: targets[{k}]") for k, entry in enumerate(targets)]
+
+
+def fmt_interval(
+    pair: Interval | None, digits: int = 1, *, scale: float = 1.0, unit: str = ""
+) -> str:
+    """``low–high unit`` of an interval, or :data:`NA`."""
+    if pair is None:
+        return NA
+    text = f"{fmt(pair[0], digits, scale=scale)}–{fmt(pair[1], digits, scale=scale)}"
+    return f"{text} {unit}".rstrip()
+
+
+def fmt_span(t_start_s: float | None, t_end_s: float | None) -> str:
+    """A time span ``a–b s`` of whole seconds, or :data:`NA` where unknown."""
+    if t_start_s is None or t_end_s is None:
+        return NA
+    return f"{fmt(t_start_s, 0)}–{fmt(t_end_s, 0)} s"
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunExtras:
+    """What the report reads beyond :class:`RunData`: the per-target cards, the truth file's
+    quantities RunData does not carry, and the prediction files when the run has them."""
+
+    #: Target id -> card.
+    cards: Mapping[str, TargetCard] = field(default_factory=dict)
+    #: Target id (or ``"*"``) -> true critical uphill grade [%] (truth file).
+    true_critical_grade_pct: Mapping[str, float] = field(default_factory=dict)
+    #: Target id (or ``"*"``) -> true max driving force [N] (truth file).
+    true_max_force_n: Mapping[str, float] = field(default_factory=dict)
+    #: Where the truth came from, as results.json names it (``None`` = not named).
+    truth_file: str | None = None
+    #: DIR/predictions.csv and DIR/climbs.csv (``None`` when absent).
+    predictions: pd.DataFrame | None = None
+    climbs: pd.DataFrame | None = None
+
+
+def _truth_quantity(doc: Mapping[str, Any], name: str) -> dict[str, float]:
+    truth = doc.get("truth")
+    targets = truth.get("targets") if isinstance(truth, Mapping) else None
+    if not isinstance(targets, Mapping):
+        return {}
+    out = {}
+    for key, entry in targets.items():
+        value = entry.get(name) if isinstance(entry, Mapping) else None
+        number = _number(value, f"results.json: truth.targets[{key!r}].{name}")
+        if number is not None:
+            out[str(key)] = number
+    return out
+
+
+def run_extras(
+    doc: Mapping[str, Any],
+    *,
+    predictions: pd.DataFrame | None = None,
+    climbs: pd.DataFrame | None = None,
+) -> RunExtras:
+    """The :class:`RunExtras` of a decoded results.json (and the prediction tables, if any).
+
+    Raises
+    ------
+    ResultsError
+        A field read here has the wrong type.
+    """
+    truth = doc.get("truth")
+    named = doc.get("truth_file")
+    if named is None and isinstance(truth, Mapping):
+        named = truth.get("source")
+    return RunExtras(
+        cards={c.target_id: c for c in target_cards(doc)},
+        true_critical_grade_pct=_truth_quantity(doc, "critical_grade_pct"),
+        true_max_force_n=_truth_quantity(doc, "max_force_n"),
+        truth_file=None if named is None else str(named),
+        predictions=predictions,
+        climbs=climbs,
+    )
+
+
+def truth_value(values: Mapping[str, float], target_id: str) -> float | None:
+    """The value for ``target_id``, else the ``"*"`` value, else ``None``."""
+    if target_id in values:
+        return values[target_id]
+    return values.get(ANY_TARGET)
