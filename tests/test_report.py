@@ -713,6 +713,7 @@ def test_html_is_self_contained_and_holds_tables_and_figures(full_run: Path) -> 
     text = html_path.read_text(encoding="utf-8")
     page = _parse(html_path)
     expected = {"road_grade", "kappa", "mass_power", "critical_grade", "sensitivity"}
+    expected |= {"target_17", "target_23"}
     assert len(page.images) == len(expected)
     for src in page.images:
         assert src.startswith("data:image/png;base64,")
@@ -752,11 +753,10 @@ def test_svg_option_writes_and_embeds_svg(tmp_path: Path) -> None:
     run_dir = write_run(tmp_path / "run", validation=True)
     result = render_run(run_dir, svg=True)
     svgs = sorted(p.name for p in result.paths if p.suffix == ".svg")
-    assert svgs == sorted(
-        f"{n}.svg" for n in ("road_grade", "kappa", "mass_power", "critical_grade", "validation")
-    )
+    names = ("road_grade", "kappa", "mass_power", "critical_grade", "validation")
+    assert svgs == sorted(f"{n}.svg" for n in (*names, "target_17", "target_23"))
     page = _parse(run_dir / "report.html")
-    assert len(page.images) == 5
+    assert len(page.images) == 7
     for src in page.images:
         assert src.startswith("data:image/svg+xml;base64,")
         assert b"<svg" in base64.b64decode(src.split(",", 1)[1])
@@ -842,7 +842,7 @@ def test_constant_estimates_stay_visible(tmp_path: Path) -> None:
     mass_ax = figs.mass_power_figure(run).axes[0]
     low, high = mass_ax.get_ylim()
     # Zero-based like the thesis, with the highest line (44 t) below the frame.
-    assert low == 0.0 and 44.0 < high < 44.0 * 1.2
+    assert low == 0.0 and 44.0 < high < 44.0 * (1.0 + figs.HEAD_ROOM) + 1e-9
 
 
 def test_render_result_carries_the_terminal_tables(full_run: Path) -> None:
