@@ -19,6 +19,7 @@ from matplotlib.figure import Figure
 from matplotlib.legend import Legend
 from matplotlib.lines import Line2D
 from matplotlib.transforms import Bbox
+
 from test_report import (
     EST_MASS_KG,
     EST_POWER_W,
@@ -28,7 +29,6 @@ from test_report import (
     default_truth,
     write_run,
 )
-
 from vahead_cli.report import figures as figs
 from vahead_cli.report import load_run, read_extras
 from vahead_cli.report.load import RunData
@@ -114,9 +114,10 @@ def _outside(ax: Axes, renderer: RendererBase) -> list[str]:
 
 
 def _extent(artist: Artist, renderer: RendererBase) -> Bbox | None:
-    if isinstance(artist, Line2D) and not np.isfinite(
-        np.asarray(artist.get_ydata(), dtype=float)
-    ).any():
+    if (
+        isinstance(artist, Line2D)
+        and not np.isfinite(np.asarray(artist.get_ydata(), dtype=float)).any()
+    ):
         return None
     extent = artist.get_window_extent(renderer)
     if not np.all(np.isfinite(extent.get_points())) or extent.width == extent.height == 0:
@@ -147,7 +148,7 @@ def test_axes_are_set_by_estimates_and_truth_not_by_the_intervals(trust_run: Pat
     wanted = [*EST_MASS_KG.values(), *TRUE_MASS_KG.values()]
     assert low == 0.0 and max(wanted) / 1000.0 < high < WIDE_MASS_KG[1] / 1000.0
     assert np.all((_drawn_y(mass_ax) >= low) & (_drawn_y(mass_ax) <= high))
-    p_low, p_high = power_ax.get_ylim()
+    p_high = power_ax.get_ylim()[1]
     assert p_high < WIDE_POWER_W[1] / 1000.0 and EST_POWER_W["17"] / 1000.0 < p_high
     # The bands are there and clipped to the axes: their bounds are the axes' limits.
     bands = [c for c in mass_ax.collections if isinstance(c, PolyCollection)]
@@ -347,7 +348,7 @@ def test_prediction_figure_only_with_both_files(tmp_path: Path) -> None:
         assert np.asarray(line.get_xdata(), dtype=float).tolist() == [10, 30, 60, 120]
         low, high = ax.get_ylim()
         # The axes hold the predicted and actual speeds, not the 40 m/s-wide band.
-        assert 0.0 == low and 22.0 * 3.6 < high < 60.0 * 3.6
+        assert low == 0.0 and 22.0 * 3.6 < high < 60.0 * 3.6
         assert float(climb["predicted_min_speed_mps"]) * 3.6 < high
         assert _outside(ax, renderer) == []
 
@@ -359,7 +360,7 @@ def test_prediction_file_without_a_column_is_one_clear_error(tmp_path: Path) -> 
     predictions, climbs = _prediction_tables(load_run(run_dir))
     predictions.to_csv(run_dir / "predictions.csv", index=False)
     climbs.drop(columns="issued_t_s").to_csv(run_dir / "climbs.csv", index=False)
-    with pytest.raises(ResultsError, match="climbs.csv: column.s. issued_t_s missing"):
+    with pytest.raises(ResultsError, match=r"climbs.csv: column\(s\) issued_t_s missing"):
         read_extras(run_dir)
 
 

@@ -19,6 +19,7 @@ from vahead_cli.report.tables import (
     fmt_span,
     target_cards,
     text_table,
+    warnings_naming,
 )
 
 #: Column heads of the console table (units in brackets; intervals are central 90 %).
@@ -59,8 +60,9 @@ def summary_lines(doc: Mapping[str, Any]) -> list[str]:
 
     A table with one row per heavy (estimated) target in time order — id, class, time span,
     mass with its 90 % interval, power, critical grade with its 90 % interval, trusted-from
-    time, warning codes — then one line naming the targets not estimated, then the run's
-    warnings. Unknown values are ``—``.
+    time, warning codes — then one line naming the targets not estimated, the heavy targets'
+    warnings, and the run's warnings (but those about a target not estimated). Unknown values
+    are ``—``.
 
     Parameters
     ----------
@@ -90,8 +92,9 @@ def summary_lines(doc: Mapping[str, Any]) -> list[str]:
         lines.append(f"not estimated (not heavy): {named}")
     for card in heavy:
         lines += [f"target {card.target_id}: {w.message}" for w in card.warnings]
-    warnings = doc.get("warnings") or []
-    lines += [f"warning: {w}" for w in warnings if isinstance(w, str)]
+    warnings = [w for w in doc.get("warnings") or [] if isinstance(w, str)]
+    listed = {w for c in others for w in warnings_naming(c.target_id, warnings)}
+    lines += [f"warning: {w}" for w in warnings if w not in listed]
     return lines
 
 

@@ -10,7 +10,6 @@ import base64
 import datetime as dt
 import html
 import math
-import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Final
@@ -37,6 +36,7 @@ from vahead_cli.report.tables import (
     summary_table_rows,
     target_rows,
     truth_value,
+    warnings_naming,
 )
 
 
@@ -56,6 +56,7 @@ STYLE: Final = """
 body { font-family: system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; margin: 0 auto;
        max-width: 1240px; color: #222; line-height: 1.35; padding: 0.6em 1em 2em; }
 h1 { font-size: 1.35em; margin: 0.2em 0 0.1em; }
+h1, p, li, dd, figcaption { overflow-wrap: anywhere; }
 h2 { font-size: 1.2em; border-bottom: 2px solid #ddd; padding-bottom: 0.15em; margin-top: 1.4em; }
 table { border-collapse: collapse; margin: 0.6em 0 1em; font-size: 0.9em; }
 th, td { border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: right; }
@@ -241,12 +242,6 @@ def _figure(fig: EmbeddedFigure) -> str:
     )
 
 
-def _card_warnings(tid: str, warnings: Sequence[str]) -> list[str]:
-    """The run's warnings that name target ``tid``."""
-    pattern = re.compile(rf"\btargets?(\(s\))? ([^:]*, )?{re.escape(tid)}\b")
-    return [w for w in warnings if pattern.search(w)]
-
-
 def _levels(card: TargetCard, quantity: str, digits: int, scale: float, extra: str = "") -> str:
     """The 90 % and 50 % intervals of one quantity as the card's second line."""
     parts = [
@@ -295,7 +290,7 @@ def _card(run: RunData, card: TargetCard, extras: RunExtras, warnings: Sequence[
         _truth_line(run, card, extras),
     ]
     notes = [f"{w.code}: {w.message}" if w.code else w.message for w in card.warnings]
-    notes += [w for w in _card_warnings(card.target_id, warnings) if w not in notes]
+    notes += [w for w in warnings_naming(card.target_id, warnings) if w not in notes]
     items = "".join(f"<li>{escape(n)}</li>" for n in notes)
     css = "card" if card.mass_kg is not None else "card none"
     return (
@@ -310,7 +305,7 @@ def _cards(run: RunData, extras: RunExtras, warnings: Sequence[str]) -> tuple[st
     cards = list(extras.cards.values())
     heavy = [c for c in cards if c.heavy]
     others = [c for c in cards if not c.heavy]
-    shown = {w for c in cards for w in _card_warnings(c.target_id, warnings)}
+    shown = {w for c in cards for w in warnings_naming(c.target_id, warnings)}
     out = ['<section id="targets">']
     if heavy:
         out.append('<div class="cards">')

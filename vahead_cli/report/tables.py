@@ -13,6 +13,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Final
@@ -705,6 +706,12 @@ def target_cards(doc: Mapping[str, Any]) -> list[TargetCard]:
     if not isinstance(targets, list):
         raise ResultsError(f"results.json: targets is {type(targets).__name__}, expected a list")
     return [_card(entry, f"results.json: targets[{k}]") for k, entry in enumerate(targets)]
+
+
+def warnings_naming(target_id: str, warnings: Sequence[str]) -> list[str]:
+    """The run's warnings that name target ``target_id`` ("target 17 …", "target(s) 17, 23")."""
+    pattern = re.compile(rf"\btargets?(\(s\))? ([^:]*, )?{re.escape(target_id)}\b")
+    return [w for w in warnings if pattern.search(w)]
 
 
 def fmt_interval(
