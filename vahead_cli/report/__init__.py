@@ -206,6 +206,7 @@ def _store(run: RunData, files: dict[Path, bytes]) -> None:
 
 __all__ = [
     "FIGURE_NAMES",
+    "PREDICTION_COLUMNS",
     "RenderResult",
     "RunData",
     "RunExtras",

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Final
 
-from vahead_cli.evaluate import TargetResult, truth_for
+from vahead_cli.evaluate import truth_for
 from vahead_cli.report.load import RunData
 from vahead_cli.report.tables import (
     DETECTOR_HEADERS,
@@ -329,7 +329,7 @@ def render_html(
     figures: Sequence[EmbeddedFigure],
     tables: ErrorTables | None,
     warnings: Sequence[str],
-    extras: RunExtras | None = None,
+    extras: RunExtras,
 ) -> str:
     """The report page as one string, in the order a reader asks.
 
@@ -349,15 +349,13 @@ def render_html(
     warnings
         Plain sentences; those naming a target go on its card, the rest under the cards.
     extras
-        Cards and truth quantities (:func:`vahead_cli.report.read_extras`); without them the
-        cards show the values of ``run`` with no intervals.
+        Cards and truth quantities (:func:`vahead_cli.report.read_extras`).
 
     Returns
     -------
     str
         A complete HTML5 document.
     """
-    extras = extras or RunExtras(cards={t.target_id: _plain_card(t) for t in run.targets})
     title = f"vahead report — {run.info.input or run.run_dir.name}"
     body = [f"<h1>{escape(title)}</h1>"]
     body.append(
@@ -389,30 +387,4 @@ def render_html(
         '<meta name="viewport" content="width=device-width, initial-scale=1">'
         f"<title>{escape(title)}</title><style>{STYLE}</style></head>"
         f"<body>{''.join(body)}</body></html>\n"
-    )
-
-
-def _plain_card(target: TargetResult) -> TargetCard:
-    """A card from a parsed target alone (no 50 % intervals, no per-target warnings)."""
-    intervals = {
-        quantity: {"90": pair}
-        for quantity, pair in (
-            ("mass_kg", target.mass_kg_interval),
-            ("max_power_w", target.max_power_w_interval),
-        )
-        if pair is not None
-    }
-    return TargetCard(
-        target_id=target.target_id,
-        vehicle_class=target.vehicle_class,
-        heavy=target.estimated,
-        t_start_s=target.t_start_s,
-        t_end_s=target.t_end_s,
-        mass_kg=target.mass_kg,
-        max_power_w=target.max_power_w,
-        critical_grade_pct=target.critical_grade_pct_estimated,
-        critical_grade_pct_measured=target.critical_grade_pct_measured,
-        intervals=intervals,
-        trusted_from_s=target.trusted_from_s,
-        warnings=(),
     )

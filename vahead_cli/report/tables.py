@@ -30,6 +30,7 @@ from vahead_cli.evaluate import (
     TargetError,
     detector_confusions,
     interval_errors,
+    parse_number,
     summary_metrics,
     target_errors,
 )
@@ -598,21 +599,12 @@ class TargetCard:
         return self.intervals.get(quantity, {}).get(level)
 
 
-def _number(value: Any, where: str) -> float | None:
-    if value is None:
-        return None
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ResultsError(f"{where} is {value!r}, expected a number or null")
-    number = float(value)
-    return number if math.isfinite(number) else None
-
-
 def _pair(value: Any, where: str) -> Interval | None:
     if value is None:
         return None
     if not isinstance(value, list | tuple) or len(value) != 2:
         raise ResultsError(f"{where} is {value!r}, expected [low, high] or null")
-    low, high = _number(value[0], f"{where}[0]"), _number(value[1], f"{where}[1]")
+    low, high = parse_number(value[0], f"{where}[0]"), parse_number(value[1], f"{where}[1]")
     if low is None or high is None:
         return None
     if low > high:
@@ -670,16 +662,16 @@ def _card(entry: Any, where: str) -> TargetCard:
         target_id=str(entry.get("target_id")),
         vehicle_class=None if vehicle is None else str(vehicle),
         heavy=bool(entry.get("estimated", True)),
-        t_start_s=_number(entry.get("t_start_s"), f"{where}.t_start_s"),
-        t_end_s=_number(entry.get("t_end_s"), f"{where}.t_end_s"),
-        mass_kg=_number(entry.get("mass_kg"), f"{where}.mass_kg"),
-        max_power_w=_number(entry.get("max_power_w"), f"{where}.max_power_w"),
-        critical_grade_pct=_number(grade.get("estimated"), f"{where}.critical_grade_pct"),
-        critical_grade_pct_measured=_number(
+        t_start_s=parse_number(entry.get("t_start_s"), f"{where}.t_start_s"),
+        t_end_s=parse_number(entry.get("t_end_s"), f"{where}.t_end_s"),
+        mass_kg=parse_number(entry.get("mass_kg"), f"{where}.mass_kg"),
+        max_power_w=parse_number(entry.get("max_power_w"), f"{where}.max_power_w"),
+        critical_grade_pct=parse_number(grade.get("estimated"), f"{where}.critical_grade_pct"),
+        critical_grade_pct_measured=parse_number(
             grade.get("measured"), f"{where}.critical_grade_pct.measured"
         ),
         intervals=_intervals(entry, where),
-        trusted_from_s=_number(entry.get("trusted_from_s"), f"{where}.trusted_from_s"),
+        trusted_from_s=parse_number(entry.get("trusted_from_s"), f"{where}.trusted_from_s"),
         warnings=_target_warnings(entry, where),
     )
 
@@ -757,7 +749,7 @@ def _truth_quantity(doc: Mapping[str, Any], name: str) -> dict[str, float]:
     out = {}
     for key, entry in targets.items():
         value = entry.get(name) if isinstance(entry, Mapping) else None
-        number = _number(value, f"results.json: truth.targets[{key!r}].{name}")
+        number = parse_number(value, f"results.json: truth.targets[{key!r}].{name}")
         if number is not None:
             out[str(key)] = number
     return out
