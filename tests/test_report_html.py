@@ -96,9 +96,9 @@ def test_cards_show_intervals_trusted_from_and_warnings(trust_run: Path) -> None
 def test_cards_without_the_trust_fields_show_dashes(plain_run: Path) -> None:
     text = _text(plain_run)
     card = _card(text, "23")
-    assert "44.0 t" in card and f"90 %: {NA} · 50 %: {NA}" in card
+    assert "44.0 t" in card and re.search(rf"90 %: {NA}\s+·\s+50 %: {NA}", card)
     assert re.search(rf"trusted from\s+{NA}", card)
-    assert re.search(rf"power \[kW\]\s+{NA}\s+90", card)  # no power: a dash, no unit, not 0
+    assert re.search(rf"max power\s+{NA}\s+90", card)  # no power: a dash, no unit, not 0
     assert "no full-power interval found: power unknown for target 23" in card
     # A warning naming no target stays under the cards.
     assert "radar dropped out for 3.2 s at t = 100 s" in text.split("</section>", 1)[1]

@@ -1056,7 +1056,8 @@ def sensitivity_figure(run: RunData, *, fig: Figure | None = None) -> Figure:
                 zorder=3 if nominal else 2,
                 label=f"{text} (nominal)" if nominal and label != "nominal" else text,
             )
-        _truth_lines(ax, run, _true_mass(run), scale=1e-3, label="true mass")
+        if not _own_truth_line(ax, run, "true_mass_kg", "true mass (CAN)"):
+            _truth_lines(ax, run, _true_mass(run), scale=1e-3, label="true mass")
         if not labels:
             _note(ax, "no run varies only this parameter")
         ax.set_title(title)

@@ -80,7 +80,8 @@ table.kv td { text-align: left; }
 .card .big { font-size: 1.15em; font-weight: 600; }
 .card .mass { color: #1f77b4; } .card .power { color: #9467bd; }
 .card .grade { color: #c45f00; }
-.card .iv { color: #555; font-size: 0.92em; display: block; }
+.card .iv { color: #555; font-size: 0.9em; display: block; }
+.card .iv span, .card .truth span { white-space: nowrap; }
 .card ul { margin: 0.2em 0 0; padding-left: 1.1em; font-size: 0.85em; color: #8a4b00; }
 .card.none { border-left-color: #999; }
 details { margin: 0.8em 0; } summary { cursor: pointer; font-weight: 600; }
@@ -248,7 +249,8 @@ def _levels(card: TargetCard, quantity: str, digits: int, scale: float, extra: s
         f"{level} %: {fmt_interval(card.interval(quantity, level), digits, scale=scale)}"
         for level in INTERVAL_LEVELS[::-1]
     ]
-    return f'<span class="iv">{escape(" · ".join([*parts, extra] if extra else parts))}</span>'
+    spans = " · ".join(f"<span>{escape(p)}</span>" for p in ([*parts, extra] if extra else parts))
+    return f'<span class="iv">{spans}</span>'
 
 
 def _big(value: str, unit: str, css: str) -> str:
@@ -266,7 +268,8 @@ def _truth_line(run: RunData, card: TargetCard, extras: RunExtras) -> str:
         parts.append(f"{fmt(truth.max_power_w, 0, scale=1e-3)} kW")
     if grade is not None:
         parts.append(f"{fmt(grade, 2)} %")
-    return f"<dt>truth</dt><dd>{escape(' · '.join(parts))}</dd>" if parts else ""
+    spans = " · ".join(f"<span>{escape(p)}</span>" for p in parts)
+    return f'<dt>truth</dt><dd class="truth">{spans}</dd>' if parts else ""
 
 
 def _card(run: RunData, card: TargetCard, extras: RunExtras, warnings: Sequence[str]) -> str:
@@ -281,10 +284,10 @@ def _card(run: RunData, card: TargetCard, extras: RunExtras, warnings: Sequence[
     trusted = fmt(card.trusted_from_s, 0)
     measured = f"measured {fmt(card.critical_grade_pct_measured, 2)}"
     rows = [
-        f"<dt>mass [t]</dt><dd>{_big(mass, 't', 'mass')} {_levels(card, 'mass_kg', 1, 1e-3)}</dd>",
-        f"<dt>power [kW]</dt><dd>{_big(power, 'kW', 'power')}"
+        f"<dt>mass</dt><dd>{_big(mass, 't', 'mass')} {_levels(card, 'mass_kg', 1, 1e-3)}</dd>",
+        f"<dt>max power</dt><dd>{_big(power, 'kW', 'power')}"
         f"{escape('' if hp == NA else f' ({hp} hp)')} {_levels(card, 'max_power_w', 0, 1e-3)}</dd>",
-        f"<dt>crit. grade [%]</dt><dd>{_big(grade, '%', 'grade')} "
+        f"<dt>crit. grade</dt><dd>{_big(grade, '%', 'grade')} "
         f"{_levels(card, 'critical_grade_pct', 2, 1.0, measured)}</dd>",
         f"<dt>trusted from</dt><dd>{escape(trusted if trusted == NA else trusted + ' s')}</dd>",
         _truth_line(run, card, extras),
