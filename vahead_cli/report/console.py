@@ -104,7 +104,7 @@ def summary_json(doc: Mapping[str, Any]) -> list[dict[str, Any]]:
     Parameters
     ----------
     doc
-        The decoded results.json (``vahead.results/1``).
+        As :func:`summary_lines`.
 
     Returns
     -------

@@ -682,7 +682,7 @@ def target_cards(doc: Mapping[str, Any]) -> list[TargetCard]:
     Parameters
     ----------
     doc
-        The decoded results.json (``vahead.results/1``).
+        A ``vahead.results/1`` document as :func:`json.loads` gives it.
 
     Returns
     -------
