@@ -376,6 +376,8 @@ class ResultsDocument:
     targets: tuple[TargetRecord, ...] = ()
     #: The truth file given with ``--truth`` (not written when None).
     truth: TruthDocument | None = None
+    #: The path of that truth file as given (not written when None).
+    truth_file: str | None = None
 
     @property
     def duration_s(self) -> float | None:
@@ -399,6 +401,8 @@ class ResultsDocument:
         }
         if self.truth is not None:
             doc["truth"] = self.truth.to_json()
+        if self.truth_file is not None:
+            doc["truth_file"] = self.truth_file
         return doc
 
     @classmethod
@@ -450,4 +454,5 @@ class ResultsDocument:
             truth=None
             if truth is None
             else TruthDocument.from_json(truth, where=f"{where}: truth", error=ResultsError),
+            truth_file=text_or_none(raw.get("truth_file")),
         )
