@@ -16,7 +16,15 @@ from mcap.reader import make_reader
 from vahead_cli.cli.main import main
 from vahead_cli.readers import TopicRow, inspect_log, read_drive
 
-EXTERNAL = Path(__file__).parents[1].parent / "shared" / "external"
+#: ../shared next to the checkout (a worktree of it may sit one folder deeper).
+EXTERNAL = next(
+    (
+        p / "shared" / "external"
+        for p in Path(__file__).resolve().parents[2:4]
+        if (p / "shared" / "external").is_dir()
+    ),
+    Path("absent"),
+)
 
 pytestmark = pytest.mark.skipif(not EXTERNAL.is_dir(), reason="../shared/external is absent")
 

@@ -86,6 +86,16 @@ class FileInventory:
     relative_time: bool = False
     #: Rows of a CSV file.
     rows: int | None = None
+    #: Size of the file(s) [B]; None = not measured.
+    size_bytes: int | None = None
+    #: Attachment and metadata records (MCAP); None = unknown or not in this format.
+    attachments: int | None = None
+    metadata: int | None = None
+    #: Bytes of the chunks as stored and uncompressed [B] (MCAP; compression ratio).
+    stored_bytes: int | None = None
+    uncompressed_bytes: int | None = None
+    #: Result of the integrity check ("ok (12 CRCs match)"); "" = not checked.
+    integrity: str = ""
 
     def count_undecodable(self, topic: str) -> None:
         """Count one message of ``topic`` that could not be decoded."""
@@ -429,7 +439,7 @@ class FileCollector:
         return list(out.values())
 
     def _fail(self, samples: SignalSamples, reason: str) -> None:
-        if self.strict:
+        if self.strict and self.signal_map.is_user(samples.spec.name):
             raise SignalMapError(f"{self.where}: {reason}")
         samples.problem = reason
         samples.numbers = array("d")
@@ -461,15 +471,14 @@ def check_topics(signal_map: SignalMap, present: Mapping[str, TopicInfo], where:
     Parameters
     ----------
     signal_map
-        The map (built-in maps are never checked: absent topics are simply absent).
+        The map (only the signals of the user's map are checked: the built-in entries'
+        topics may simply be absent).
     present
         The topics of the log(s).
     where
         The file(s), for the message.
     """
-    if signal_map.builtin:
-        return
-    for spec in signal_map.signals.values():
+    for spec in signal_map.user_signals():
         if spec.topic is not None and spec.topic not in present:
             listing = ", ".join(sorted(present)) or "none"
             raise SignalMapError(

@@ -2,9 +2,14 @@
 
 :func:`inspect_log` reads a log once: every message is counted per topic (from the file's
 statistics and message indexes where it has them, by a scan where it has not), and the
-mapped topics are decoded to see which canonical signals resolve. The result is an
-:class:`InspectReport` with a text rendering (:meth:`InspectReport.render`) and JSON
-(:meth:`InspectReport.to_json`). No click here: ``vahead inspect`` only prints it.
+mapped topics are decoded to see which canonical signals resolve. An MCAP file's integrity
+is verified first (every CRC; ``check=False`` skips it). Per mapped signal the coverage
+gives min / max / NaN share / rate of the values after scale and offset, which map the
+entry came from, and warns where a canonical signal's range is implausible
+(:class:`PlausibleRanges`): a km/h speed mapped as m/s, a grade as a fraction, a 0–255
+brake amount mapped as the 0/1 flag. The result is an :class:`InspectReport` with a text
+rendering (:meth:`InspectReport.render`) and JSON (:meth:`InspectReport.to_json`). No click
+here: ``vahead inspect`` only prints it.
 """
 
 from __future__ import annotations
@@ -16,7 +21,9 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Final
 
-from vahead_cli.frame.schema import COLUMN_BY_NAME, GRADE_COLUMNS, REQUIRED
+import numpy as np
+
+from vahead_cli.frame.schema import COLUMN_BY_NAME, GRADE_COLUMNS, REQUIRED, STRING_COLUMNS
 from vahead_cli.readers.collect import TopicInfo
 from vahead_cli.readers.read import MergedRead, MergedSignal, read_signals, why_empty
 from vahead_cli.readers.signalmap import SignalMap, load_signal_map
@@ -62,6 +69,32 @@ class CoverageRow:
     first_s: float | None = None
     last_s: float | None = None
     detail: str = ""
+    #: The map the entry comes from: the user's map file or ``builtin``.
+    map: str = ""
+    #: Smallest and largest value after scale and offset (numbers only).
+    minimum: float | None = None
+    maximum: float | None = None
+    #: Share of the samples without a value (NaN / empty), 0..1; None without samples.
+    nan_share: float | None = None
+    #: Rate of the samples with a value [Hz]: (values − 1)/(last − first).
+    rate_hz: float | None = None
+    #: Every value is 0 or 1 (what a flag must hold).
+    flag_like: bool = True
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlausibleRanges:
+    """Ranges of canonical signals beyond which ``inspect`` warns (the map's scale, offset or
+    field is then likely wrong). Thresholds from issue 21 ("inspect that checks")."""
+
+    #: Own speed [m/s]: no truck drives 216 km/h; a negative speed is a sign error, a
+    #: value above 60 most often km/h mapped without scale = 1/3.6.
+    speed_mps: tuple[float, float] = (0.0, 60.0)
+    #: Road grade [%]: public roads stay within about ±20 %; beyond that it is per mille
+    #: or a wrong scale (a fraction stays far inside and is flagged by the frame check).
+    grade_pct: float = 20.0
+    #: Own mass [kg]: 1 t (an empty light truck) to 100 t (the heaviest road trains).
+    mass_kg: tuple[float, float] = (1_000.0, 100_000.0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -86,6 +119,15 @@ class InspectReport:
     missing_required: tuple[str, ...]
     notes: tuple[str, ...] = ()
     warnings: tuple[str, ...] = ()
+    #: Size of the file(s) [B].
+    size_bytes: int | None = None
+    #: Attachment and metadata records (MCAP); None = not this format or unknown.
+    attachments: int | None = None
+    metadata: int | None = None
+    #: Uncompressed / stored bytes of the chunks (MCAP); None = unknown.
+    compression_ratio: float | None = None
+    #: Integrity check: "ok (N CRCs match)", "N damaged (--recover)"; "" = not checked.
+    integrity: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict for JSON: the fields plus ``schema`` and ISO 8601 start/end."""
@@ -101,8 +143,10 @@ class InspectReport:
 
     def render(self) -> str:
         """Human-readable text: key/value header, topic table, coverage table."""
+        ratio = f", ratio {self.compression_ratio:.2f}" if self.compression_ratio else ""
         lines = [
             _kv("file", self.path),
+            _kv("size", _size(self.size_bytes)),
             _kv("format", self.format),
             _kv("library", " / ".join(x for x in (self.library, self.profile) if x) or "-"),
             _kv("rows" if self.format == "csv" else "messages", _int(self.messages)),
@@ -112,8 +156,14 @@ class InspectReport:
             _kv(
                 "compression",
                 (self.compression or "-")
-                + (f" ({self.chunks} chunks)" if self.chunks is not None else ""),
+                + (f" ({self.chunks} chunks{ratio})" if self.chunks is not None else ""),
             ),
+            *(
+                [_kv("attachments", _int(self.attachments)), _kv("metadata", _int(self.metadata))]
+                if self.attachments is not None or self.metadata is not None
+                else []
+            ),
+            _kv("integrity", self.integrity or "not checked"),
             _kv("signal map", self.signal_map),
             "",
             _listing_title(self.format),
@@ -139,10 +189,16 @@ class InspectReport:
         lines += _table(table)
         lines += ["", "signal map coverage:"]
         cover: list[tuple[str, ...]] = [
-            ("signal", "required", "status", "values", "source", "detail")
+            ("signal", "required", "status", "values", "min", "max", "NaN", "rate", "map")
+            + ("source", "detail")
         ]
         for c in self.coverage:
-            cover.append((c.signal, c.required, c.status, str(c.values), c.source or "-", c.detail))
+            cover.append(
+                (c.signal, c.required, c.status, str(c.values), _num(c.minimum), _num(c.maximum))
+                + (f"{c.nan_share:.0%}" if c.nan_share is not None else "-",)
+                + (f"{c.rate_hz:.2f} Hz" if c.rate_hz is not None else "-", c.map or "-")
+                + (c.source or "-", c.detail)
+            )
         lines += _table(cover)
         lines.append("")
         if self.missing_required:
@@ -171,6 +227,7 @@ def inspect_log(
     recover: bool = False,
     progress: bool = False,
     dbc: Sequence[str | Path] = (),
+    check: bool = True,
 ) -> InspectReport:
     """Inspect one log: header, topics, and the coverage of the signal map.
 
@@ -191,6 +248,9 @@ def inspect_log(
         Show a progress bar on stderr when it is a terminal.
     dbc
         CAN databases for a CAN log, before vahead's J1939 DBC.
+    check
+        Verify an MCAP file's integrity first (every chunk, attachment, data section and
+        summary CRC); damage raises naming its byte offset (a warning with ``recover``).
 
     Returns
     -------
@@ -204,11 +264,15 @@ def inspect_log(
         problems are reported in the coverage, not raised.
     """
     smap = load_signal_map(signal_map)
-    merged = read_signals([path], smap, recover=recover, progress=progress, scan_all=True, dbc=dbc)
+    merged = read_signals(
+        [path], smap, recover=recover, progress=progress, scan_all=True, dbc=dbc, check=check
+    )
     return _report(str(path), merged, smap)
 
 
-def _report(path: str, merged: MergedRead, smap: SignalMap) -> InspectReport:
+def _report(
+    path: str, merged: MergedRead, smap: SignalMap, ranges: PlausibleRanges | None = None
+) -> InspectReport:
     inventories = [f.inventory for f in merged.files]
     first = inventories[0]
     origin = merged.origin_ns if not merged.relative_time else 0
@@ -222,7 +286,10 @@ def _report(path: str, merged: MergedRead, smap: SignalMap) -> InspectReport:
     ends = [i.end_ns for i in inventories if i.end_ns is not None]
     start = min(starts) if starts else None
     end = max(ends) if ends else None
-    coverage = tuple(_coverage(name, signal, merged) for name, signal in merged.signals.items())
+    coverage = tuple(
+        _coverage(name, signal, smap.origin(name)) for name, signal in merged.signals.items()
+    )
+    checks = range_warnings(coverage, ranges or PlausibleRanges())
     ok = {c.signal for c in coverage if c.status == "ok"}
     missing = [n for n in REQUIRED if n not in ok]
     if not ok & set(GRADE_COLUMNS):
@@ -246,8 +313,63 @@ def _report(path: str, merged: MergedRead, smap: SignalMap) -> InspectReport:
         coverage=coverage,
         missing_required=tuple(missing),
         notes=tuple(n for i in inventories for n in i.notes),
-        warnings=tuple(w for i in inventories for w in i.warnings),
+        warnings=tuple(w for i in inventories for w in i.warnings) + checks,
+        size_bytes=_total([i.size_bytes for i in inventories]) or _size_on_disk(path),
+        attachments=_total([i.attachments for i in inventories]),
+        metadata=_total([i.metadata for i in inventories]),
+        compression_ratio=_ratio(inventories),
+        integrity="; ".join(dict.fromkeys(i.integrity for i in inventories if i.integrity)),
     )
+
+
+def _total(values: list[int | None]) -> int | None:
+    """Sum, None when any is unknown."""
+    return None if not values or any(v is None for v in values) else sum(v or 0 for v in values)
+
+
+def _ratio(inventories: list[Any]) -> float | None:
+    stored = _total([i.stored_bytes for i in inventories])
+    uncompressed = _total([i.uncompressed_bytes for i in inventories])
+    return uncompressed / stored if stored and uncompressed else None
+
+
+def _size_on_disk(path: str) -> int | None:
+    """Bytes of a file, or of every file below a folder (a ROS 2 bag); None if unreadable."""
+    where = Path(path)
+    try:
+        if where.is_dir():
+            return sum(p.stat().st_size for p in where.rglob("*") if p.is_file())
+        return where.stat().st_size
+    except OSError:
+        return None
+
+
+def range_warnings(coverage: Sequence[CoverageRow], ranges: PlausibleRanges) -> tuple[str, ...]:
+    """Warnings for mapped canonical signals whose values are implausible (see
+    :class:`PlausibleRanges`); each names the signal, its range and its source."""
+    out = []
+    for c in coverage:
+        if c.minimum is None or c.maximum is None:
+            continue
+        lo, hi = c.minimum, c.maximum
+        problem = ""
+        kind = COLUMN_BY_NAME[c.signal].kind
+        if (
+            c.signal == "ego_speed_mps"
+            and not ranges.speed_mps[0] <= lo <= hi <= ranges.speed_mps[1]
+        ):
+            problem = f"outside {ranges.speed_mps[0]:g}..{ranges.speed_mps[1]:g} m/s" + (
+                " (km/h? scale = 0.2777778)" if hi > ranges.speed_mps[1] else ""
+            )
+        elif c.signal in GRADE_COLUMNS and max(abs(lo), abs(hi)) > ranges.grade_pct:
+            problem = f"beyond ±{ranges.grade_pct:g} %"
+        elif c.signal == "ego_mass_kg" and not ranges.mass_kg[0] <= lo <= hi <= ranges.mass_kg[1]:
+            problem = f"outside {ranges.mass_kg[0] / 1e3:g}..{ranges.mass_kg[1] / 1e3:g} t"
+        elif kind == "flag" and not c.flag_like:
+            problem = "a 0/1 flag with other values (an amount or a state enum? map the flag)"
+        if problem:
+            out.append(f"{c.signal} ({c.source}): values {lo:g}..{hi:g}, {problem}")
+    return tuple(out)
 
 
 def _topic_rows(files: list[Any], origin_ns: int) -> tuple[TopicRow, ...]:
@@ -297,14 +419,24 @@ def _topic_rows(files: list[Any], origin_ns: int) -> tuple[TopicRow, ...]:
     return tuple(rows)
 
 
-def _coverage(name: str, signal: MergedSignal, merged: MergedRead) -> CoverageRow:
+def _coverage(name: str, signal: MergedSignal, origin: str) -> CoverageRow:
     column = COLUMN_BY_NAME[name]
     source = signal.source
     mask = signal.valid()
     values = int(mask.sum())
     samples = len(signal.values)
+    nan_share = 1.0 - values / samples if samples else None
     if values:
         times = signal.t_s[mask]
+        minimum = maximum = rate = None
+        flag_like = True
+        if name not in STRING_COLUMNS:
+            kept = np.asarray(signal.values, dtype=np.float64)[mask]
+            minimum, maximum = float(kept.min()), float(kept.max())
+            flag_like = bool(np.isin(kept, (0.0, 1.0)).all())
+        span = float(times[-1] - times[0])
+        if values > 1 and span > 0:
+            rate = (values - 1) / span
         return CoverageRow(
             signal=name,
             required=column.required,
@@ -314,6 +446,12 @@ def _coverage(name: str, signal: MergedSignal, merged: MergedRead) -> CoverageRo
             values=values,
             first_s=float(times[0]),
             last_s=float(times[-1]),
+            map=origin,
+            minimum=minimum,
+            maximum=maximum,
+            nan_share=nan_share,
+            rate_hz=rate,
+            flag_like=flag_like,
         )
     if signal.undecodable and not signal.messages:
         status = "undecodable"
@@ -329,6 +467,8 @@ def _coverage(name: str, signal: MergedSignal, merged: MergedRead) -> CoverageRo
         samples=samples,
         values=0,
         detail=why_empty(signal),
+        map=origin,
+        nan_share=nan_share,
     )
 
 
@@ -360,6 +500,19 @@ def _kv(key: str, value: str | None) -> str:
 
 def _int(value: int | None) -> str:
     return "-" if value is None else str(value)
+
+
+def _num(value: float | None) -> str:
+    return "-" if value is None else f"{value:.4g}"
+
+
+def _size(value: int | None) -> str:
+    if value is None:
+        return "-"
+    for unit, factor in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if value >= factor:
+            return f"{value / factor:.1f} {unit} ({value} B)"
+    return f"{value} B"
 
 
 def _sec(value: float | None) -> str:

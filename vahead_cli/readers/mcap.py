@@ -17,6 +17,18 @@ streaming
     each chunk's CRC. A truncated file raises :class:`CorruptLogError` saying how many
     messages in how many intact chunks are recoverable; with ``recover=True`` those are read
     (and corrupt chunks skipped) and a warning says what was lost.
+
+Channels and schemas are taken wherever the file has them: from the summary, or, when the
+summary does not repeat them (the specification allows that; the mcap Writer with
+``repeat_channels=False`` writes such files), from the chunks' own records, or else by a
+streaming pass. The third-party conformance suite (``tests/test_mcap_conformance.py``)
+checks every layout.
+
+With ``check=True`` (``inspect``'s default) the whole file is verified first
+(:func:`check_integrity`): every record length against the bytes that remain, the CRC of
+every chunk and attachment, the data section CRC in DataEnd and the summary CRC in the
+Footer. Damage raises :class:`CorruptLogError` naming its byte offset; with ``recover=True``
+it becomes a warning and the intact chunks are read.
 """
 
 from __future__ import annotations
@@ -25,7 +37,7 @@ import io
 import json
 import struct
 import zlib
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import IO, Any, Final
 
@@ -37,6 +49,7 @@ from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
 from mcap.records import (
+    Attachment,
     Channel,
     Chunk,
     ChunkIndex,
@@ -45,6 +58,7 @@ from mcap.records import (
     Header,
     Message,
     MessageIndex,
+    Metadata,
     Schema,
 )
 from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
@@ -57,6 +71,7 @@ from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 from vahead_cli.errors import CorruptLogError, InputFileError
 from vahead_cli.readers.collect import FileCollector, FileInventory
 from vahead_cli.readers.fastcdr import CdrPlan, compile_plan
+from vahead_cli.readers.mcapcheck import McapIntegrity, check_integrity
 from vahead_cli.readers.progress import Progress
 
 #: What the mcap library raises on a damaged or truncated file (it has no single base class:
@@ -72,6 +87,7 @@ _DAMAGE: Final = (
     IndexError,
     RuntimeError,
     MemoryError,
+    OverflowError,
 )
 try:  # the codecs and their error classes, when installed (they ship with mcap's extras)
     import zstandard
@@ -106,8 +122,9 @@ class _JsonDecoderFactory(DecoderFactory):
 class _Decoders:
     """Per-file decoders, one per channel, from fresh factories."""
 
-    def __init__(self) -> None:
+    def __init__(self, extra: Sequence[Callable[[], DecoderFactory]] = ()) -> None:
         self._factories: list[DecoderFactory] = [
+            *(make() for make in extra),
             Ros2DecoderFactory(),
             Ros1DecoderFactory(),
             ProtobufDecoderFactory(),
@@ -161,6 +178,8 @@ def read_mcap(
     recover: bool = False,
     progress: bool = False,
     scan_all: bool = False,
+    check: bool = False,
+    decoders: Sequence[Callable[[], DecoderFactory]] = (),
 ) -> FileInventory:
     """Read the mapped topics of one MCAP file into ``collector``.
 
@@ -177,6 +196,12 @@ def read_mcap(
     scan_all
         Also count every message per topic with first/last time (``inspect``); from the
         message indexes when the file has them, else by a scan.
+    check
+        Verify the whole file's integrity first (:func:`check_integrity`): CRCs of every
+        chunk and attachment, of the data section and of the summary.
+    decoders
+        Makers of extra decoder factories (e.g. a ``DecoderFactory`` subclass), called once
+        per file and consulted before the built-in ones.
 
     Returns
     -------
@@ -188,7 +213,8 @@ def read_mcap(
     InputFileError
         The file cannot be opened.
     CorruptLogError
-        Truncated file or corrupt chunk (without ``recover``).
+        Truncated file, corrupt chunk, or (with ``check``) any CRC that does not match, with
+        its byte offset (without ``recover``).
     """
     try:
         stream: IO[bytes] = open(path, "rb")  # noqa: SIM115 - closed below
@@ -196,17 +222,20 @@ def read_mcap(
         raise InputFileError(f"{path}: cannot open: {err.strerror or err}") from err
     with stream:
         inventory = FileInventory(path=path, format="mcap")
+        integrity = _checked(stream, path, recover) if check else None
         header, summary, problem = _open(stream, path)
         inventory.profile = header.profile if header else ""
         inventory.library = header.library if header else ""
         if summary is not None and summary.chunk_indexes and problem is None:
+            problem = _complete_summary(stream, path, summary)
+        if summary is not None and summary.chunk_indexes and problem is None:
             _inventory_from_summary(inventory, summary)
             collector.topics_known(inventory.topics)
             try:
-                _read_indexed(stream, path, summary, collector, inventory, progress)
+                _read_indexed(stream, path, summary, collector, inventory, progress, decoders)
                 if scan_all:
                     _times_from_indexes(stream, path, summary, inventory)
-                return inventory
+                return _with_integrity(inventory, integrity)
             except CorruptLogError:
                 if not recover:
                     raise
@@ -218,18 +247,62 @@ def read_mcap(
             profile=inventory.profile,
             library=inventory.library,
             notes=inventory.notes,
+            warnings=inventory.warnings,
         )
         _read_streaming(
             stream,
             path,
             collector,
             fresh,
-            recover=recover,
-            progress=progress,
-            problem=problem,
-            has_summary=summary is not None,
+            _StreamOptions(
+                recover=recover,
+                progress=progress,
+                problem=problem,
+                has_summary=summary is not None,
+                decoders=tuple(decoders),
+            ),
         )
-        return fresh
+        return _with_integrity(fresh, integrity)
+
+
+def _checked(stream: IO[bytes], path: str, recover: bool) -> McapIntegrity:
+    """The file's integrity (:func:`check_integrity`); damage raises unless ``recover``.
+
+    Raises
+    ------
+    CorruptLogError
+        A record length or CRC that does not match, naming the byte offset.
+    """
+    try:
+        integrity = check_integrity(stream)
+    except OSError as err:
+        raise InputFileError(f"{path}: cannot read: {err.strerror or err}") from err
+    if integrity.damage and not recover:
+        more = len(integrity.damage) - 1
+        raise CorruptLogError(
+            f"{path}: damaged MCAP at {integrity.damage[0]}"
+            + (f" (and {more} more)" if more else "")
+            + "; rerun with --recover to read the intact chunks"
+        )
+    return integrity
+
+
+def _with_integrity(inventory: FileInventory, integrity: McapIntegrity | None) -> FileInventory:
+    """The inventory with the counts and damage of the integrity check, if one was made."""
+    if integrity is None:
+        return inventory
+    inventory.size_bytes = integrity.size_bytes
+    inventory.attachments = integrity.attachments
+    inventory.metadata = integrity.metadata
+    inventory.stored_bytes = integrity.compressed_bytes
+    inventory.uncompressed_bytes = integrity.uncompressed_bytes
+    inventory.integrity = (
+        f"{len(integrity.damage)} damaged (--recover)"
+        if integrity.damage
+        else f"ok ({integrity.crcs_checked} CRCs match)"
+    )
+    inventory.warnings.extend(f"{inventory.path}: damaged at {d}" for d in integrity.damage)
+    return inventory
 
 
 def _open(stream: IO[bytes], path: str) -> tuple[Header | None, Summary | None, str | None]:
@@ -249,6 +322,67 @@ def _open(stream: IO[bytes], path: str) -> tuple[Header | None, Summary | None, 
         return header, None, f"{type(err).__name__}: {err}" if str(err) else type(err).__name__
 
 
+def _complete_summary(stream: IO[bytes], path: str, summary: Summary) -> str | None:
+    """Add the channels and schemas the summary does not repeat, from the chunks' records.
+
+    The specification lets a summary index chunks without repeating the Channel and Schema
+    records; they are then only inside the chunks. The chunks are read in file order until
+    every channel the indexes and statistics name (and its schema) is known; without
+    statistics or message indexes, all chunks. Returns None when complete, else why not
+    (the file is then read by streaming).
+
+    Raises
+    ------
+    CorruptLogError
+        A chunk read for this cannot be decoded or fails its CRC.
+    """
+    if _summary_complete(summary) is True:
+        return None
+    for chunk_index in summary.chunk_indexes:
+        try:
+            for record in breakup_chunk(_chunk_at(stream, chunk_index), validate_crc=True):
+                if isinstance(record, Schema):
+                    summary.schemas.setdefault(record.id, record)
+                elif isinstance(record, Channel):
+                    summary.channels.setdefault(record.id, record)
+        except _ALL_DAMAGE as err:
+            raise CorruptLogError(
+                f"{path}: damaged MCAP chunk at byte {chunk_index.chunk_start_offset} "
+                f"({type(err).__name__}: {err}); rerun with --recover to skip damaged chunks"
+            ) from err
+        if _summary_complete(summary) is True:
+            return None
+    if _summary_complete(summary) is False:
+        return "channels or schemas in neither the summary nor the chunks"
+    return None
+
+
+def _summary_complete(summary: Summary) -> bool | None:
+    """True: every channel and schema needed is known; False: some is not; None: cannot tell
+    (no statistics, no message indexes), only a pass over all chunks can."""
+    stats = summary.statistics
+    needed = {i for c in summary.chunk_indexes for i in c.message_index_offsets}
+    if stats is not None:
+        needed |= {i for i, n in stats.channel_message_counts.items() if n}
+    schemas = {c.schema_id for c in summary.channels.values() if c.schema_id}
+    if not needed <= set(summary.channels) or not schemas <= set(summary.schemas):
+        return False
+    if stats is not None:
+        return (
+            len(summary.channels) >= stats.channel_count
+            and len(summary.schemas) >= stats.schema_count
+        )
+    if all(c.message_index_offsets for c in summary.chunk_indexes) or summary.channels:
+        return True
+    return None
+
+
+def _chunk_at(stream: IO[bytes], chunk_index: ChunkIndex) -> Chunk:
+    """The Chunk record a chunk index points at."""
+    stream.seek(chunk_index.chunk_start_offset + _RECORD_HEAD, io.SEEK_SET)
+    return Chunk.read(ReadDataStream(stream))
+
+
 def _inventory_from_summary(inventory: FileInventory, summary: Summary) -> None:
     stats = summary.statistics
     counts: dict[int, int] = dict(stats.channel_message_counts) if stats else {}
@@ -262,6 +396,10 @@ def _inventory_from_summary(inventory: FileInventory, summary: Summary) -> None:
     compressions = sorted({c.compression or "none" for c in summary.chunk_indexes})
     inventory.compression = ", ".join(compressions)
     inventory.chunks = len(summary.chunk_indexes)
+    inventory.stored_bytes = sum(c.compressed_size for c in summary.chunk_indexes)
+    inventory.uncompressed_bytes = sum(c.uncompressed_size for c in summary.chunk_indexes)
+    inventory.attachments = stats.attachment_count if stats else len(summary.attachment_indexes)
+    inventory.metadata = stats.metadata_count if stats else len(summary.metadata_indexes)
     if stats is not None and stats.message_count:
         inventory.start_ns = stats.message_start_time
         inventory.end_ns = stats.message_end_time
@@ -277,6 +415,7 @@ def _read_indexed(
     collector: FileCollector,
     inventory: FileInventory,
     progress: bool,
+    decoders: Sequence[Callable[[], DecoderFactory]] = (),
 ) -> None:
     """Read the chunks holding mapped topics, one at a time, in file order.
 
@@ -295,7 +434,8 @@ def _read_indexed(
     if stats is not None:
         total = sum(stats.channel_message_counts.get(i, 0) for i in wanted_ids)
     before = (inventory.undecodable, {n: t.undecodable for n, t in inventory.topics.items()})
-    reader = _read_chunks(stream, path, summary, collector, inventory, wanted_ids, total, progress)
+    reader = _ChunkReader(stream, summary, collector, inventory, set(wanted_ids), decoders)
+    _read_chunks(reader, path, total, progress)
     if stats is not None and any(
         reader.located.get(i, 0) < stats.channel_message_counts.get(i, 0) for i in wanted_ids
     ):
@@ -305,43 +445,32 @@ def _read_indexed(
         inventory.undecodable = before[0]
         for name, info in inventory.topics.items():
             info.undecodable = before[1].get(name, 0)
-        reader = _read_chunks(
-            stream, path, summary, collector, inventory, wanted_ids, total, progress, False
-        )
+        reader = _ChunkReader(stream, summary, collector, inventory, set(wanted_ids), decoders)
+        reader.use_index = False
+        _read_chunks(reader, path, total, progress)
     _note_problems(inventory, reader.decoders)
 
 
-def _read_chunks(
-    stream: IO[bytes],
-    path: str,
-    summary: Summary,
-    collector: FileCollector,
-    inventory: FileInventory,
-    wanted_ids: list[int],
-    total: int | None,
-    progress: bool,
-    use_index: bool = True,
-) -> _ChunkReader:
-    """One pass over the chunks holding mapped channels; returns the reader that did it."""
-    reader = _ChunkReader(stream, summary, collector, inventory, set(wanted_ids), use_index)
+def _read_chunks(reader: _ChunkReader, path: str, total: int | None, progress: bool) -> None:
+    """One pass of ``reader`` over the chunks holding its mapped channels."""
     bar = Progress(path, total=total, enabled=progress)
     with bar:
         try:
-            for chunk_index in summary.chunk_indexes:
+            for chunk_index in reader.summary.chunk_indexes:
                 offsets = chunk_index.message_index_offsets
                 if offsets and not reader.wanted_ids.intersection(offsets):
                     continue
                 bar.update(reader.read(chunk_index))
         except CRCValidationError as err:
             raise CorruptLogError(
-                f"{path}: corrupt MCAP chunk ({err}); rerun with --recover to skip corrupt chunks"
+                f"{path}: corrupt MCAP chunk at byte {chunk_index.chunk_start_offset} ({err}); "
+                "rerun with --recover to skip corrupt chunks"
             ) from err
         except _ALL_DAMAGE as err:
             raise CorruptLogError(
-                f"{path}: damaged MCAP chunk ({type(err).__name__}: {err}); rerun with "
-                "--recover to skip damaged chunks"
+                f"{path}: damaged MCAP chunk at byte {chunk_index.chunk_start_offset} "
+                f"({type(err).__name__}: {err}); rerun with --recover to skip damaged chunks"
             ) from err
-    return reader
 
 
 #: Message record: opcode (1), record length (8), channel id (2), sequence (4), log time (8),
@@ -360,23 +489,23 @@ class _ChunkReader:
         collector: FileCollector,
         inventory: FileInventory,
         wanted_ids: set[int],
-        use_index: bool = True,
+        decoders: Sequence[Callable[[], DecoderFactory]] = (),
     ) -> None:
         self.stream = stream
         self.summary = summary
         self.collector = collector
         self.inventory = inventory
         self.wanted_ids = wanted_ids
-        self.use_index = use_index
+        #: Find messages through the message indexes (False: every record of the chunk).
+        self.use_index = True
         #: Messages found per mapped channel id.
         self.located: dict[int, int] = {}
-        self.decoders = _Decoders()
+        self.decoders = _Decoders(decoders)
         self._plans: dict[tuple[int, tuple[str, ...], bool], CdrPlan | None] = {}
 
     def read(self, chunk_index: ChunkIndex) -> int:
         """Collect the mapped messages of one chunk; returns how many were taken."""
-        self.stream.seek(chunk_index.chunk_start_offset + _RECORD_HEAD, io.SEEK_SET)
-        chunk = Chunk.read(ReadDataStream(self.stream))
+        chunk = _chunk_at(self.stream, chunk_index)
         ids = [i for i in chunk_index.message_index_offsets if i in self.wanted_ids]
         located = self._locate(chunk_index, chunk, ids) if ids and self.use_index else None
         if located is None:
@@ -532,7 +661,12 @@ def _times_from_indexes(
             for channel_id, offset in chunk_index.message_index_offsets.items():
                 stream.seek(offset + _RECORD_HEAD, io.SEEK_SET)
                 index = MessageIndex.read(ReadDataStream(stream))
-                channel = summary.channels[channel_id]
+                channel = summary.channels.get(channel_id)
+                if channel is None:
+                    raise CorruptLogError(
+                        f"{path}: MCAP message index at byte {offset} names channel "
+                        f"{channel_id}, which has no Channel record"
+                    )
                 if not index.records:
                     continue
                 times = [t for t, _ in index.records]
@@ -559,15 +693,35 @@ def _scan_counts(stream: IO[bytes], path: str, summary: Summary, inventory: File
     """Count messages and times per topic by reading every chunk (no decoding)."""
     for info in inventory.topics.values():
         info.count, info.first_ns, info.last_ns = None, None, None
-    reader = SeekingReader(stream, validate_crcs=True)
-    try:
-        for _schema, channel, message in reader.iter_messages(log_time_order=False):
-            inventory.topic(channel.topic).see(message.log_time)
-    except _ALL_DAMAGE as err:
-        raise CorruptLogError(f"{path}: damaged MCAP chunk ({err})") from err
+    for chunk_index in summary.chunk_indexes:
+        try:
+            records = breakup_chunk(_chunk_at(stream, chunk_index), validate_crc=True)
+        except _ALL_DAMAGE as err:
+            raise CorruptLogError(
+                f"{path}: damaged MCAP chunk at byte {chunk_index.chunk_start_offset} ({err})"
+            ) from err
+        for record in records:
+            if isinstance(record, Message):
+                channel = summary.channels.get(record.channel_id)
+                if channel is None:
+                    inventory.undecodable += 1  # no Channel record anywhere: cannot name it
+                    continue
+                inventory.topic(channel.topic).see(record.log_time)
     for info in inventory.topics.values():
         if info.count is None:
             info.count = 0
+
+
+@dataclass(frozen=True, kw_only=True)
+class _StreamOptions:
+    """How :func:`_read_streaming` reads: see :func:`read_mcap`; ``problem``: why the summary
+    cannot be used (None: there is none); ``has_summary``: the file claims one."""
+
+    recover: bool
+    progress: bool
+    problem: str | None
+    has_summary: bool
+    decoders: tuple[Callable[[], DecoderFactory], ...] = ()
 
 
 def _read_streaming(
@@ -575,21 +729,21 @@ def _read_streaming(
     path: str,
     collector: FileCollector,
     inventory: FileInventory,
-    *,
-    recover: bool,
-    progress: bool,
-    problem: str | None,
-    has_summary: bool,
+    options: _StreamOptions,
 ) -> None:
+    """Read the file record by record (see the module docstring, "streaming")."""
+    recover, problem = options.recover, options.problem
     stream.seek(0, io.SEEK_SET)
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
-    decoders = _Decoders()
+    decoders = _Decoders(options.decoders)
     counts = _StreamCounts()
     compressions: set[str] = set()
     failure: str | None = None
     records: Iterator[Any] = StreamReader(stream, emit_chunks=True).records
-    bar = Progress(path, total=None, enabled=progress)
+    bar = Progress(path, total=None, enabled=options.progress)
+    inventory.attachments = inventory.metadata = 0
+    inventory.stored_bytes = inventory.uncompressed_bytes = 0
 
     def take(message: Message) -> None:
         channel = channels.get(message.channel_id)
@@ -620,9 +774,14 @@ def _read_streaming(
             info.count = info.count or 0
         elif isinstance(record, Message):
             take(record)
+        elif isinstance(record, Attachment):
+            inventory.attachments = (inventory.attachments or 0) + 1
+        elif isinstance(record, Metadata):
+            inventory.metadata = (inventory.metadata or 0) + 1
 
     with bar:
         while True:
+            at = stream.tell()  # the next record's offset (records are read whole)
             try:
                 record = next(records)
             except StopIteration:
@@ -632,13 +791,17 @@ def _read_streaming(
                 break
             if isinstance(record, Chunk):
                 compressions.add(record.compression or "none")
+                inventory.stored_bytes = (inventory.stored_bytes or 0) + len(record.data)
+                inventory.uncompressed_bytes = (
+                    inventory.uncompressed_bytes or 0
+                ) + record.uncompressed_size
                 try:
                     inner = breakup_chunk(record, validate_crc=True)
                 except _ALL_DAMAGE as err:
                     if not recover:
                         raise CorruptLogError(
                             f"{path}: corrupt MCAP chunk {counts.chunks + counts.bad_chunks + 1} "
-                            f"({err}); rerun with --recover to skip corrupt chunks"
+                            f"at byte {at} ({err}); rerun with --recover to skip corrupt chunks"
                         ) from err
                     counts.bad_chunks += 1
                     continue
@@ -663,7 +826,7 @@ def _read_streaming(
             f"{path}: skipped {counts.bad_chunks} corrupt chunk(s) (--recover)"
         )
     if failure is None and counts.footer:
-        if not has_summary and problem is None:
+        if not options.has_summary and problem is None:
             inventory.notes.append("no summary section (unindexed): read by streaming")
         elif problem is not None:
             inventory.warnings.append(

@@ -226,11 +226,13 @@ def read_signals(
     progress: bool = False,
     scan_all: bool = False,
     dbc: Sequence[PathLike] = (),
+    check: bool = False,
 ) -> MergedRead:
     """Read every input file through the map and merge each signal across files.
 
     With a built-in map, or ``scan_all`` (``inspect``), map problems are recorded on the
     signals instead of raised. ``dbc``: CAN databases for CAN logs (see :func:`read_drive`).
+    ``check``: verify each MCAP file's CRCs first (:func:`~vahead_cli.readers.mcap.read_mcap`).
     """
     given = [paths] if isinstance(paths, (str, Path)) else list(paths)
     if not given:
@@ -249,6 +251,7 @@ def read_signals(
             progress=progress,
             scan_all=scan_all,
             plan=plan,
+            check=check,
         )
         for d in inputs
     ]
@@ -329,7 +332,7 @@ def build_signals(merged: MergedRead, smap: SignalMap) -> list[Signal]:
     for name, signal in merged.signals.items():
         mask = signal.valid()
         if not mask.any():
-            if not smap.builtin:
+            if smap.is_user(name):
                 raise MissingSignalError(
                     f"{where}: signal {name} ({signal.source}) yields no samples: "
                     f"{why_empty(signal)}"
@@ -414,6 +417,7 @@ def _read_file(
     progress: bool,
     scan_all: bool,
     plan: CanPlan | None = None,
+    check: bool = False,
 ) -> FileRead:
     if d.format in CAN_FORMATS:
         from vahead_cli.readers.can import read_can_file
@@ -443,7 +447,12 @@ def _read_file(
     collector = FileCollector(smap, d.given, strict=strict, check_topics=single)
     if d.format == "mcap":
         inventory = read_mcap(
-            str(d.path), collector, recover=recover, progress=progress, scan_all=scan_all
+            str(d.path),
+            collector,
+            recover=recover,
+            progress=progress,
+            scan_all=scan_all,
+            check=check,
         )
         inventory.path = d.given
         profile = inventory.profile or _encodings(inventory)
@@ -484,7 +493,7 @@ def _check_strict(
         message_topics = {n: t for f in messages for n, t in f.inventory.topics.items()}
         check_topics(smap, message_topics, where)
     if messages or cans:
-        for spec in smap.signals.values():
+        for spec in smap.user_signals():
             readable = (spec.topic is not None and bool(messages)) or (spec.has_can and bool(cans))
             if readable:
                 continue
@@ -505,7 +514,7 @@ def _check_strict(
             )
     if csvs:
         columns = sorted({c for f in csvs for c in f.inventory.topics})
-        for spec in smap.signals.values():
+        for spec in smap.user_signals():
             if spec.column is None:
                 raise SignalMapError(
                     f"{where}: signal {spec.name} in {smap.source} names no CSV column; "
@@ -672,8 +681,8 @@ def _meta(merged: MergedRead, smap: SignalMap, paths: Sequence[PathLike] | PathL
     given = [paths] if isinstance(paths, (str, Path)) else list(paths)
     formats = list(dict.fromkeys(f.inventory.format for f in merged.files))
     warnings = [w for f in merged.files for w in f.inventory.warnings]
-    if smap.builtin:
-        for name, signal in merged.signals.items():
+    for name, signal in merged.signals.items():
+        if not smap.is_user(name):
             topic_there = signal.spec.topic is not None and signal.spec.topic in merged.topics
             derived = signal.kind == "can" and "cannot be turned" in (signal.problem or "")
             if (

@@ -31,6 +31,13 @@ The built-in map (:func:`builtin_signal_map`) reads the project's reference topi
 logs the standard J1939 parameters of :mod:`vahead_cli.readers.can.builtin_map`. One entry may
 name several sources (topic/field, message/signal, column); each kind of log reads its own,
 and where a CAN log and a message log both give a signal the CAN log's is used (``docs/can.md``).
+
+A user's map extends the built-in map (:func:`load_signal_map`): a signal it names replaces
+that signal's built-in entry only; every other signal keeps its built-in entry. What the
+user's map names is strict (its topic, field or column must exist and yield samples); the
+built-in entries stay lenient (absent when the log lacks them). Its ``time`` applies to its
+own signals, its ``[csv]`` table to the CSV file. :meth:`SignalMap.origin` says which map
+each signal came from (``inspect`` shows it).
 """
 
 from __future__ import annotations
@@ -38,7 +45,7 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Final, Literal
 
@@ -155,8 +162,10 @@ class CsvSettings:
 class SignalMap:
     """A loaded signal map.
 
-    ``builtin`` maps are lenient: a signal whose topic, field or column the log lacks is
-    simply absent. A user map is strict: everything it names must exist and yield samples.
+    ``builtin`` (no user map at all): lenient, a signal whose topic, field or column the log
+    lacks is simply absent. Otherwise the signals in ``user`` came from the user's map file
+    and are strict (everything they name must exist and yield samples); the others are the
+    built-in entries the user's map extends, and stay lenient.
     """
 
     source: str
@@ -164,6 +173,20 @@ class SignalMap:
     signals: Mapping[str, SignalSpec] = field(default_factory=dict)
     csv: CsvSettings = field(default_factory=CsvSettings)
     builtin: bool = False
+    #: Signals named by the user's map file (all of them for a map parsed on its own).
+    user: frozenset[str] = frozenset()
+
+    def is_user(self, name: str) -> bool:
+        """Whether ``name`` comes from the user's map (strict), not the built-in map."""
+        return name in self.user
+
+    def origin(self, name: str) -> str:
+        """The map a signal comes from: the user's map file or ``builtin``."""
+        return self.source if name in self.user else BUILTIN
+
+    def user_signals(self) -> tuple[SignalSpec, ...]:
+        """The entries of the user's map (strict), in map order."""
+        return tuple(s for s in self.signals.values() if s.name in self.user)
 
     def time_of(self, spec: SignalSpec) -> TimeSource:
         """The time source of one signal: its own ``time`` or the map's."""
@@ -189,7 +212,7 @@ def builtin_signal_map() -> SignalMap:
 
 
 def load_signal_map(path: str | Path | None = None) -> SignalMap:
-    """Load and check a signal map; ``None`` gives the built-in map.
+    """Load and check a signal map, extending the built-in map; ``None`` gives the built-in map.
 
     Parameters
     ----------
@@ -199,7 +222,8 @@ def load_signal_map(path: str | Path | None = None) -> SignalMap:
     Returns
     -------
     SignalMap
-        The checked map.
+        The checked map: the built-in entries, each signal the file names replaced by its
+        entry (:func:`extend_builtin`).
 
     Raises
     ------
@@ -221,7 +245,28 @@ def load_signal_map(path: str | Path | None = None) -> SignalMap:
         document = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise SignalMapError(f"{where}: not valid TOML: {err}") from err
-    return parse_signal_map(document, source=where)
+    return extend_builtin(parse_signal_map(document, source=where))
+
+
+def extend_builtin(user: SignalMap) -> SignalMap:
+    """The built-in map with the entries of ``user`` in place of the signals it names.
+
+    The built-in entries keep their own time source (``log``); ``user``'s ``time`` applies
+    to its own signals, its ``[csv]`` settings to the file.
+    """
+    base = builtin_signal_map()
+    signals = {
+        name: spec if spec.time is not None else replace(spec, time=user.time)
+        for name, spec in user.signals.items()
+    }
+    merged = {name: signals.get(name, spec) for name, spec in base.signals.items()}
+    return SignalMap(
+        source=user.source,
+        time=base.time,
+        signals=merged,
+        csv=user.csv,
+        user=frozenset(user.signals),
+    )
 
 
 def parse_signal_map(document: Mapping[str, Any], *, source: str) -> SignalMap:
@@ -245,7 +290,7 @@ def parse_signal_map(document: Mapping[str, Any], *, source: str) -> SignalMap:
             raise SignalMapError(f"{source}: signals.{name} must be a table, got {entry!r}")
         signals[name] = _signal_spec(name, entry, source)
     csv = _csv_settings(document.get("csv", {}), source)
-    return SignalMap(source=source, time=time, signals=signals, csv=csv)
+    return SignalMap(source=source, time=time, signals=signals, csv=csv, user=frozenset(signals))
 
 
 def _signal_spec(name: str, entry: Mapping[str, Any], source: str) -> SignalSpec:
