@@ -102,7 +102,13 @@ def _mcap_statistics(path: Path) -> dict[str, int] | None:
     return dict(counts)
 
 
-@pytest.mark.parametrize("path", _files("*.mcap"), ids=_ids(_files("*.mcap")))
+def _bag_mcaps() -> list[Path]:
+    """The MCAP files of ROS 2 bags (the conformance suite has its own test, which reads
+    the expected records rather than the library's summary)."""
+    return [p for p in _files("*.mcap") if "mcap-conformance" not in p.parts]
+
+
+@pytest.mark.parametrize("path", _bag_mcaps(), ids=_ids(_bag_mcaps()))
 def test_mcap_files_open_with_their_statistics(path: Path) -> None:
     declared = _mcap_statistics(path)
     report = inspect_log(path)

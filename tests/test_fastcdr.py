@@ -353,7 +353,7 @@ def test_an_undecodable_message_is_counted_the_same_way(tmp_path: Path) -> None:
             inventory = read_mcap(str(damaged), collector)
         finally:
             mcap_reader._ChunkReader._plan = original  # type: ignore[method-assign]
-        results.append((inventory, {k: s.arrays() for k, s in collector.samples.items()}))
+        results.append((inventory, {k: collector.samples[k].arrays() for k in smap.user}))
     (inv_fast, fast_arrays), (inv_slow, slow_arrays) = results
     assert inv_fast.undecodable == inv_slow.undecodable == 1
     for name, (log, stamps, values) in slow_arrays.items():

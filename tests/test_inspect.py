@@ -152,12 +152,10 @@ def test_coverage_reports_map_problems_instead_of_raising(
     assert cover["target_class"].status == "undecodable"
     assert cover["road_grade_pct"].status == "missing"
     assert "topic /map/slope not in the log" in cover["road_grade_pct"].detail
-    assert set(report.missing_required) == {
-        "ego_speed_mps",
-        "target_id",
-        "target_range_rate_mps",
-        "road_grade_pct or target_grade_pct",
-    }
+    # the user's map extends the built-in one: target_id and the range rate come from it
+    assert set(report.missing_required) == {"ego_speed_mps", "road_grade_pct or target_grade_pct"}
+    assert cover["target_id"].map == "builtin" and cover["target_id"].status == "ok"
+    assert cover["target_range_m"].map == str(smap)
     camera = next(t for t in report.topics if t.name == "/camera/target")
     assert camera.undecodable == camera.count == 100
     assert "missing for a drive: ego_speed_mps" in report.render()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import json
 from pathlib import Path
 from typing import Any
@@ -90,7 +92,9 @@ def test_need_truth_requires_the_validate_columns(samples: list[Sample], tmp_pat
         for s in samples
         if s.topic != EGO.topic
     ]
-    speed_only = [s for s in samples if s.topic == EGO.topic]
+    ego = [s for s in samples if s.topic == EGO.topic]
+    # the own vehicle's speed only: the built-in map, which a user map extends, finds no mass
+    speed_only = [replace(s, fields={"speed_mps": s.fields["speed_mps"]}) for s in ego]
     path = write_mcap_json(tmp_path / "a.mcap", reduced)
     speed_map = tmp_path / "speed.toml"
     speed_map.write_text(
@@ -110,7 +114,8 @@ def test_need_truth_requires_the_validate_columns(samples: list[Sample], tmp_pat
     assert not frame.has("ego_mass_kg")
     with pytest.raises(MissingSignalError, match="ego_mass_kg"):
         read_drive(both, signal_map=speed_map, need_truth=True)
-    assert read_drive(both, need_truth=True).has("ego_mass_kg")
+    full = [path, write_mcap_json(tmp_path / "c.mcap", ego)]
+    assert read_drive(full, signal_map=speed_map, need_truth=True).has("ego_mass_kg")
 
 
 # --- several files = one drive ---------------------------------------------------------------
@@ -230,7 +235,11 @@ def test_scale_and_offset(samples: list[Sample], reference: DriveFrame, tmp_path
     np.testing.assert_allclose(
         frame.column("road_grade_pct"), -2.0 * reference.column("road_grade_pct"), rtol=1e-12
     )
-    assert not frame.has("ego_mass_kg")  # a user map reads only what it names
+    # a user map extends the built-in map: the signals it does not name keep their entries
+    np.testing.assert_allclose(
+        frame.column("ego_mass_kg"), reference.column("ego_mass_kg"), rtol=1e-12
+    )
+    assert frame.meta.signal_sources["ego_mass_kg"] == f"{EGO.topic}: mass_kg"
 
 
 TRACK_SCHEMA = (

@@ -139,7 +139,7 @@ def test_corrupt_chunk_crc(samples: list[Sample], tmp_path: Path) -> None:
         path, tmp_path / "bad.mcap", b'"speed_mps": 2', len(path.read_bytes()) // 3
     )
     with pytest.raises(
-        CorruptLogError, match=r"bad\.mcap: corrupt MCAP chunk \(crc validation failed"
+        CorruptLogError, match=r"bad\.mcap: corrupt MCAP chunk at byte \d+ \(crc validation failed"
     ):
         read_drive([bad])
     frame = read_drive([bad], recover=True)

@@ -64,7 +64,11 @@ time_scale = 1e-3
 """,
     )
     smap = load_signal_map(path)
-    assert not smap.builtin and smap.source == str(path) and smap.time == "header"
+    assert not smap.builtin and smap.source == str(path)
+    # the map's time = "header" applies to its own signals; the built-in ones keep "log"
+    assert smap.time_of(smap.signals["target_id"]) == "header"
+    assert smap.time_of(smap.signals["ego_mass_kg"]) == "log"
+    assert smap.origin("ego_mass_kg") == "builtin" and smap.origin("target_id") == str(path)
     speed = smap.signals["ego_speed_mps"]
     assert (speed.topic, speed.scale, speed.offset, speed.align) == (
         "/vehicle/twist",
@@ -79,7 +83,8 @@ time_scale = 1e-3
     assert smap.time_of(target) == "header"
     assert smap.signals["target_range_m"].column == "radar_dist"
     assert smap.csv.time_column == "time_ms" and smap.csv.time_scale == 1e-3
-    assert smap.topics() == ("/vehicle/twist", "/radar/tracks")
+    assert [s.topic for s in smap.user_signals() if s.topic] == ["/vehicle/twist", "/radar/tracks"]
+    assert {"/vehicle/twist", "/radar/tracks", "/vehicle/ego"} <= set(smap.topics())
 
 
 @pytest.mark.parametrize(

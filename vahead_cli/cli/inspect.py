@@ -26,15 +26,30 @@ from vahead_cli.readers import inspect_log
     is_flag=True,
     help="Show the intact part of a truncated or corrupt MCAP or CAN log (BLF, MDF, ASC).",
 )
+@click.option(
+    "--no-check",
+    "no_check",
+    is_flag=True,
+    help="Skip the MCAP integrity check (CRCs of every chunk, the data section and summary).",
+)
 def command(
-    log: Path, signal_map: Path | None, dbc: tuple[Path, ...], as_json: bool, recover: bool
+    log: Path,
+    signal_map: Path | None,
+    dbc: tuple[Path, ...],
+    as_json: bool,
+    recover: bool,
+    no_check: bool,
 ) -> None:
     """Show LOG's format, time span, topics (count, rate, first/last time) and which
     canonical signals the signal map resolves, like `mcap info` and `ros2 bag info`.
 
     LOG is an MCAP file, a ROS 1 bag, a ROS 2 bag (folder, metadata.yaml or .db3), a CSV,
     or a CAN log (MDF 4, BLF, ASC, candump): then its CAN ids with PGN, source address,
-    count, rate and the DBC message each decodes as.
+    count, rate and the DBC message each decodes as. Per mapped signal: min / max / NaN
+    share / rate after scale and offset, the map it came from, and warnings where a
+    canonical signal's range is implausible. An MCAP file's CRCs are verified first.
     """
-    report = inspect_log(log, signal_map, recover=recover, progress=not as_json, dbc=dbc)
+    report = inspect_log(
+        log, signal_map, recover=recover, progress=not as_json, dbc=dbc, check=not no_check
+    )
     click.echo(report.to_json() if as_json else report.render())

@@ -266,7 +266,8 @@ def read_mcap(
 
 
 def _checked(stream: IO[bytes], path: str, recover: bool) -> McapIntegrity:
-    """The file's integrity (:func:`check_integrity`); damage raises unless ``recover``.
+    """The file's integrity (:func:`check_integrity`); damage raises unless ``recover`` or
+    the file is truncated (the read then says what is recoverable).
 
     Raises
     ------
@@ -277,7 +278,8 @@ def _checked(stream: IO[bytes], path: str, recover: bool) -> McapIntegrity:
         integrity = check_integrity(stream)
     except OSError as err:
         raise InputFileError(f"{path}: cannot read: {err.strerror or err}") from err
-    if integrity.damage and not recover:
+    # a truncated file: the read says how much is recoverable (and reads it with recover)
+    if integrity.damage and not recover and not integrity.truncated:
         more = len(integrity.damage) - 1
         raise CorruptLogError(
             f"{path}: damaged MCAP at {integrity.damage[0]}"

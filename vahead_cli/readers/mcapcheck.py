@@ -63,6 +63,8 @@ class McapIntegrity:
     #: CRCs that were non-zero and compared (chunks, attachments, data section, summary).
     crcs_checked: int = 0
     damage: list[str] = field(default_factory=list)
+    #: The file ends early (a record, DataEnd or the Footer is cut off or missing).
+    truncated: bool = False
 
 
 def check_integrity(stream: IO[bytes]) -> McapIntegrity:
@@ -100,6 +102,7 @@ def _walk(stream: IO[bytes]) -> McapIntegrity:
         head = stream.read(RECORD_HEAD)
         if len(head) < RECORD_HEAD:
             out.damage.append(f"byte {offset}: the file ends inside a record header")
+            out.truncated = True
             return out
         opcode, length = struct.unpack("<BQ", head)
         left = out.size_bytes - offset - RECORD_HEAD
@@ -108,6 +111,7 @@ def _walk(stream: IO[bytes]) -> McapIntegrity:
                 f"byte {offset}: record (opcode 0x{opcode:02x}) of {length} bytes, but only "
                 f"{left} bytes remain"
             )
+            out.truncated = True
             return out
         body = stream.read(length)
         if opcode == Opcode.DATA_END:
@@ -126,6 +130,7 @@ def _walk(stream: IO[bytes]) -> McapIntegrity:
         offset += RECORD_HEAD + length
     if not data_end:
         out.damage.append(f"byte {offset}: the data section ends without a DataEnd record")
+        out.truncated = True
     _check_footer(out, stream)
     return out
 
@@ -227,12 +232,14 @@ def _check_footer(out: McapIntegrity, stream: IO[bytes]) -> None:
     footer_at = out.size_bytes - len(MAGIC) - FOOTER_RECORD
     if footer_at < len(MAGIC):
         out.damage.append(f"byte {out.size_bytes}: the file ends before a Footer record")
+        out.truncated = True
         return
     stream.seek(footer_at, io.SEEK_SET)
     tail = stream.read(FOOTER_RECORD + len(MAGIC))
     opcode, length, summary_start, _, expected = struct.unpack_from("<BQQQI", tail)
     if opcode != Opcode.FOOTER or length != FOOTER_RECORD - RECORD_HEAD:
         out.damage.append(f"byte {footer_at}: no Footer record before the closing magic")
+        out.truncated = True
         return
     if tail[FOOTER_RECORD:] != MAGIC:
         out.damage.append(f"byte {footer_at + FOOTER_RECORD}: no closing MCAP magic")
