@@ -96,6 +96,9 @@ class FileInventory:
     uncompressed_bytes: int | None = None
     #: Result of the integrity check ("ok (12 CRCs match)"); "" = not checked.
     integrity: str = ""
+    #: A CSV whose time column holds epoch time: its first sample [ns since the epoch]
+    #: (its times are then counted from that sample).
+    epoch_ns: int | None = None
 
     def count_undecodable(self, topic: str) -> None:
         """Count one message of ``topic`` that could not be decoded."""

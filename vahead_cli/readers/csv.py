@@ -8,7 +8,11 @@ column's non-empty rows are its samples. The delimiter (``,``, ``;`` or tab) is 
 the header line. Only the time column and the mapped columns are parsed; the file is read in
 chunks, so memory grows with the mapped columns, not the file.
 
-``t_s`` is relative time and is taken as it is. gzip, bzip2, xz and zstd compressed CSV files
+``t_s`` is relative time and is taken as it is, unless it looks like epoch time (a first
+value that would be a drive of more than :data:`EPOCH_MIN_S` seconds): then it is absolute
+time in seconds, milliseconds, microseconds or nanoseconds (whichever puts it between 1973
+and 5138), ``t_s`` counts from the first sample, the file's start is that sample's calendar
+time, and a warning says so. gzip, bzip2, xz and zstd compressed CSV files
 (``drive.csv.gz``) are read as they are.
 """
 
@@ -41,6 +45,12 @@ _DELIMITERS: Final = (",", ";", "\t")
 _TRUE_FALSE: Final = {"true": 1.0, "false": 0.0}
 #: Bytes kept of a file's end to see its last line [B]; a data line is far shorter.
 _END_BYTES: Final = 1 << 20
+#: A first time stamp above this [s] is epoch time, not time since the log start: 1e8 s
+#: are 3.2 years (no recorded drive is that long; epoch seconds passed 1e8 in 1973).
+EPOCH_MIN_S: Final = 1e8
+#: Epoch seconds stay below this until the year 5138: what tells s from ms, µs and ns.
+_EPOCH_MAX_S: Final = 1e11
+_EPOCH_UNITS: Final = (("seconds", 1.0), ("milliseconds", 1e-3), ("microseconds", 1e-6))
 
 
 @dataclass(kw_only=True)
@@ -150,11 +160,12 @@ def read_csv(
     bar = Progress(path, total=None, enabled=progress, unit="row")
     rows = 0
     t_lo, t_hi = np.inf, -np.inf
+    clock = _Clock(path, time_column, signal_map.csv.time_scale)
     with bar:
         text_raw = [r for r, c in zip(raw_names, columns, strict=True) if c in text_columns]
         chunks = _chunks(path, sep, read_columns, text_raw, compression, chunk_rows, len(raw_names))
         for chunk in chunks:
-            t = _numbers(chunk[time_column], path, time_column, rows) * signal_map.csv.time_scale
+            t = clock.seconds(_numbers(chunk[time_column], path, time_column, rows))
             finite = t[np.isfinite(t)]
             if finite.size:
                 t_lo, t_hi = min(t_lo, float(finite.min())), max(t_hi, float(finite.max()))
@@ -226,8 +237,65 @@ def read_csv(
         inventory.end_ns = round(t_hi * 1e9)
     inventory.rows = rows
     inventory.relative_time = True
-    inventory.notes.append(f"time column {time_column!r} x {signal_map.csv.time_scale:g} s")
+    inventory.notes.append(f"time column {time_column!r} x {clock.scale:g} s")
+    if clock.epoch_ns is not None:
+        inventory.epoch_ns = clock.epoch_ns
+        inventory.warnings.append(clock.describe())
     return inventory, signals
+
+
+class _Clock:
+    """A CSV's time column to seconds: relative as it is, or epoch time from its first sample.
+
+    The first finite value decides (module docstring): below :data:`EPOCH_MIN_S` seconds it
+    is relative time; above, the unit that makes it a calendar time after 1973 and before
+    5138 is taken, and every time is counted from that first value (subtracted in the
+    column's own unit, so integer milliseconds stay exact).
+    """
+
+    def __init__(self, path: str, column: str, scale: float) -> None:
+        self.path = path
+        self.column = column
+        #: Seconds per unit of the column.
+        self.scale = scale
+        self.decided = False
+        self.unit = ""
+        self.first = 0.0
+        self.epoch_ns: int | None = None
+
+    def seconds(self, raw: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """The times of one chunk [s]."""
+        if not self.decided:
+            finite = raw[np.isfinite(raw)]
+            if not finite.size:
+                return raw * self.scale
+            self.decided = True
+            first_s = float(finite[0]) * self.scale
+            if abs(first_s) >= EPOCH_MIN_S:
+                self._epoch(float(finite[0]), first_s)
+        if self.epoch_ns is None:
+            return raw * self.scale
+        return (raw - self.first) * self.scale
+
+    def _epoch(self, first: float, first_s: float) -> None:
+        for unit, factor in _EPOCH_UNITS:
+            if EPOCH_MIN_S <= first_s * factor < _EPOCH_MAX_S:
+                break
+        else:
+            unit, factor = "nanoseconds", 1e-9
+        self.unit = unit
+        self.first = first
+        self.scale *= factor
+        self.epoch_ns = round(first * self.scale * 1e9)
+
+    def describe(self) -> str:
+        """The warning for an epoch time column."""
+        assert self.epoch_ns is not None
+        start = pd.Timestamp(self.epoch_ns, unit="ns", tz="UTC").isoformat()
+        return (
+            f"{self.path}: time column {self.column!r} looks like epoch {self.unit} (first "
+            f"sample {start}); read as absolute time, t_s counted from the first sample"
+        )
 
 
 @dataclass(kw_only=True)

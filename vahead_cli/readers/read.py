@@ -276,8 +276,8 @@ def read_signals(
     is_relative = relative == {True}
     if is_relative:
         files.sort(key=lambda f: f.inventory.start_ns if f.inventory.start_ns is not None else 0)
-        signals = _merge_columns(files, smap)
-        origin = None
+        origin = _epoch_origin(files)
+        signals = _merge_columns(files, smap, origin)
     else:
         origin = _origin(files)
         signals = _merge_messages(files, smap, origin)
@@ -328,6 +328,8 @@ def build_signals(merged: MergedRead, smap: SignalMap) -> list[Signal]:
                 + ("its DBC with --dbc and " if can else "")
                 + "a signal map with --map"
             )
+    if merged.relative_time:
+        _check_csv_columns(merged, smap, where)
     out: list[Signal] = []
     for name, signal in merged.signals.items():
         mask = signal.valid()
@@ -352,6 +354,33 @@ def build_signals(merged: MergedRead, smap: SignalMap) -> list[Signal]:
             )
         )
     return out
+
+
+def _check_csv_columns(merged: MergedRead, smap: SignalMap, where: str) -> None:
+    """A CSV that gives no required signal (or no grade): list its columns and what is missing.
+
+    Raises
+    ------
+    MissingSignalError
+        Naming the columns the file has and the canonical signals no column gives, pointing
+        at ``--map`` and ``inspect``.
+    """
+    if not any(f.inventory.rows for f in merged.files):
+        return  # a header without rows: the frame check says "no samples"
+    have = {n for n, s in merged.signals.items() if bool(s.valid().any())}
+    missing = [n for n in REQUIRED if n not in have]
+    if not have & set(GRADE_COLUMNS):
+        missing.append(" or ".join(GRADE_COLUMNS))
+    if not missing:
+        return
+    columns = sorted({c for f in merged.files for c in f.inventory.topics})
+    time_column = smap.csv.time_column
+    raise MissingSignalError(
+        f"{where}: no column gives {', '.join(missing)} (columns: {time_column}, "
+        f"{', '.join(columns) or 'none'}); name them in a signal map "
+        '([signals.<name>] column = "...") and pass it with --map; '
+        f"vahead inspect {where} --map FILE shows what resolves"
+    )
 
 
 def why_empty(signal: MergedSignal) -> str:
@@ -648,8 +677,28 @@ def _can_source(pieces: Sequence[Samples]) -> str:
     return next((str(getattr(p, "source", "")) for p in pieces if getattr(p, "source", "")), "")
 
 
-def _merge_columns(files: list[FileRead], smap: SignalMap) -> dict[str, MergedSignal]:
+def _epoch_origin(files: list[FileRead]) -> int | None:
+    """The first sample of CSV files whose time columns hold epoch time [ns], when all do;
+    their files are then put in time order and their times counted from it."""
+    epochs = [f.inventory.epoch_ns for f in files]
+    if not epochs or any(e is None for e in epochs):
+        return None
+    files.sort(key=lambda f: f.inventory.epoch_ns or 0)
+    return min(e for e in epochs if e is not None)
+
+
+def _merge_columns(
+    files: list[FileRead], smap: SignalMap, origin_ns: int | None = None
+) -> dict[str, MergedSignal]:
+    """Each signal from the CSV files, in file order; with ``origin_ns`` (epoch time) each
+    file's times are shifted by its own first sample's offset from it."""
     out: dict[str, MergedSignal] = {}
+    if origin_ns is not None:
+        for f in files:
+            shift_s = ((f.inventory.epoch_ns or origin_ns) - origin_ns) / 1e9
+            if shift_s:
+                for column in f.columns.values():
+                    column.t_s = column.t_s + shift_s
     for name, spec in smap.signals.items():
         pieces = [f.columns[name] for f in files if name in f.columns]
         ok = [p for p in pieces if p.problem is None]
