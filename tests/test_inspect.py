@@ -203,3 +203,37 @@ def test_cli_text_json_and_exit_2(
     with pytest.raises(SystemExit):
         main(["inspect", str(tmp_path / "none.bag")])
     assert "no such file or folder" in capsys.readouterr().err
+
+
+def test_signal_ranges_after_scale_and_offset(samples: list[Sample], tmp_path: Path) -> None:
+    path = write_mcap_json(tmp_path / "d.mcap", samples)
+    smap = tmp_path / "m.toml"
+    smap.write_text(
+        # km/h taken as m/s, an engine speed as the brake flag, kg taken as t, % x 100
+        '[signals.ego_speed_mps]\ntopic = "/vehicle/ego"\nfield = "speed_mps"\nscale = 3.6\n'
+        '[signals.ego_brake_active]\ntopic = "/vehicle/ego"\nfield = "engine_speed_rpm"\n'
+        '[signals.ego_mass_kg]\ntopic = "/vehicle/ego"\nfield = "mass_kg"\nscale = 1e-3\n'
+        '[signals.road_grade_pct]\ntopic = "/map/grade"\nfield = "grade_pct"\nscale = 100\n'
+        "offset = 1\n"
+    )
+    report = inspect_log(path, smap)
+    cover = {c.signal: c for c in report.coverage}
+    ego = [s for s in samples if s.topic == EGO.topic]
+    speed = [3.6 * s.fields["speed_mps"] for s in ego]
+    row = cover["ego_speed_mps"]
+    assert (row.minimum, row.maximum) == (pytest.approx(min(speed)), pytest.approx(max(speed)))
+    assert row.nan_share == 0.0 and row.rate_hz == pytest.approx(EGO.rate_hz, rel=1e-6)
+    assert row.map == str(smap) and cover["target_id"].map == "builtin"
+    grade = [100 * s.fields["grade_pct"] + 1 for s in samples if s.topic == "/map/grade"]
+    assert cover["road_grade_pct"].maximum == pytest.approx(max(grade))
+    warned = {w.split(" ", 1)[0]: w for w in report.warnings}
+    assert "outside 0..60 m/s (km/h?" in warned["ego_speed_mps"]
+    assert "a 0/1 flag with other values" in warned["ego_brake_active"]
+    assert "outside 1..100 t" in warned["ego_mass_kg"]
+    assert "beyond ±20 %" in warned["road_grade_pct"]
+    text = report.render()
+    assert "warning: ego_mass_kg (/vehicle/ego: mass_kg): values 40..40, outside 1..100 t" in text
+    # the built-in map on the same file: plausible everywhere
+    plain = inspect_log(path)
+    assert not [w for w in plain.warnings if "values" in w]
+    assert {c.map for c in plain.coverage} == {"builtin"}

@@ -283,3 +283,59 @@ def test_a_mapped_column_named_twice_is_ambiguous(table: pd.DataFrame, tmp_path:
     extra = table.assign(notes="x")
     pd.concat([extra, extra[["notes"]]], axis=1).to_csv(tmp_path / "notes.csv", index=False)
     assert len(read_drive([tmp_path / "notes.csv"]).data) > 0
+
+
+@pytest.mark.parametrize(
+    ("unit", "factor", "integer"),
+    [("seconds", 1.0, False), ("milliseconds", 1e3, True), ("microseconds", 1e6, True)],
+)
+def test_an_epoch_time_column_is_absolute_time_from_the_first_sample(
+    unit: str, factor: float, integer: bool, tmp_path: Path
+) -> None:
+    table = drive_table(drive_samples(6.0))
+    reference = tmp_path / "relative.csv"
+    table.to_csv(reference, index=False)
+    epoch_s = 1_700_000_000.0
+    absolute = table.copy()
+    stamps = (absolute["t_s"] + epoch_s) * factor
+    absolute["t_s"] = stamps.round().astype("int64") if integer else stamps
+    path = tmp_path / "epoch.csv"
+    absolute.to_csv(path, index=False)
+    want = read_drive([reference])
+    frame = read_drive([path])
+    # epoch seconds as float64 keep ~0.2 µs: the interpolated values differ by that much
+    pd.testing.assert_frame_equal(frame.data, want.data, rtol=1e-6, atol=1e-6)
+    assert frame.t_s[0] == pytest.approx(want.t_s[0], abs=1e-6)
+    assert frame.meta.start_time_ns == pytest.approx(
+        (epoch_s + table["t_s"].iloc[0]) * 1e9, abs=1e3
+    )
+    assert any(f"looks like epoch {unit}" in w for w in frame.meta.warnings)
+    assert want.meta.start_time_ns is None
+
+
+def test_a_csv_without_usable_columns_lists_them(tmp_path: Path) -> None:
+    from vahead_cli.cli.main import main
+
+    table = drive_table(drive_samples(3.0))
+    renamed = table.rename(columns={"ego_speed_mps": "v", "target_range_m": "dist"})
+    path = tmp_path / "own.csv"
+    renamed.to_csv(path, index=False)
+    with pytest.raises(MissingSignalError) as err:
+        read_drive([path])
+    text = str(err.value)
+    assert "no column gives ego_speed_mps, target_range_m (columns:" in text
+    listing = text.split("(columns: ", 1)[1].split(")", 1)[0].split(", ")
+    assert {"t_s", "v", "dist", "target_id"} <= set(listing)
+    assert "--map" in text and "vahead inspect" in text
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as exit_info:
+        main(["analyze", str(path), "--out", str(out)])
+    assert exit_info.value.code == 2 and not out.exists()
+    # a map naming the two columns extends the built-in map: the rest keep their names
+    smap = tmp_path / "map.toml"
+    smap.write_text(
+        '[signals.ego_speed_mps]\ncolumn = "v"\n[signals.target_range_m]\ncolumn = "dist"\n'
+    )
+    frame = read_drive([path], signal_map=smap)
+    table.to_csv(tmp_path / "ref.csv", index=False)
+    pd.testing.assert_frame_equal(frame.data, read_drive([tmp_path / "ref.csv"]).data)
