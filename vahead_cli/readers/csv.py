@@ -278,11 +278,10 @@ class _Clock:
         return (raw - self.first) * self.scale
 
     def _epoch(self, first: float, first_s: float) -> None:
-        for unit, factor in _EPOCH_UNITS:
-            if EPOCH_MIN_S <= first_s * factor < _EPOCH_MAX_S:
-                break
-        else:
-            unit, factor = "nanoseconds", 1e-9
+        unit, factor = next(
+            ((u, f) for u, f in _EPOCH_UNITS if EPOCH_MIN_S <= first_s * f < _EPOCH_MAX_S),
+            ("nanoseconds", 1e-9),
+        )
         self.unit = unit
         self.first = first
         self.scale *= factor

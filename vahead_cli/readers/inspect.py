@@ -29,6 +29,19 @@ from vahead_cli.readers.read import MergedRead, MergedSignal, read_signals, why_
 from vahead_cli.readers.signalmap import SignalMap, load_signal_map
 
 SCHEMA: Final = "vahead.inspect/1"
+_COVERAGE_HEAD: Final = (
+    "signal",
+    "required",
+    "status",
+    "values",
+    "min",
+    "max",
+    "NaN",
+    "rate",
+    "map",
+    "source",
+    "detail",
+)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -188,16 +201,22 @@ class InspectReport:
             )
         lines += _table(table)
         lines += ["", "signal map coverage:"]
-        cover: list[tuple[str, ...]] = [
-            ("signal", "required", "status", "values", "min", "max", "NaN", "rate", "map")
-            + ("source", "detail")
-        ]
+        cover: list[tuple[str, ...]] = [_COVERAGE_HEAD]
         for c in self.coverage:
             cover.append(
-                (c.signal, c.required, c.status, str(c.values), _num(c.minimum), _num(c.maximum))
-                + (f"{c.nan_share:.0%}" if c.nan_share is not None else "-",)
-                + (f"{c.rate_hz:.2f} Hz" if c.rate_hz is not None else "-", c.map or "-")
-                + (c.source or "-", c.detail)
+                (
+                    c.signal,
+                    c.required,
+                    c.status,
+                    str(c.values),
+                    _num(c.minimum),
+                    _num(c.maximum),
+                    f"{c.nan_share:.0%}" if c.nan_share is not None else "-",
+                    f"{c.rate_hz:.2f} Hz" if c.rate_hz is not None else "-",
+                    c.map or "-",
+                    c.source or "-",
+                    c.detail,
+                )
             )
         lines += _table(cover)
         lines.append("")

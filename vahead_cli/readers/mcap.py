@@ -382,7 +382,8 @@ def _summary_complete(summary: Summary) -> bool | None:
 def _chunk_at(stream: IO[bytes], chunk_index: ChunkIndex) -> Chunk:
     """The Chunk record a chunk index points at."""
     stream.seek(chunk_index.chunk_start_offset + _RECORD_HEAD, io.SEEK_SET)
-    return Chunk.read(ReadDataStream(stream))
+    chunk: Chunk = Chunk.read(ReadDataStream(stream))
+    return chunk
 
 
 def _inventory_from_summary(inventory: FileInventory, summary: Summary) -> None:

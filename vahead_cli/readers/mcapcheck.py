@@ -198,8 +198,8 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes | None:
         out: bytes = _ZSTD.ZstdDecompressor().decompress(data, max_output_size=size)
         return out
     if compression == "lz4" and _LZ4 is not None:
-        out = _LZ4.decompress(data)
-        return out
+        records: bytes = _LZ4.decompress(data)
+        return records
     return None
 
 

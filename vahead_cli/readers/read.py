@@ -21,7 +21,7 @@ from contextlib import contextmanager
 from contextvars import ContextVar
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal, Protocol
+from typing import TYPE_CHECKING, Literal, Protocol, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -661,9 +661,16 @@ def _in_log_order(
             return t_s, values
     order = np.concatenate([a[0] for a in parts])
     times = np.concatenate([a[1] for a in parts])
-    values = np.concatenate([a[2] for a in parts])
+    values = _joined([a[2] for a in parts])
     sort = np.argsort(order, kind="stable")
     return (times[sort] - base).astype(np.float64) / 1e9, values[sort]
+
+
+def _joined(
+    parts: Sequence[npt.NDArray[np.float64] | npt.NDArray[np.object_]],
+) -> npt.NDArray[np.float64] | npt.NDArray[np.object_]:
+    """Value arrays of one signal joined (float64 numbers or object text, as they are)."""
+    return cast("npt.NDArray[np.float64] | npt.NDArray[np.object_]", np.concatenate(parts))
 
 
 def _has_values(piece: Samples) -> bool:
@@ -715,7 +722,7 @@ def _merge_columns(
             spec=spec,
             source=source,
             t_s=ok[0].t_s if one else np.concatenate([p.t_s for p in ok]),
-            values=ok[0].values if one else np.concatenate([p.values for p in ok]),
+            values=ok[0].values if one else _joined([p.values for p in ok]),
             messages=sum(len(p.t_s) for p in ok),
             kind="csv",
         )

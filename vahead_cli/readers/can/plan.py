@@ -118,27 +118,27 @@ def plan_signals(smap: SignalMap, database: CanDatabase, *, strict: bool) -> Can
         Raise on an entry the databases cannot resolve (user maps) instead of recording it.
     """
     targets: dict[str, Target] = {}
-    if smap.builtin:
-        for rule in BUILTIN_RULES:
-            spec = smap.signals.get(rule.name) or SignalSpec(name=rule.name)
-            inputs = tuple(find_parameter(p, database) for p in rule.inputs)
-            first = inputs[0]
-            problem = (
-                None
-                if first is not None
-                else f"no CAN database defines {rule.inputs[0].label} ({database.labels})"
-            )
-            targets[rule.name] = Target(
-                spec=spec,
-                rule=rule.rule,
-                inputs=inputs,
-                divisor=rule.divisor,
-                active=rule.active,
-                source=_builtin_source(rule.rule, rule.inputs, rule.divisor),
-                problem=problem,
-            )
-        return CanPlan(database=database, targets=targets)
-    for spec in smap.signals.values():
+    for rule in BUILTIN_RULES:
+        if smap.is_user(rule.name):  # a user's map extends the built-in one (signalmap.py)
+            continue
+        spec = smap.signals.get(rule.name) or SignalSpec(name=rule.name)
+        inputs = tuple(find_parameter(p, database) for p in rule.inputs)
+        first = inputs[0]
+        problem = (
+            None
+            if first is not None
+            else f"no CAN database defines {rule.inputs[0].label} ({database.labels})"
+        )
+        targets[rule.name] = Target(
+            spec=spec,
+            rule=rule.rule,
+            inputs=inputs,
+            divisor=rule.divisor,
+            active=rule.active,
+            source=_builtin_source(rule.rule, rule.inputs, rule.divisor),
+            problem=problem,
+        )
+    for spec in smap.user_signals():
         if not spec.has_can:
             continue
         try:
