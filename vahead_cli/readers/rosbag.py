@@ -240,7 +240,10 @@ def _read_once(
     try:
         inventory = _inventory(bag, paths[0], given, scan_all=scan_all)
         collector.topics_known(inventory.topics)
-        chosen = [c for c in bag.connections if scan_all or collector.wants(c.topic)]
+        # a ROS 1 bag's index has every message's time: inspect need not read them
+        indexed = _ros1_index_times(bag) if scan_all and not bag.is2 else None
+        scan = scan_all and indexed is None
+        chosen = [c for c in bag.connections if scan or collector.wants(c.topic)]
         declared = sum(max(c.msgcount, 0) for c in chosen)
         got: dict[str, int] = {}
         times: dict[str, list[int]] = {}
@@ -250,7 +253,7 @@ def _read_once(
                 for conn, log_ns, raw in _guard(bag.messages(chosen), given):
                     bar.update()
                     got[conn.topic] = got.get(conn.topic, 0) + 1
-                    if scan_all:
+                    if scan:
                         span = times.setdefault(conn.topic, [log_ns, log_ns])
                         span[0], span[1] = min(span[0], log_ns), max(span[1], log_ns)
                     if not collector.wants(conn.topic):
@@ -261,6 +264,8 @@ def _read_once(
                         inventory.count_undecodable(conn.topic)
                         continue
                     collector.add(conn.topic, log_ns, message, conn.msgtype)
+        if indexed is not None:
+            got, times = indexed
         if scan_all:
             for name, info in inventory.topics.items():
                 info.declared = info.count
@@ -276,6 +281,27 @@ def _read_once(
         return inventory, complete
     finally:
         bag.close()
+
+
+def _ros1_index_times(bag: _Bag) -> tuple[dict[str, int], dict[str, list[int]]] | None:
+    """Per topic the message count and [first, last] log time [ns] from the bag's index
+    (rosbags' ``Reader.indexes``: one entry per message); None when a reader has none."""
+    counts: dict[str, int] = {}
+    times: dict[str, list[int]] = {}
+    for reader in bag.readers:
+        indexes = getattr(reader, "indexes", None)
+        if not isinstance(indexes, dict):
+            return None
+        topics = {c.id: c.topic for c in reader.connections}
+        for connection_id, entries in indexes.items():
+            topic = topics.get(connection_id)
+            if topic is None or not entries:
+                continue
+            stamps = [e.time for e in entries]
+            counts[topic] = counts.get(topic, 0) + len(stamps)
+            span = times.setdefault(topic, [min(stamps), max(stamps)])
+            span[0], span[1] = min(span[0], min(stamps)), max(span[1], max(stamps))
+    return counts, times
 
 
 def _guard(
