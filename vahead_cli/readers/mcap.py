@@ -71,7 +71,12 @@ from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 from vahead_cli.errors import CorruptLogError, InputFileError
 from vahead_cli.readers.collect import FileCollector, FileInventory
 from vahead_cli.readers.fastcdr import CdrPlan, compile_plan
-from vahead_cli.readers.mcapcheck import McapIntegrity, check_integrity
+from vahead_cli.readers.mcapcheck import (
+    CODEC_ERRORS,
+    McapIntegrity,
+    check_integrity,
+    decompress_records,
+)
 from vahead_cli.readers.progress import Progress
 
 #: What the mcap library raises on a damaged or truncated file (it has no single base class:
@@ -89,21 +94,7 @@ _DAMAGE: Final = (
     MemoryError,
     OverflowError,
 )
-try:  # the codecs and their error classes, when installed (they ship with mcap's extras)
-    import zstandard
-
-    _ZSTD: Any = zstandard
-    _CODEC_ERRORS: tuple[type[BaseException], ...] = (zstandard.ZstdError,)
-except ImportError:  # pragma: no cover
-    _ZSTD = None
-    _CODEC_ERRORS = ()
-try:
-    import lz4.frame
-
-    _LZ4: Any = lz4.frame
-except ImportError:  # pragma: no cover
-    _LZ4 = None
-_ALL_DAMAGE: Final = _DAMAGE + _CODEC_ERRORS
+_ALL_DAMAGE: Final = _DAMAGE + CODEC_ERRORS
 _RECORD_HEAD: Final = 1 + 8  # opcode byte + record length
 IntArray = npt.NDArray[np.int64]
 
@@ -634,13 +625,8 @@ def _chunk_records(chunk: Chunk) -> bytes | None:
 
     None for a compression this module does not handle itself (the library then reads it).
     """
-    if chunk.compression == "zstd" and _ZSTD is not None:
-        data: bytes = _ZSTD.decompress(chunk.data, chunk.uncompressed_size)
-    elif chunk.compression == "lz4" and _LZ4 is not None:
-        data = _LZ4.decompress(chunk.data)
-    elif chunk.compression == "":
-        data = chunk.data
-    else:
+    data = decompress_records(chunk.compression, chunk.data, chunk.uncompressed_size)
+    if data is None:
         return None
     if chunk.uncompressed_crc != 0:
         crc = zlib.crc32(data)

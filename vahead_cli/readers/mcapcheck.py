@@ -27,12 +27,15 @@ from typing import IO, Any, Final
 
 from mcap.opcode import Opcode
 
-try:  # the codecs ship with mcap's extras
+try:  # the codecs and their error classes, when installed (they ship with mcap's extras)
     import zstandard
 
     _ZSTD: Any = zstandard
+    #: What the codecs raise on bad data (they derive from Exception directly).
+    CODEC_ERRORS: tuple[type[BaseException], ...] = (zstandard.ZstdError,)
 except ImportError:  # pragma: no cover
     _ZSTD = None
+    CODEC_ERRORS = ()
 try:
     import lz4.frame
 
@@ -171,7 +174,7 @@ def _check_chunk(out: McapIntegrity, offset: int, body: bytes) -> None:
     out.compressed_bytes += len(stored)
     out.uncompressed_bytes += size
     try:
-        records = _decompress(compression, stored, size)
+        records = decompress_records(compression, stored, size)
     except Exception as err:  # the codecs' own error classes share no base class
         out.damage.append(f"{where}: {compression} data cannot be decompressed ({err})")
         return
@@ -190,12 +193,13 @@ def _check_chunk(out: McapIntegrity, offset: int, body: bytes) -> None:
             )
 
 
-def _decompress(compression: str, data: bytes, size: int) -> bytes | None:
-    """A chunk's records uncompressed (at most ``size`` bytes for zstd); None if unknown."""
+def decompress_records(compression: str, data: bytes, size: int) -> bytes | None:
+    """A chunk's records uncompressed (at most ``size`` bytes for zstd); None for a
+    compression whose codec is not installed or unknown."""
     if compression == "":
         return data
     if compression == "zstd" and _ZSTD is not None:
-        out: bytes = _ZSTD.ZstdDecompressor().decompress(data, max_output_size=size)
+        out: bytes = _ZSTD.decompress(data, max_output_size=size)
         return out
     if compression == "lz4" and _LZ4 is not None:
         records: bytes = _LZ4.decompress(data)
