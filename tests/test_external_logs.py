@@ -16,7 +16,15 @@ from mcap.reader import make_reader
 from vahead_cli.cli.main import main
 from vahead_cli.readers import TopicRow, inspect_log, read_drive
 
-EXTERNAL = Path(__file__).parents[1].parent / "shared" / "external"
+#: ../shared next to the checkout (a worktree of it may sit one folder deeper).
+EXTERNAL = next(
+    (
+        p / "shared" / "external"
+        for p in Path(__file__).resolve().parents[2:4]
+        if (p / "shared" / "external").is_dir()
+    ),
+    Path("absent"),
+)
 
 pytestmark = pytest.mark.skipif(not EXTERNAL.is_dir(), reason="../shared/external is absent")
 
@@ -94,7 +102,13 @@ def _mcap_statistics(path: Path) -> dict[str, int] | None:
     return dict(counts)
 
 
-@pytest.mark.parametrize("path", _files("*.mcap"), ids=_ids(_files("*.mcap")))
+def _bag_mcaps() -> list[Path]:
+    """The MCAP files of ROS 2 bags (the conformance suite has its own test, which reads
+    the expected records rather than the library's summary)."""
+    return [p for p in _files("*.mcap") if "mcap-conformance" not in p.parts]
+
+
+@pytest.mark.parametrize("path", _bag_mcaps(), ids=_ids(_bag_mcaps()))
 def test_mcap_files_open_with_their_statistics(path: Path) -> None:
     declared = _mcap_statistics(path)
     report = inspect_log(path)

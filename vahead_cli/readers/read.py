@@ -21,7 +21,7 @@ from contextlib import contextmanager
 from contextvars import ContextVar
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal, Protocol, TypeAlias, cast
+from typing import TYPE_CHECKING, Literal, Protocol, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -47,8 +47,6 @@ if TYPE_CHECKING:
     from vahead_cli.readers.can import CanPlan
 
 PathLike = str | Path
-#: A signal's values: numbers, or text (track ids, classes) as objects.
-SampleValues: TypeAlias = npt.NDArray[np.float64] | npt.NDArray[np.object_]
 FileKind = Literal["message", "csv", "can"]
 
 #: DBC files for reads that do not pass ``dbc`` themselves (:func:`using_dbc`).
@@ -228,11 +226,13 @@ def read_signals(
     progress: bool = False,
     scan_all: bool = False,
     dbc: Sequence[PathLike] = (),
+    check: bool = False,
 ) -> MergedRead:
     """Read every input file through the map and merge each signal across files.
 
     With a built-in map, or ``scan_all`` (``inspect``), map problems are recorded on the
     signals instead of raised. ``dbc``: CAN databases for CAN logs (see :func:`read_drive`).
+    ``check``: verify each MCAP file's CRCs first (:func:`~vahead_cli.readers.mcap.read_mcap`).
     """
     given = [paths] if isinstance(paths, (str, Path)) else list(paths)
     if not given:
@@ -251,6 +251,7 @@ def read_signals(
             progress=progress,
             scan_all=scan_all,
             plan=plan,
+            check=check,
         )
         for d in inputs
     ]
@@ -275,8 +276,8 @@ def read_signals(
     is_relative = relative == {True}
     if is_relative:
         files.sort(key=lambda f: f.inventory.start_ns if f.inventory.start_ns is not None else 0)
-        signals = _merge_columns(files, smap)
-        origin = None
+        origin = _epoch_origin(files)
+        signals = _merge_columns(files, smap, origin)
     else:
         origin = _origin(files)
         signals = _merge_messages(files, smap, origin)
@@ -327,11 +328,13 @@ def build_signals(merged: MergedRead, smap: SignalMap) -> list[Signal]:
                 + ("its DBC with --dbc and " if can else "")
                 + "a signal map with --map"
             )
+    if merged.relative_time:
+        _check_csv_columns(merged, smap, where)
     out: list[Signal] = []
     for name, signal in merged.signals.items():
         mask = signal.valid()
         if not mask.any():
-            if not smap.builtin:
+            if smap.is_user(name):
                 raise MissingSignalError(
                     f"{where}: signal {name} ({signal.source}) yields no samples: "
                     f"{why_empty(signal)}"
@@ -351,6 +354,33 @@ def build_signals(merged: MergedRead, smap: SignalMap) -> list[Signal]:
             )
         )
     return out
+
+
+def _check_csv_columns(merged: MergedRead, smap: SignalMap, where: str) -> None:
+    """A CSV that gives no required signal (or no grade): list its columns and what is missing.
+
+    Raises
+    ------
+    MissingSignalError
+        Naming the columns the file has and the canonical signals no column gives, pointing
+        at ``--map`` and ``inspect``.
+    """
+    if not any(f.inventory.rows for f in merged.files):
+        return  # a header without rows: the frame check says "no samples"
+    have = {n for n, s in merged.signals.items() if bool(s.valid().any())}
+    missing = [n for n in REQUIRED if n not in have]
+    if not have & set(GRADE_COLUMNS):
+        missing.append(" or ".join(GRADE_COLUMNS))
+    if not missing:
+        return
+    columns = sorted({c for f in merged.files for c in f.inventory.topics})
+    time_column = smap.csv.time_column
+    raise MissingSignalError(
+        f"{where}: no column gives {', '.join(missing)} (columns: {time_column}, "
+        f"{', '.join(columns) or 'none'}); name them in a signal map "
+        '([signals.<name>] column = "...") and pass it with --map; '
+        f"vahead inspect {where} --map FILE shows what resolves"
+    )
 
 
 def why_empty(signal: MergedSignal) -> str:
@@ -416,6 +446,7 @@ def _read_file(
     progress: bool,
     scan_all: bool,
     plan: CanPlan | None = None,
+    check: bool = False,
 ) -> FileRead:
     if d.format in CAN_FORMATS:
         from vahead_cli.readers.can import read_can_file
@@ -445,7 +476,12 @@ def _read_file(
     collector = FileCollector(smap, d.given, strict=strict, check_topics=single)
     if d.format == "mcap":
         inventory = read_mcap(
-            str(d.path), collector, recover=recover, progress=progress, scan_all=scan_all
+            str(d.path),
+            collector,
+            recover=recover,
+            progress=progress,
+            scan_all=scan_all,
+            check=check,
         )
         inventory.path = d.given
         profile = inventory.profile or _encodings(inventory)
@@ -486,7 +522,7 @@ def _check_strict(
         message_topics = {n: t for f in messages for n, t in f.inventory.topics.items()}
         check_topics(smap, message_topics, where)
     if messages or cans:
-        for spec in smap.signals.values():
+        for spec in smap.user_signals():
             readable = (spec.topic is not None and bool(messages)) or (spec.has_can and bool(cans))
             if readable:
                 continue
@@ -507,7 +543,7 @@ def _check_strict(
             )
     if csvs:
         columns = sorted({c for f in csvs for c in f.inventory.topics})
-        for spec in smap.signals.values():
+        for spec in smap.user_signals():
             if spec.column is None:
                 raise SignalMapError(
                     f"{where}: signal {spec.name} in {smap.source} names no CSV column; "
@@ -625,14 +661,16 @@ def _in_log_order(
             return t_s, values
     order = np.concatenate([a[0] for a in parts])
     times = np.concatenate([a[1] for a in parts])
-    values = cast(SampleValues, np.concatenate([a[2] for a in parts]))
+    values = _joined([a[2] for a in parts])
     sort = np.argsort(order, kind="stable")
     return (times[sort] - base).astype(np.float64) / 1e9, values[sort]
 
 
-def _concatenated(arrays: list[SampleValues]) -> SampleValues:
-    """The arrays of one signal end to end (float or object, as they came)."""
-    return cast(SampleValues, np.concatenate(arrays))
+def _joined(
+    parts: Sequence[npt.NDArray[np.float64] | npt.NDArray[np.object_]],
+) -> npt.NDArray[np.float64] | npt.NDArray[np.object_]:
+    """Value arrays of one signal joined (float64 numbers or object text, as they are)."""
+    return cast("npt.NDArray[np.float64] | npt.NDArray[np.object_]", np.concatenate(parts))
 
 
 def _has_values(piece: Samples) -> bool:
@@ -646,8 +684,28 @@ def _can_source(pieces: Sequence[Samples]) -> str:
     return next((str(getattr(p, "source", "")) for p in pieces if getattr(p, "source", "")), "")
 
 
-def _merge_columns(files: list[FileRead], smap: SignalMap) -> dict[str, MergedSignal]:
+def _epoch_origin(files: list[FileRead]) -> int | None:
+    """The first sample of CSV files whose time columns hold epoch time [ns], when all do;
+    their files are then put in time order and their times counted from it."""
+    epochs = [f.inventory.epoch_ns for f in files]
+    if not epochs or any(e is None for e in epochs):
+        return None
+    files.sort(key=lambda f: f.inventory.epoch_ns or 0)
+    return min(e for e in epochs if e is not None)
+
+
+def _merge_columns(
+    files: list[FileRead], smap: SignalMap, origin_ns: int | None = None
+) -> dict[str, MergedSignal]:
+    """Each signal from the CSV files, in file order; with ``origin_ns`` (epoch time) each
+    file's times are shifted by its own first sample's offset from it."""
     out: dict[str, MergedSignal] = {}
+    if origin_ns is not None:
+        for f in files:
+            shift_s = ((f.inventory.epoch_ns or origin_ns) - origin_ns) / 1e9
+            if shift_s:
+                for column in f.columns.values():
+                    column.t_s = column.t_s + shift_s
     for name, spec in smap.signals.items():
         pieces = [f.columns[name] for f in files if name in f.columns]
         ok = [p for p in pieces if p.problem is None]
@@ -664,7 +722,7 @@ def _merge_columns(files: list[FileRead], smap: SignalMap) -> dict[str, MergedSi
             spec=spec,
             source=source,
             t_s=ok[0].t_s if one else np.concatenate([p.t_s for p in ok]),
-            values=ok[0].values if one else _concatenated([p.values for p in ok]),
+            values=ok[0].values if one else _joined([p.values for p in ok]),
             messages=sum(len(p.t_s) for p in ok),
             kind="csv",
         )
@@ -679,8 +737,8 @@ def _meta(merged: MergedRead, smap: SignalMap, paths: Sequence[PathLike] | PathL
     given = [paths] if isinstance(paths, (str, Path)) else list(paths)
     formats = list(dict.fromkeys(f.inventory.format for f in merged.files))
     warnings = [w for f in merged.files for w in f.inventory.warnings]
-    if smap.builtin:
-        for name, signal in merged.signals.items():
+    for name, signal in merged.signals.items():
+        if not smap.is_user(name):
             topic_there = signal.spec.topic is not None and signal.spec.topic in merged.topics
             derived = signal.kind == "can" and "cannot be turned" in (signal.problem or "")
             if (
