@@ -1,0 +1,388 @@
+"""The speed of the truck ahead integrated forward over the road ahead (eq. 3.7 per mass).
+
+Per unit of mass, with the lumped values the robust method identifies (docs/accuracy.md):
+
+    (1 + δ) dv/dt = f − C_air v² − g (c_r cos α + sin α),
+
+C_air = ρC_dA/(2m) [1/m], c_r the effective rolling resistance, δ the rotating-inertia share,
+f = F_w/m the specific wheel force. The driver picks f:
+
+- cruise: f = load + (v_set − v)/τ — a proportional speed controller towards the set speed,
+  limited to [0, f_max(v)]: below the set speed it is full power, where holding needs no fuel
+  it coasts (f = 0);
+- full power: f_max(v) = min(p / v, f_cap), p = P/m the specific power of the full-power
+  envelope (constant power through an automated gearbox) and f_cap its low-speed force cap;
+- descent: above the hold speed v_hold the brakes hold it: f = min(f, load + (v_hold − v)/τ).
+
+Pure functions of plain arrays, vectorised across start times (and parameter variants): one
+time step advances every start at once (:func:`integrate_speed`), so predictions from every
+second of a 10 h drive cost one short loop over the horizon. :class:`SpeedPredictor` is the
+small stateful wrapper of one start (filterpy style).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from vahead_cli.errors import VaheadError
+from vahead_cli.physics import grade_to_rad
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+
+@dataclass(frozen=True, kw_only=True)
+class PredictionSettings:
+    """Every threshold of the prediction; variants via :func:`dataclasses.replace`.
+
+    Attributes
+    ----------
+    horizons_s
+        Horizons of predictions.csv [s]: 10, 30, 60, 120 (DESIGN.md).
+    step_s
+        Integration step [s]: 1. The fastest dynamics is the speed controller (τ = 5 s), so
+        explicit Euler at 1 s is stable (step/τ = 0.2) and errs < 0.1 km/h against 0.1 s
+        steps on the closed-form cases of tests/test_prediction_model.py.
+    g_mps2
+        Gravitational acceleration [m/s²]: 9.82 (thesis Table 4.1).
+    controller_time_s
+        τ of the driver's speed controller [s]: 5. A truck cruise control's PI reacts to a
+        speed error of 1 m/s with ≈ 40 % load (≈ 0.2–0.3 m/s² of a loaded truck), i.e. closes
+        the error in ≈ 4–5 s; ACC and downhill speed control act on the same time scale.
+    inertia_factor
+        δ, the rotating-inertia share of the mass: 0.03, the robust method's prior
+        (RobustSettings.inertia_prior: wheels and axles ≈ 0.7–1 t of a 20–60 t truck).
+    force_cap_speed_mps
+        f_cap = p / this speed: 30 km/h. Below it the full-load torque of the lowest highway
+        gears, not the power, limits the force; highway climbs stay above it, so it only
+        keeps p/v finite near standstill.
+    min_speed_mps
+        The predicted speed stays ≥ this [m/s]: 1, a crawling truck does not roll back.
+    hold_offset_default_mps
+        Descent hold speed before the target has shown one: set speed + 5 km/h, the factory
+        setting of truck downhill speed control (brake cruise offset; the simulator's too).
+    held_max_accel_mps2
+        A 1 Hz sample counts as speed-held when |a| < this [m/s²]: 0.05. The target's
+        acceleration from radar range rate has σ ≈ 0.01–0.02 m/s² (NormaliseSettings); a PI
+        cruise control holds within ± 0.5 km/h, i.e. |a| ≲ 0.03 m/s².
+    cruise_grade_pct
+        Grades [%] on which a held speed is the cruise set speed: −0.5 to +1.0. Below
+        −0.5 % the truck may be coasting or braked (equilibrium coasting grade ≈ −1 to −1.5 %,
+        C_air v² + g c_r ≈ 0.1–0.15 m/s²); above +1 % a heavy truck may be at full power
+        (critical grades start at ≈ 1 %).
+    descent_push_mps2
+        A held sample is a descent hold when coasting would accelerate it by more than this
+        [m/s²]: 0.1 (ten times the acceleration noise: gravity clearly exceeds the road load,
+        so only the brakes can hold the speed).
+    nominal_c_air_per_m, nominal_cr
+        Lumped values for the descent test before the target's own are estimated: C_air =
+        ρC_dA/(2m) with ρ 1.225, C_dA 7 m², m 30 t (1.4e-4 1/m); c_r 0.0075 (the robust
+        method's prior).
+    power_rel_sd
+        Relative standard deviation of p for the band: 0.023. p is the median of the samples
+        within 8 % below the sustained maximum (RobustSettings.full_power_rel_tol); a value
+        uniform over that 8 % has σ = 0.08/√12.
+    c_air_rel_sd_default
+        Relative standard deviation of C_air when the estimate gives no interval: 0.15.
+    band_z
+        z of the central 90 % band: 1.645.
+    cr_tradeoff_speed_mps
+        A C_air variant moves c_r so that the road load at this speed stays: 80 km/h. Coasts
+        decelerate through 70–85 km/h, so the fit fixes C_air v² + g c_r there and the two
+        trade off along it (RobustSettings.cr_prior).
+    residual_min_count
+        The band adds the predictor's own past errors (resolved before the issue time) once
+        at least this many exist: 30 (their 5 % and 95 % quantiles then rest on ≥ 1.5
+        samples each side).
+    residual_refresh_s
+        The residual quantiles are recomputed every this many seconds of issue time: 60 (the
+        pool grows by ≤ 60 errors per target in that time, a few % of it after 30 min).
+    climb_min_length_m
+        A climb is at least this long [m]: 300 (issue 19).
+    climb_smoothing_m
+        The grade is averaged over this distance [m] before the climb test: 100. A truck's
+        speed responds to the grade over ≥ 10 s ≈ 200 m; the map's sample-to-sample noise
+        would otherwise split one climb into many.
+    climb_lead_s
+        The climb prediction is issued when the target is this far from the climb [s]: 60
+        (issue 19).
+    climb_max_horizon_s
+        Longest climb prediction [s]: 900 (a 5 km climb at 20 km/h).
+    road_step_m
+        Resolution of the road-ahead grid [m]: 10 (the map's grade changes over ≥ 50 m).
+    """
+
+    horizons_s: tuple[float, ...] = (10.0, 30.0, 60.0, 120.0)
+    step_s: float = 1.0
+    g_mps2: float = 9.82
+    controller_time_s: float = 5.0
+    inertia_factor: float = 0.03
+    force_cap_speed_mps: float = 30.0 / 3.6
+    min_speed_mps: float = 1.0
+    hold_offset_default_mps: float = 5.0 / 3.6
+    held_max_accel_mps2: float = 0.05
+    cruise_grade_pct: tuple[float, float] = (-0.5, 1.0)
+    descent_push_mps2: float = 0.1
+    nominal_c_air_per_m: float = 1.4e-4
+    nominal_cr: float = 0.0075
+    power_rel_sd: float = 0.023
+    c_air_rel_sd_default: float = 0.15
+    band_z: float = 1.645
+    cr_tradeoff_speed_mps: float = 80.0 / 3.6
+    residual_min_count: int = 30
+    residual_refresh_s: float = 60.0
+    climb_min_length_m: float = 300.0
+    climb_smoothing_m: float = 100.0
+    climb_lead_s: float = 60.0
+    climb_max_horizon_s: float = 900.0
+    road_step_m: float = 10.0
+
+    def __post_init__(self) -> None:
+        bad = [
+            name
+            for name in ("step_s", "controller_time_s", "road_step_m", "climb_min_length_m")
+            if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0)
+        ]
+        if bad or not self.horizons_s or min(self.horizons_s) <= 0:
+            raise VaheadError(
+                f"prediction settings: {', '.join(bad) or 'horizons_s'} must be > 0, got "
+                + ", ".join(f"{n} = {getattr(self, n)!r}" for n in bad or ["horizons_s"])
+            )
+
+
+@dataclass(frozen=True, kw_only=True)
+class RoadAhead:
+    """The grade profile along the road, on a uniform distance grid (an e-horizon's content).
+
+    ``sin_a[k]`` and ``cos_a[k]`` hold the road angle's sine and cosine over
+    ``[start_m + k·step_m, start_m + (k+1)·step_m)``; beyond the grid the road is unknown and
+    every prediction that reaches there is NaN.
+    """
+
+    start_m: float
+    step_m: float
+    grade_pct: FloatArray
+    sin_a: FloatArray
+    cos_a: FloatArray
+
+    @property
+    def end_m(self) -> float:
+        """End of the known road [m]."""
+        return self.start_m + self.step_m * self.grade_pct.size
+
+    def cell(self, position_m: FloatArray) -> IntArray:
+        """Grid index of each position; −1 where the road there is unknown."""
+        with np.errstate(invalid="ignore"):
+            k = np.floor((position_m - self.start_m) / self.step_m)
+            ok = np.isfinite(k) & (k >= 0) & (k < self.grade_pct.size)
+        return np.where(ok, k, -1).astype(np.int64)
+
+    def grade_at(self, position_m: FloatArray) -> FloatArray:
+        """Grade [%] at each position (NaN where unknown)."""
+        k = self.cell(np.asarray(position_m, dtype=np.float64))
+        return np.where(k >= 0, self.grade_pct[np.maximum(k, 0)], np.nan)
+
+
+def road_ahead(
+    distance_m: FloatArray, grade_pct: FloatArray, step_m: float = 10.0
+) -> RoadAhead:
+    """The road grid from a grade profile over distance (NaN samples and standstill dropped).
+
+    Offline the profile is the own vehicle's map grade over its travelled distance; online an
+    e-horizon (ADASIS-like: grade by distance ahead) gives the same pairs.
+
+    Raises
+    ------
+    VaheadError
+        Fewer than two samples with a distance and a grade.
+    """
+    d = np.asarray(distance_m, dtype=np.float64)
+    g = np.asarray(grade_pct, dtype=np.float64)
+    ok = np.isfinite(d) & np.isfinite(g)
+    d, g = d[ok], g[ok]
+    if d.size:
+        keep = np.concatenate([[True], np.diff(d) > 1e-6])
+        d, g = d[keep], g[keep]
+    if d.size < 2 or not np.all(np.diff(d) > 0):
+        raise VaheadError(
+            f"road ahead: expected ≥ 2 samples of increasing distance with a grade, "
+            f"got {d.size}"
+        )
+    n = max(int(np.floor((d[-1] - d[0]) / step_m)), 1)
+    centres = d[0] + step_m * (np.arange(n) + 0.5)
+    grid = np.interp(centres, d, g)
+    alpha = grade_to_rad(grid)
+    return RoadAhead(
+        start_m=float(d[0]), step_m=step_m, grade_pct=grid, sin_a=np.sin(alpha), cos_a=np.cos(alpha)
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class LumpedVehicle:
+    """The target's lumped parameters, one value per start (arrays broadcast together).
+
+    Attributes
+    ----------
+    c_air_per_m
+        C_air = ρC_dA/(2m) [1/m].
+    cr
+        Effective rolling-resistance coefficient [-].
+    power_per_mass_w_kg
+        p = P_max/m, the specific power of the full-power envelope [W/kg].
+    """
+
+    c_air_per_m: FloatArray
+    cr: FloatArray
+    power_per_mass_w_kg: FloatArray
+
+
+@dataclass(frozen=True, kw_only=True)
+class DriverSpeeds:
+    """The driver's speeds, one value per start: cruise set speed and descent hold speed."""
+
+    set_speed_mps: FloatArray
+    hold_speed_mps: FloatArray
+
+
+def acceleration_mps2(
+    speed_mps: FloatArray,
+    sin_a: FloatArray,
+    cos_a: FloatArray,
+    vehicle: LumpedVehicle,
+    driver: DriverSpeeds,
+    settings: PredictionSettings,
+) -> FloatArray:
+    """dv/dt [m/s²] of the driver model (module docstring) at the given speed and road angle."""
+    v = speed_mps
+    load = vehicle.c_air_per_m * v * v + settings.g_mps2 * (vehicle.cr * cos_a + sin_a)
+    v_floor = np.maximum(v, settings.force_cap_speed_mps)
+    f_max = vehicle.power_per_mass_w_kg / v_floor
+    tau = settings.controller_time_s
+    f = np.clip(load + (driver.set_speed_mps - v) / tau, 0.0, f_max)
+    f = np.minimum(f, load + (driver.hold_speed_mps - v) / tau)
+    out: FloatArray = (f - load) / (1.0 + settings.inertia_factor)
+    return out
+
+
+def integrate_speed(
+    speed0_mps: FloatArray,
+    position0_m: FloatArray,
+    vehicle: LumpedVehicle,
+    driver: DriverSpeeds,
+    road: RoadAhead,
+    record_steps: IntArray,
+    settings: PredictionSettings,
+) -> tuple[FloatArray, FloatArray]:
+    """Speed and position of every start after each of ``record_steps`` time steps.
+
+    Explicit Euler on speed, the trapezoid on position, one step of ``settings.step_s`` for
+    all starts at once. Once a start's position leaves the known road its values are NaN.
+
+    Parameters
+    ----------
+    speed0_mps, position0_m
+        Start speed [m/s] and position along the road [m], any common shape S.
+    vehicle, driver
+        Parameters broadcasting against S.
+    road
+        The road ahead.
+    record_steps
+        Increasing step counts at which the state is recorded (0 = the start).
+    settings
+        Step and model constants.
+
+    Returns
+    -------
+    speed_mps, position_m
+        Shape (len(record_steps),) + S.
+    """
+    v = np.array(speed0_mps, dtype=np.float64)
+    s = np.array(position0_m, dtype=np.float64)
+    steps = np.asarray(record_steps, dtype=np.int64)
+    out_v = np.full((steps.size, *v.shape), np.nan)
+    out_s = np.full((steps.size, *v.shape), np.nan)
+    dt = settings.step_s
+    slot = 0
+    last = int(steps[-1]) if steps.size else -1
+    for k in range(last + 1):
+        while slot < steps.size and steps[slot] == k:
+            out_v[slot], out_s[slot] = v, s
+            slot += 1
+        if k == last:
+            break
+        cell = road.cell(s)
+        known = cell >= 0
+        c = np.maximum(cell, 0)
+        a = acceleration_mps2(v, road.sin_a[c], road.cos_a[c], vehicle, driver, settings)
+        v_new = np.maximum(v + a * dt, settings.min_speed_mps)
+        s = np.where(known, s + 0.5 * (v + v_new) * dt, np.nan)
+        v = np.where(known, v_new, np.nan)
+    return out_v, out_s
+
+
+class SpeedPredictor:
+    """One target's prediction stepped in time (the stateful wrapper of :func:`integrate_speed`).
+
+    ``reset(speed, position)`` starts it; ``step()`` advances one ``settings.step_s``.
+    """
+
+    def __init__(
+        self,
+        vehicle: LumpedVehicle,
+        driver: DriverSpeeds,
+        road: RoadAhead,
+        settings: PredictionSettings | None = None,
+    ) -> None:
+        self.vehicle, self.driver, self.road = vehicle, driver, road
+        self.settings = settings or PredictionSettings()
+        self.speed_mps = float("nan")
+        self.position_m = float("nan")
+
+    def reset(self, speed_mps: float, position_m: float) -> None:
+        """Start from a speed [m/s] at a position along the road [m]."""
+        self.speed_mps, self.position_m = float(speed_mps), float(position_m)
+
+    def step(self) -> float:
+        """Advance one step; returns the new speed [m/s] (NaN beyond the known road)."""
+        v, s = integrate_speed(
+            np.array(self.speed_mps),
+            np.array(self.position_m),
+            self.vehicle,
+            self.driver,
+            self.road,
+            np.array([1]),
+            self.settings,
+        )
+        self.speed_mps, self.position_m = float(v[0]), float(s[0])
+        return self.speed_mps
+
+
+def crawl_speed_mps(
+    grade_pct: float, vehicle: LumpedVehicle, settings: PredictionSettings
+) -> float:
+    """Steady full-power speed on a constant grade [m/s]: p/v = C_air v² + g(c_r cos α + sin α).
+
+    The closed form the integrator must converge to (bisection on the monotone balance; above
+    the force cap's speed). NaN when the truck cannot move up the grade at all.
+    """
+    alpha = float(grade_to_rad(grade_pct))
+    c, cr, p = (float(np.asarray(x)) for x in (
+        vehicle.c_air_per_m, vehicle.cr, vehicle.power_per_mass_w_kg
+    ))
+    g = settings.g_mps2
+
+    def surplus(v: float) -> float:
+        return p / max(v, settings.force_cap_speed_mps) - c * v * v - g * (
+            cr * np.cos(alpha) + np.sin(alpha)
+        )
+
+    lo, hi = settings.force_cap_speed_mps, 100.0
+    if surplus(lo) < 0:
+        return float("nan")
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if surplus(mid) > 0 else (lo, mid)
+    return 0.5 * (lo + hi)

@@ -1,0 +1,433 @@
+"""Predictions of a whole drive: every target, every whole second, every horizon; and its climbs.
+
+Offline the road ahead is the own vehicle's map grade over its travelled distance; the target
+at time t is at ``ego_distance_m + target_range_m`` on it, and its prediction reaches as far as
+the own vehicle drove in the log (beyond: NaN). An online system feeds the same
+:class:`~vahead_cli.prediction.model.RoadAhead` from its e-horizon (docs/prediction.md).
+
+The central 90 % band combines two spreads in quadrature: the parameter uncertainty (five runs:
+nominal, p ± z σ_p, C_air ± z σ_C with c_r traded off along the coasts' road load), and the
+predictor's own past errors on this drive at the same horizon — the quantiles of the errors
+already resolved at the issue time (causal, split-conformal style), which carry what the
+parameters do not: driver and traffic.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+
+from vahead_cli.errors import VaheadError
+from vahead_cli.estimation.pipeline import DriveResult, TrackResult
+from vahead_cli.frame.normalise import ego_distance_m
+from vahead_cli.prediction.learn import LearnedDriver, TrackLumped, learn_driver, track_lumped
+from vahead_cli.prediction.model import (
+    DriverSpeeds,
+    LumpedVehicle,
+    PredictionSettings,
+    RoadAhead,
+    integrate_speed,
+    road_ahead,
+)
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+#: Columns of predictions.csv (DESIGN.md), in order.
+PREDICTION_COLUMNS: tuple[str, ...] = (
+    "t_s",
+    "target_id",
+    "horizon_s",
+    "predicted_speed_mps",
+    "predicted_speed_low_mps",
+    "predicted_speed_high_mps",
+)
+#: Columns of climbs.csv (DESIGN.md), in order.
+CLIMB_COLUMNS: tuple[str, ...] = (
+    "target_id",
+    "climb_start_m",
+    "climb_end_m",
+    "issued_t_s",
+    "predicted_min_speed_mps",
+    "predicted_min_at_m",
+    "actual_min_speed_mps",
+    "actual_min_at_m",
+)
+
+
+@dataclass(frozen=True, kw_only=True)
+class DrivePrediction:
+    """The predictions of one drive: the rows of predictions.csv and climbs.csv."""
+
+    predictions: pd.DataFrame
+    climbs: pd.DataFrame
+
+
+@dataclass(frozen=True, kw_only=True)
+class _Issued:
+    """Nominal predictions of one track and their parameter spread, shape (H, N)."""
+
+    target_id: str
+    t_s: FloatArray
+    speed_mps: FloatArray
+    param_low_mps: FloatArray
+    param_high_mps: FloatArray
+    actual_mps: FloatArray
+
+
+def target_positions_m(result: DriveResult) -> FloatArray:
+    """Position of the target along the own vehicle's travelled distance per sample [m]."""
+    frame = result.frame
+    return ego_distance_m(frame) + frame.column("target_range_m")
+
+
+def drive_road(result: DriveResult, settings: PredictionSettings) -> RoadAhead | None:
+    """The road ahead from the own vehicle's grade over its distance (None without a grade)."""
+    frame = result.frame
+    if not frame.has("road_grade_pct"):
+        return None
+    try:
+        return road_ahead(
+            ego_distance_m(frame), frame.column("road_grade_pct"), settings.road_step_m
+        )
+    except VaheadError:
+        return None
+
+
+def predict_drive(
+    result: DriveResult, settings: PredictionSettings | None = None
+) -> DrivePrediction:
+    """Predictions of every estimated target of an analysed drive (``vahead analyze``).
+
+    Raises
+    ------
+    VaheadError
+        The result is not of targets (``vahead validate``'s own-vehicle result).
+    """
+    settings = settings or PredictionSettings()
+    if result.subject != "targets":
+        raise VaheadError(f"predictions need a result of targets, got {result.subject!r}")
+    road = drive_road(result, settings)
+    issued: list[_Issued] = []
+    climbs: list[dict[str, object]] = []
+    if road is not None:
+        positions = target_positions_m(result)
+        for res in result.tracks:
+            if not res.track.estimated:
+                continue
+            pos = positions[res.track.start : res.track.stop]
+            lumped = track_lumped(res, result.settings, settings)
+            track_issue = _predict_track(res, lumped, pos, road, settings)
+            if track_issue is not None:
+                issued.append(track_issue[0])
+                climbs.extend(
+                    _track_climbs(res, lumped, track_issue[1], pos, road, settings)
+                )
+    return DrivePrediction(
+        predictions=_prediction_table(issued, settings), climbs=_climb_table(climbs)
+    )
+
+
+def _whole_seconds(t_s: FloatArray, first: int) -> IntArray:
+    """Indices of the samples at the whole seconds from sample ``first`` on (nearest at/after)."""
+    times = np.arange(np.ceil(t_s[first] - 1e-9), t_s[-1] + 1e-9, 1.0)
+    idx = np.searchsorted(t_s, times - 1e-6)
+    return np.asarray(idx[idx < t_s.size], dtype=np.int64)
+
+
+def _history_driver(
+    res: TrackResult, lumped: TrackLumped, settings: PredictionSettings
+) -> tuple[IntArray, LearnedDriver]:
+    """Driver speeds learned at every whole second of the track, and those samples."""
+    tr = res.track
+    idx = _whole_seconds(tr.t_s, 0)
+    valid = tr.valid[idx]
+    learned = learn_driver(
+        np.where(valid, tr.speed_mps[idx], np.nan),
+        tr.accel_mps2[idx],
+        tr.grade_pct[idx],
+        TrackLumped(
+            c_air_per_m=lumped.c_air_per_m[idx],
+            cr=lumped.cr[idx],
+            power_per_mass_w_kg=lumped.power_per_mass_w_kg[idx],
+            c_air_rel_sd=lumped.c_air_rel_sd,
+        ),
+        settings,
+    )
+    return idx, learned
+
+
+@dataclass(frozen=True, kw_only=True)
+class _Starts:
+    """The issue samples of one track with their parameters and driver speeds."""
+
+    idx: IntArray
+    vehicle: LumpedVehicle
+    driver: DriverSpeeds
+
+
+def _starts(
+    res: TrackResult, lumped: TrackLumped, pos: FloatArray, settings: PredictionSettings
+) -> _Starts | None:
+    hist_idx, learned = _history_driver(res, lumped, settings)
+    tr = res.track
+    ok = (
+        tr.valid[hist_idx]
+        & np.isfinite(pos[hist_idx])
+        & np.isfinite(lumped.power_per_mass_w_kg[hist_idx])
+        & np.isfinite(learned.set_speed_mps)
+    )
+    if not ok.any():
+        return None
+    idx = hist_idx[ok]
+    return _Starts(
+        idx=idx,
+        vehicle=LumpedVehicle(
+            c_air_per_m=lumped.c_air_per_m[idx],
+            cr=lumped.cr[idx],
+            power_per_mass_w_kg=lumped.power_per_mass_w_kg[idx],
+        ),
+        driver=DriverSpeeds(
+            set_speed_mps=learned.set_speed_mps[ok], hold_speed_mps=learned.hold_speed_mps[ok]
+        ),
+    )
+
+
+def parameter_variants(
+    vehicle: LumpedVehicle, c_air_rel_sd: float, settings: PredictionSettings
+) -> LumpedVehicle:
+    """Five variants per start along a new last axis: nominal, p ∓ zσ, C_air ± zσ.
+
+    A C_air variant moves c_r by −ΔC_air v²/g at the trade-off speed, keeping the road load
+    the coasts measured (``settings.cr_tradeoff_speed_mps``).
+    """
+    z = settings.band_z
+    dp = np.array([0.0, -1.0, 1.0, 0.0, 0.0]) * z * settings.power_rel_sd
+    dc = np.array([0.0, 0.0, 0.0, 1.0, -1.0]) * z * c_air_rel_sd
+    c = vehicle.c_air_per_m[..., None]
+    c_new = c * np.maximum(1.0 + dc, 0.05)
+    v2_g = settings.cr_tradeoff_speed_mps**2 / settings.g_mps2
+    return LumpedVehicle(
+        c_air_per_m=c_new,
+        cr=vehicle.cr[..., None] - (c_new - c) * v2_g,
+        power_per_mass_w_kg=vehicle.power_per_mass_w_kg[..., None] * (1.0 + dp),
+    )
+
+
+def _predict_track(
+    res: TrackResult,
+    lumped: TrackLumped,
+    pos: FloatArray,
+    road: RoadAhead,
+    settings: PredictionSettings,
+) -> tuple[_Issued, _Starts] | None:
+    starts = _starts(res, lumped, pos, settings)
+    if starts is None:
+        return None
+    tr = res.track
+    steps = np.round(np.asarray(settings.horizons_s) / settings.step_s).astype(np.int64)
+    variants = parameter_variants(starts.vehicle, lumped.c_air_rel_sd, settings)
+    driver = DriverSpeeds(
+        set_speed_mps=starts.driver.set_speed_mps[:, None],
+        hold_speed_mps=starts.driver.hold_speed_mps[:, None],
+    )
+    v0 = np.broadcast_to(tr.speed_mps[starts.idx][:, None], variants.c_air_per_m.shape)
+    s0 = np.broadcast_to(pos[starts.idx][:, None], v0.shape)
+    speed, _ = integrate_speed(v0, s0, variants, driver, road, steps, settings)
+    nominal = speed[..., 0]
+    with np.errstate(invalid="ignore"):
+        low = np.sqrt(np.sum(np.clip(nominal[..., None] - speed[..., 1:], 0, None) ** 2, -1))
+        high = np.sqrt(np.sum(np.clip(speed[..., 1:] - nominal[..., None], 0, None) ** 2, -1))
+    t_issue = tr.t_s[starts.idx]
+    actual = np.stack([_speed_at(tr.t_s, tr.speed_mps, t_issue + h) for h in settings.horizons_s])
+    issued = _Issued(
+        target_id=tr.target_id,
+        t_s=np.round(t_issue),
+        speed_mps=nominal,
+        param_low_mps=low,
+        param_high_mps=high,
+        actual_mps=actual,
+    )
+    return issued, starts
+
+
+def _speed_at(t_s: FloatArray, speed_mps: FloatArray, at_s: FloatArray) -> FloatArray:
+    """The track's speed at times ``at_s`` (nearest sample; NaN outside the track)."""
+    k = np.clip(np.searchsorted(t_s, at_s - 1e-6), 0, t_s.size - 1)
+    inside = (at_s >= t_s[0] - 1e-6) & (at_s <= t_s[-1] + 1e-6)
+    return np.where(inside, speed_mps[k], np.nan)
+
+
+def resolved_quantiles(
+    issue_t_s: FloatArray,
+    resolve_t_s: FloatArray,
+    residual: FloatArray,
+    quantiles: tuple[float, float],
+    settings: PredictionSettings,
+) -> tuple[FloatArray, FloatArray]:
+    """Quantiles of the residuals resolved at or before each issue time (NaN until enough).
+
+    Recomputed every ``settings.residual_refresh_s`` of issue time, from the residuals whose
+    outcome was known at that refresh time.
+    """
+    ok = np.isfinite(residual) & np.isfinite(resolve_t_s)
+    order = np.argsort(resolve_t_s[ok], kind="stable")
+    when, res = resolve_t_s[ok][order], residual[ok][order]
+    refresh = np.floor(issue_t_s / settings.residual_refresh_s) * settings.residual_refresh_s
+    lo = np.full(issue_t_s.shape, np.nan)
+    hi = np.full(issue_t_s.shape, np.nan)
+    for r in np.unique(refresh):
+        count = int(np.searchsorted(when, r, side="right"))
+        if count < settings.residual_min_count:
+            continue
+        q = np.quantile(res[:count], quantiles)
+        at = refresh == r
+        lo[at], hi[at] = q[0], q[1]
+    return lo, hi
+
+
+def _prediction_table(issued: list[_Issued], settings: PredictionSettings) -> pd.DataFrame:
+    if not issued:
+        return pd.DataFrame({c: pd.Series(dtype=object if c == "target_id" else float)
+                             for c in PREDICTION_COLUMNS})
+    parts = []
+    for h_idx, horizon in enumerate(settings.horizons_s):
+        t = np.concatenate([x.t_s for x in issued])
+        v = np.concatenate([x.speed_mps[h_idx] for x in issued])
+        residual = np.concatenate([x.actual_mps[h_idx] for x in issued]) - v
+        lo_q, hi_q = resolved_quantiles(t, t + horizon, residual, (0.05, 0.95), settings)
+        p_lo = np.concatenate([x.param_low_mps[h_idx] for x in issued])
+        p_hi = np.concatenate([x.param_high_mps[h_idx] for x in issued])
+        r_lo = np.nan_to_num(np.clip(-lo_q, 0, None))
+        r_hi = np.nan_to_num(np.clip(hi_q, 0, None))
+        parts.append(
+            pd.DataFrame(
+                {
+                    "t_s": t,
+                    "target_id": np.concatenate(
+                        [np.full(x.t_s.size, x.target_id, dtype=object) for x in issued]
+                    ),
+                    "horizon_s": np.full(t.size, horizon),
+                    "predicted_speed_mps": v,
+                    "predicted_speed_low_mps": v - np.hypot(p_lo, r_lo),
+                    "predicted_speed_high_mps": v + np.hypot(p_hi, r_hi),
+                }
+            )
+        )
+    table = pd.concat(parts, ignore_index=True)
+    return table.sort_values(["target_id", "t_s", "horizon_s"], kind="stable", ignore_index=True)
+
+
+def find_climbs(
+    road: RoadAhead, critical_grade_pct: float, settings: PredictionSettings
+) -> list[tuple[float, float]]:
+    """(start, end) [m] of every stretch ≥ ``climb_min_length_m`` steeper than the critical grade.
+
+    The grade is first averaged over ``climb_smoothing_m``.
+    """
+    if not np.isfinite(critical_grade_pct):
+        return []
+    width = max(int(round(settings.climb_smoothing_m / road.step_m)), 1)
+    smooth = np.convolve(road.grade_pct, np.ones(width) / width, mode="same")
+    steep = np.concatenate([[0], (smooth > critical_grade_pct).astype(np.int8), [0]])
+    edges = np.diff(steep)
+    out = []
+    for lo, hi in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
+        if (hi - lo) * road.step_m >= settings.climb_min_length_m:
+            out.append((road.start_m + lo * road.step_m, road.start_m + hi * road.step_m))
+    return out
+
+
+def _track_climbs(
+    res: TrackResult,
+    lumped: TrackLumped,
+    starts: _Starts,
+    pos: FloatArray,
+    road: RoadAhead,
+    settings: PredictionSettings,
+) -> list[dict[str, object]]:
+    """climbs.csv rows of one track: the climbs its tracked positions reach."""
+    tr = res.track
+    rows: list[dict[str, object]] = []
+    ok = np.isfinite(pos) & tr.valid
+    if ok.sum() < 2:
+        return rows
+    t_ok, pos_ok = tr.t_s[ok], np.maximum.accumulate(pos[ok])
+    for start_m, end_m in find_climbs(road, res.final("critical_grade_pct_estimated"), settings):
+        if not (pos_ok[0] <= start_m <= pos_ok[-1]):
+            continue
+        t_issue = float(np.interp(start_m, pos_ok, t_ok)) - settings.climb_lead_s
+        k = int(np.searchsorted(tr.t_s[starts.idx], t_issue - 0.5))
+        row: dict[str, object] = {
+            "target_id": tr.target_id,
+            "climb_start_m": start_m,
+            "climb_end_m": end_m,
+            "issued_t_s": np.nan,
+            "predicted_min_speed_mps": np.nan,
+            "predicted_min_at_m": np.nan,
+        }
+        if k < starts.idx.size and abs(tr.t_s[starts.idx[k]] - t_issue) <= 0.5:
+            row.update(_climb_prediction(tr.speed_mps, pos, starts, k, (start_m, end_m), road,
+                                         settings))
+            row["issued_t_s"] = float(np.round(tr.t_s[starts.idx[k]]))
+        row.update(_climb_actual(tr.speed_mps[ok], pos[ok], start_m, end_m))
+        rows.append(row)
+    return rows
+
+
+def _climb_prediction(
+    speed_mps: FloatArray,
+    pos: FloatArray,
+    starts: _Starts,
+    k: int,
+    climb_m: tuple[float, float],
+    road: RoadAhead,
+    settings: PredictionSettings,
+) -> dict[str, float]:
+    i = starts.idx[k]
+    n_steps = int(np.ceil(settings.climb_max_horizon_s / settings.step_s))
+    one = slice(k, k + 1)
+    speed, where = integrate_speed(
+        speed_mps[i : i + 1],
+        pos[i : i + 1],
+        LumpedVehicle(
+            c_air_per_m=starts.vehicle.c_air_per_m[one],
+            cr=starts.vehicle.cr[one],
+            power_per_mass_w_kg=starts.vehicle.power_per_mass_w_kg[one],
+        ),
+        DriverSpeeds(
+            set_speed_mps=starts.driver.set_speed_mps[one],
+            hold_speed_mps=starts.driver.hold_speed_mps[one],
+        ),
+        road,
+        np.arange(n_steps + 1),
+        settings,
+    )
+    v, s = speed[:, 0], where[:, 0]
+    with np.errstate(invalid="ignore"):
+        on = (s >= climb_m[0]) & (s <= climb_m[1]) & np.isfinite(v)
+    if not on.any() or not np.nanmax(s) >= climb_m[1]:
+        return {"predicted_min_speed_mps": np.nan, "predicted_min_at_m": np.nan}
+    j = int(np.argmin(np.where(on, v, np.inf)))
+    return {"predicted_min_speed_mps": float(v[j]), "predicted_min_at_m": float(s[j])}
+
+
+def _climb_actual(
+    speed_mps: FloatArray, pos: FloatArray, start_m: float, end_m: float
+) -> dict[str, float]:
+    on = (pos >= start_m) & (pos <= end_m) & np.isfinite(speed_mps)
+    if not on.any() or pos.max() < end_m:
+        return {"actual_min_speed_mps": np.nan, "actual_min_at_m": np.nan}
+    j = int(np.argmin(np.where(on, speed_mps, np.inf)))
+    return {"actual_min_speed_mps": float(speed_mps[j]), "actual_min_at_m": float(pos[j])}
+
+
+def _climb_table(rows: list[dict[str, object]]) -> pd.DataFrame:
+    if not rows:
+        return pd.DataFrame({c: pd.Series(dtype=object if c == "target_id" else float)
+                             for c in CLIMB_COLUMNS})
+    return pd.DataFrame(rows, columns=list(CLIMB_COLUMNS))
+

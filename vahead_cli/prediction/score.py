@@ -1,0 +1,172 @@
+"""Hindsight scoring of predictions: the log holds what the target did next.
+
+The actual speed is the target's measured speed (its track speed from radar range rate and own
+speed) at t + horizon, same target id; with a simulator's per-step truth the true target speed
+too. A sample is a *climb sample* when the target, at t + horizon, is on one of the climbs of
+climbs.csv for it. Baselines: constant speed (the speed at t held), and any other prediction
+table (the same predictor fed the thesis method's estimates).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+
+from vahead_cli.errors import VaheadError
+from vahead_cli.estimation.pipeline import DriveResult
+from vahead_cli.prediction.predict import PREDICTION_COLUMNS, target_positions_m
+
+FloatArray = npt.NDArray[np.float64]
+
+#: m/s to km/h, for the tables (the issue's targets are in km/h).
+KMH_PER_MPS = 3.6
+
+
+def _track_lookup(
+    result: DriveResult,
+) -> dict[str, list[tuple[FloatArray, FloatArray, FloatArray]]]:
+    """Per target id: (t, measured speed, position) of each of its segments."""
+    pos = target_positions_m(result)
+    out: dict[str, list[tuple[FloatArray, FloatArray, FloatArray]]] = {}
+    for res in result.tracks:
+        tr = res.track
+        speed = np.where(tr.valid, tr.speed_mps, np.nan)
+        out.setdefault(tr.target_id, []).append((tr.t_s, speed, pos[tr.start : tr.stop]))
+    return out
+
+
+def _at(t_s: FloatArray, x: FloatArray, at_s: FloatArray) -> FloatArray:
+    if t_s.size == 0:
+        return np.full(at_s.shape, np.nan)
+    k = np.clip(np.searchsorted(t_s, at_s - 1e-6), 0, t_s.size - 1)
+    inside = (at_s >= t_s[0] - 1e-6) & (at_s <= t_s[-1] + 1e-6)
+    return np.where(inside, x[k], np.nan)
+
+
+def hindsight_samples(
+    predictions: pd.DataFrame,
+    climbs: pd.DataFrame,
+    result: DriveResult,
+    truth_samples: pd.DataFrame | None = None,
+) -> pd.DataFrame:
+    """The prediction rows with what happened: start, actual and true speed, climb flag.
+
+    Columns added: ``start_speed_mps`` (measured at t), ``actual_speed_mps`` (measured at
+    t + horizon), ``true_speed_mps`` (truth at t + horizon where the truth's target is this
+    id and a truck; NaN without truth), ``on_climb`` (bool).
+
+    Raises
+    ------
+    VaheadError
+        A table lacks a column of its contract.
+    """
+    missing = [c for c in PREDICTION_COLUMNS if c not in predictions.columns]
+    if missing:
+        raise VaheadError(f"predictions table: missing columns {', '.join(missing)}")
+    out = predictions.copy()
+    t = out["t_s"].to_numpy(dtype=np.float64)
+    at = t + out["horizon_s"].to_numpy(dtype=np.float64)
+    ids = out["target_id"].astype(str).to_numpy()
+    start = np.full(t.size, np.nan)
+    actual = np.full(t.size, np.nan)
+    where = np.full(t.size, np.nan)
+    for tid, segments in _track_lookup(result).items():
+        rows = ids == tid
+        if not rows.any():
+            continue
+        for seg_t, speed, pos in segments:
+            start[rows] = np.fmax(start[rows], _at(seg_t, speed, t[rows]))
+            actual[rows] = np.fmax(actual[rows], _at(seg_t, speed, at[rows]))
+            where[rows] = np.fmax(where[rows], _at(seg_t, pos, at[rows]))
+    on_climb = np.zeros(t.size, dtype=bool)
+    for row in climbs.itertuples(index=False):
+        rows = ids == str(row.target_id)
+        with np.errstate(invalid="ignore"):
+            on_climb |= rows & (where >= row.climb_start_m) & (where <= row.climb_end_m)
+    out["start_speed_mps"] = start
+    out["actual_speed_mps"] = actual
+    out["true_speed_mps"] = _true_speed(truth_samples, ids, at)
+    out["on_climb"] = on_climb
+    return out
+
+
+def _true_speed(truth: pd.DataFrame | None, ids: npt.NDArray[np.str_], at: FloatArray) -> FloatArray:
+    """True target speed at ``at`` where the truth's radar id is the row's and a truck."""
+    if truth is None:
+        return np.full(at.size, np.nan)
+    need = ("t_s", "target_id", "target_is_truck", "target_speed_mps")
+    missing = [c for c in need if c not in truth.columns]
+    if missing:
+        raise VaheadError(f"truth samples: missing columns {', '.join(missing)}")
+    tt = truth["t_s"].to_numpy(dtype=np.float64)
+    k = np.clip(np.searchsorted(tt, at - 1e-6), 0, tt.size - 1)
+    truth_ids = truth["target_id"].astype(str).to_numpy()
+    same = (truth_ids[k] == ids) & (truth["target_is_truck"].to_numpy()[k] == 1)
+    inside = at <= tt[-1] + 1e-6
+    speed = truth["target_speed_mps"].to_numpy(dtype=np.float64)[k]
+    return np.where(same & inside, speed, np.nan)
+
+
+def error_table(
+    samples: Mapping[str, pd.DataFrame], reference: str = "actual_speed_mps"
+) -> pd.DataFrame:
+    """MAE [km/h] by predictor, horizon and sample set (all / climb) against ``reference``.
+
+    ``samples``: predictor name -> :func:`hindsight_samples` output. A ``constant speed`` row
+    is added from the first predictor's start speeds. Band coverage is the share of samples
+    whose reference lies within [low, high].
+    """
+    rows = []
+    named = dict(samples)
+    first = next(iter(named.values()), None)
+    if first is not None:
+        const = first.copy()
+        const["predicted_speed_mps"] = const["start_speed_mps"]
+        const["predicted_speed_low_mps"] = np.nan
+        const["predicted_speed_high_mps"] = np.nan
+        named["constant speed"] = const
+    for name, df in named.items():
+        ref = df[reference].to_numpy(dtype=np.float64)
+        err = np.abs(df["predicted_speed_mps"].to_numpy(dtype=np.float64) - ref)
+        inside = (df["predicted_speed_low_mps"].to_numpy() <= ref) & (
+            ref <= df["predicted_speed_high_mps"].to_numpy()
+        )
+        for horizon in sorted(df["horizon_s"].unique()):
+            at_h = df["horizon_s"].to_numpy() == horizon
+            for subset, mask in (("all", at_h), ("climb", at_h & df["on_climb"].to_numpy())):
+                ok = mask & np.isfinite(err)
+                has_band = np.isfinite(df["predicted_speed_low_mps"].to_numpy()[ok])
+                rows.append(
+                    {
+                        "predictor": name,
+                        "horizon_s": float(horizon),
+                        "samples": subset,
+                        "n": int(ok.sum()),
+                        "mae_kmh": float(KMH_PER_MPS * err[ok].mean()) if ok.any() else np.nan,
+                        "band_coverage": (
+                            float(inside[ok].mean()) if ok.any() and has_band.all() else np.nan
+                        ),
+                    }
+                )
+    return pd.DataFrame(rows)
+
+
+def climb_errors(climbs: pd.DataFrame) -> dict[str, float]:
+    """Climb minimum-speed MAE [km/h] and median |place error| [m] over climbs with both."""
+    pred = climbs["predicted_min_speed_mps"].to_numpy(dtype=np.float64)
+    act = climbs["actual_min_speed_mps"].to_numpy(dtype=np.float64)
+    ok = np.isfinite(pred) & np.isfinite(act)
+    place = np.abs(
+        climbs["predicted_min_at_m"].to_numpy(dtype=np.float64)
+        - climbs["actual_min_at_m"].to_numpy(dtype=np.float64)
+    )
+    return {
+        "climbs": float(ok.sum()),
+        "min_speed_mae_kmh": float(KMH_PER_MPS * np.abs(pred - act)[ok].mean())
+        if ok.any()
+        else np.nan,
+        "place_median_m": float(np.median(place[ok])) if ok.any() else np.nan,
+    }
