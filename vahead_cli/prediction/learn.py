@@ -9,7 +9,11 @@ nominal-C_dA equivalents, so one conversion serves both.
 Driver speeds are running medians over the target's 1 Hz history up to t (causal):
 
 - set speed: speeds held (|a| small) on grades where a truck cruises under power;
-- hold speed: speeds held where coasting would accelerate it — only brakes hold those.
+- hold speed: speeds held where coasting would accelerate it — only brakes hold those;
+- climbing power: the specific power where it loses speed uphill below its set speed — what
+  "full power" means for this driver and gearbox on a climb (shift gaps, the torque curve
+  between shift points, a controller that does not floor the pedal), where the estimate's p
+  is the sustained peak of the envelope.
 """
 
 from __future__ import annotations
@@ -77,14 +81,17 @@ def track_lumped(
     )
 
 
-def running_median(values: FloatArray, use: BoolArray, default: FloatArray) -> FloatArray:
-    """At each index, the median of ``values[:i+1]`` where ``use`` (``default`` before any)."""
+def running_median(
+    values: FloatArray, use: BoolArray, default: FloatArray, min_count: int = 1
+) -> FloatArray:
+    """At each index, the median of ``values[:i+1]`` where ``use``; ``default`` until
+    ``min_count`` values are in."""
     out = np.array(default, dtype=np.float64, copy=True)
     pool: list[float] = []
     for i in range(values.size):
         if use[i]:
             bisect.insort(pool, float(values[i]))
-        if pool:
+        if len(pool) >= min_count:
             n = len(pool)
             out[i] = pool[n // 2] if n % 2 else 0.5 * (pool[n // 2 - 1] + pool[n // 2])
     return out
@@ -96,6 +103,8 @@ class LearnedDriver:
 
     set_speed_mps: FloatArray
     hold_speed_mps: FloatArray
+    #: Specific power the target climbs with [W/kg] (NaN until it has been seen).
+    climb_power_w_kg: FloatArray
 
 
 def learn_driver(
@@ -129,5 +138,27 @@ def learn_driver(
         coast_accel = -c_air * v * v - settings.g_mps2 * (cr * np.cos(alpha) + np.sin(alpha))
         descent = held & (coast_accel > settings.descent_push_mps2)
     hold = running_median(v, descent, set_speed + settings.hold_offset_default_mps)
+    climb_power = np.full(v.shape, np.nan)
+    if lumped is not None:
+        # p = v ((1 + δ) a + g (sin α + c_r cos α) + C_air v²) where the target loses speed
+        # uphill below its set speed: it wants the speed back, so it gives what it has.
+        p = v * (
+            (1 + settings.inertia_factor) * a
+            + settings.g_mps2 * (np.sin(alpha) + lumped.cr * np.cos(alpha))
+            + lumped.c_air_per_m * v * v
+        )
+        with np.errstate(invalid="ignore"):
+            climbing = (
+                finite
+                & np.isfinite(p)
+                & (grade > settings.climb_power_min_grade_pct)
+                & (a < -settings.climb_power_min_decel_mps2)
+                & (v < set_speed - settings.climb_power_speed_deficit_mps)
+            )
+        climb_power = running_median(p, climbing, climb_power, settings.climb_power_min_count)
     # A brake that held below the set speed is the set speed held downhill.
-    return LearnedDriver(set_speed_mps=set_speed, hold_speed_mps=np.fmax(hold, set_speed))
+    return LearnedDriver(
+        set_speed_mps=set_speed,
+        hold_speed_mps=np.fmax(hold, set_speed),
+        climb_power_w_kg=climb_power,
+    )

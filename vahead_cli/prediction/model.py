@@ -44,7 +44,7 @@ class PredictionSettings:
         Horizons of predictions.csv [s]: 10, 30, 60, 120 (DESIGN.md).
     step_s
         Integration step [s]: 1. The fastest dynamics is the speed controller (τ = 5 s), so
-        explicit Euler at 1 s is stable (step/τ = 0.2) and errs < 0.1 km/h against 0.1 s
+        explicit Euler at 1 s is stable (step/τ = 0.2) and errs ≤ 0.15 km/h against 0.1 s
         steps on the closed-form cases of tests/test_prediction_model.py.
     g_mps2
         Gravitational acceleration [m/s²]: 9.82 (thesis Table 4.1).
@@ -93,6 +93,20 @@ class PredictionSettings:
         A C_air variant moves c_r so that the road load at this speed stays: 80 km/h. Coasts
         decelerate through 70–85 km/h, so the fit fixes C_air v² + g c_r there and the two
         trade off along it (RobustSettings.cr_prior).
+    climb_power_min_grade_pct, climb_power_min_decel_mps2, climb_power_speed_deficit_mps
+        A 1 Hz sample shows the target's climbing power when the grade is > 1 % (clearly
+        uphill: the road load is dominated by the grade, not the uncertain C_air), it
+        decelerates by more than 0.05 m/s² (beyond the acceleration noise) and it is more
+        than 1 m/s below its set speed (beyond the ± 0.5 km/h a cruise control holds): a
+        driver who wants the speed back and still loses it gives what the truck has.
+    climb_power_min_count
+        The climbing power replaces the envelope's p from this many samples on: 20 (20 s of
+        climbing at full power; the median's error is then ≈ σ/4).
+    residual_change_mps
+        The residual pools of the band are split by the predicted speed change: predictions
+        that change the speed by more than this [m/s] (1 m/s = 3.6 km/h, beyond the cruise
+        scatter) take their quantiles from the errors of such predictions only. A climb's
+        errors are not those of a cruise; one pool would size the band by the cruise.
     residual_min_count
         The band adds the predictor's own past errors (resolved before the issue time) once
         at least this many exist: 30 (their 5 % and 95 % quantiles then rest on ≥ 1.5
@@ -132,6 +146,11 @@ class PredictionSettings:
     c_air_rel_sd_default: float = 0.15
     band_z: float = 1.645
     cr_tradeoff_speed_mps: float = 80.0 / 3.6
+    climb_power_min_grade_pct: float = 1.0
+    climb_power_min_decel_mps2: float = 0.05
+    climb_power_speed_deficit_mps: float = 1.0
+    climb_power_min_count: int = 20
+    residual_change_mps: float = 1.0
     residual_min_count: int = 30
     residual_refresh_s: float = 60.0
     climb_min_length_m: float = 300.0
@@ -186,9 +205,7 @@ class RoadAhead:
         return np.where(k >= 0, self.grade_pct[np.maximum(k, 0)], np.nan)
 
 
-def road_ahead(
-    distance_m: FloatArray, grade_pct: FloatArray, step_m: float = 10.0
-) -> RoadAhead:
+def road_ahead(distance_m: FloatArray, grade_pct: FloatArray, step_m: float = 10.0) -> RoadAhead:
     """The road grid from a grade profile over distance (NaN samples and standstill dropped).
 
     Offline the profile is the own vehicle's map grade over its travelled distance; online an
@@ -208,8 +225,7 @@ def road_ahead(
         d, g = d[keep], g[keep]
     if d.size < 2 or not np.all(np.diff(d) > 0):
         raise VaheadError(
-            f"road ahead: expected ≥ 2 samples of increasing distance with a grade, "
-            f"got {d.size}"
+            f"road ahead: expected ≥ 2 samples of increasing distance with a grade, got {d.size}"
         )
     n = max(int(np.floor((d[-1] - d[0]) / step_m)), 1)
     centres = d[0] + step_m * (np.arange(n) + 0.5)
@@ -369,14 +385,15 @@ def crawl_speed_mps(
     the force cap's speed). NaN when the truck cannot move up the grade at all.
     """
     alpha = float(grade_to_rad(grade_pct))
-    c, cr, p = (float(np.asarray(x)) for x in (
-        vehicle.c_air_per_m, vehicle.cr, vehicle.power_per_mass_w_kg
-    ))
+    c, cr, p = (
+        float(np.asarray(x)) for x in (vehicle.c_air_per_m, vehicle.cr, vehicle.power_per_mass_w_kg)
+    )
     g = settings.g_mps2
+    sin_a, cos_a = float(np.sin(alpha)), float(np.cos(alpha))
 
     def surplus(v: float) -> float:
-        return p / max(v, settings.force_cap_speed_mps) - c * v * v - g * (
-            cr * np.cos(alpha) + np.sin(alpha)
+        return float(
+            p / max(v, settings.force_cap_speed_mps) - c * v * v - g * (cr * cos_a + sin_a)
         )
 
     lo, hi = settings.force_cap_speed_mps, 100.0

@@ -72,6 +72,7 @@ class _Issued:
 
     target_id: str
     t_s: FloatArray
+    start_speed_mps: FloatArray
     speed_mps: FloatArray
     param_low_mps: FloatArray
     param_high_mps: FloatArray
@@ -113,6 +114,7 @@ def predict_drive(
     road = drive_road(result, settings)
     issued: list[_Issued] = []
     climbs: list[dict[str, object]] = []
+    todo: list[_ClimbStart] = []
     if road is not None:
         positions = target_positions_m(result)
         for res in result.tracks:
@@ -123,9 +125,8 @@ def predict_drive(
             track_issue = _predict_track(res, lumped, pos, road, settings)
             if track_issue is not None:
                 issued.append(track_issue[0])
-                climbs.extend(
-                    _track_climbs(res, lumped, track_issue[1], pos, road, settings)
-                )
+                todo.extend(_track_climbs(res, track_issue[1], pos, road, settings, climbs))
+        _climb_predictions(todo, climbs, road, settings)
     return DrivePrediction(
         predictions=_prediction_table(issued, settings), climbs=_climb_table(climbs)
     )
@@ -188,7 +189,11 @@ def _starts(
         vehicle=LumpedVehicle(
             c_air_per_m=lumped.c_air_per_m[idx],
             cr=lumped.cr[idx],
-            power_per_mass_w_kg=lumped.power_per_mass_w_kg[idx],
+            power_per_mass_w_kg=np.where(
+                np.isfinite(learned.climb_power_w_kg[ok]),
+                learned.climb_power_w_kg[ok],
+                lumped.power_per_mass_w_kg[idx],
+            ),
         ),
         driver=DriverSpeeds(
             set_speed_mps=learned.set_speed_mps[ok], hold_speed_mps=learned.hold_speed_mps[ok]
@@ -238,14 +243,16 @@ def _predict_track(
     s0 = np.broadcast_to(pos[starts.idx][:, None], v0.shape)
     speed, _ = integrate_speed(v0, s0, variants, driver, road, steps, settings)
     nominal = speed[..., 0]
-    with np.errstate(invalid="ignore"):
-        low = np.sqrt(np.sum(np.clip(nominal[..., None] - speed[..., 1:], 0, None) ** 2, -1))
-        high = np.sqrt(np.sum(np.clip(speed[..., 1:] - nominal[..., None], 0, None) ** 2, -1))
+    # A variant that left the known road earlier than the nominal run adds no spread.
+    dev = np.nan_to_num(speed[..., 1:] - nominal[..., None])
+    low = np.sqrt(np.sum(np.clip(-dev, 0, None) ** 2, -1))
+    high = np.sqrt(np.sum(np.clip(dev, 0, None) ** 2, -1))
     t_issue = tr.t_s[starts.idx]
     actual = np.stack([_speed_at(tr.t_s, tr.speed_mps, t_issue + h) for h in settings.horizons_s])
     issued = _Issued(
         target_id=tr.target_id,
         t_s=np.round(t_issue),
+        start_speed_mps=tr.speed_mps[starts.idx],
         speed_mps=nominal,
         param_low_mps=low,
         param_high_mps=high,
@@ -291,14 +298,22 @@ def resolved_quantiles(
 
 def _prediction_table(issued: list[_Issued], settings: PredictionSettings) -> pd.DataFrame:
     if not issued:
-        return pd.DataFrame({c: pd.Series(dtype=object if c == "target_id" else float)
-                             for c in PREDICTION_COLUMNS})
+        return pd.DataFrame(
+            {c: pd.Series(dtype=object if c == "target_id" else float) for c in PREDICTION_COLUMNS}
+        )
     parts = []
     for h_idx, horizon in enumerate(settings.horizons_s):
         t = np.concatenate([x.t_s for x in issued])
         v = np.concatenate([x.speed_mps[h_idx] for x in issued])
         residual = np.concatenate([x.actual_mps[h_idx] for x in issued]) - v
-        lo_q, hi_q = resolved_quantiles(t, t + horizon, residual, (0.05, 0.95), settings)
+        change = np.abs(v - np.concatenate([x.start_speed_mps for x in issued]))
+        lo_q, hi_q = np.full(t.size, np.nan), np.full(t.size, np.nan)
+        with np.errstate(invalid="ignore"):
+            changing = change > settings.residual_change_mps
+        for pool in (changing, ~changing):
+            lo_q[pool], hi_q[pool] = resolved_quantiles(
+                t[pool], t[pool] + horizon, residual[pool], (0.05, 0.95), settings
+            )
         p_lo = np.concatenate([x.param_low_mps[h_idx] for x in issued])
         p_hi = np.concatenate([x.param_high_mps[h_idx] for x in issued])
         r_lo = np.nan_to_num(np.clip(-lo_q, 0, None))
@@ -330,89 +345,148 @@ def find_climbs(
     """
     if not np.isfinite(critical_grade_pct):
         return []
-    width = max(int(round(settings.climb_smoothing_m / road.step_m)), 1)
+    width = max(round(settings.climb_smoothing_m / road.step_m), 1)
     smooth = np.convolve(road.grade_pct, np.ones(width) / width, mode="same")
     steep = np.concatenate([[0], (smooth > critical_grade_pct).astype(np.int8), [0]])
     edges = np.diff(steep)
-    out = []
+    out: list[tuple[float, float]] = []
     for lo, hi in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
         if (hi - lo) * road.step_m >= settings.climb_min_length_m:
-            out.append((road.start_m + lo * road.step_m, road.start_m + hi * road.step_m))
+            out.append(
+                (float(road.start_m + lo * road.step_m), float(road.start_m + hi * road.step_m))
+            )
     return out
+
+
+@dataclass(frozen=True, kw_only=True)
+class _ClimbStart:
+    """One climb prediction to integrate: its start state, parameters and climb."""
+
+    row: int
+    speed_mps: float
+    position_m: float
+    vehicle: tuple[float, float, float]
+    driver: tuple[float, float]
+    climb_m: tuple[float, float]
 
 
 def _track_climbs(
     res: TrackResult,
-    lumped: TrackLumped,
     starts: _Starts,
     pos: FloatArray,
     road: RoadAhead,
     settings: PredictionSettings,
-) -> list[dict[str, object]]:
-    """climbs.csv rows of one track: the climbs its tracked positions reach."""
+    rows: list[dict[str, object]],
+) -> list[_ClimbStart]:
+    """Append the climbs.csv rows of one track to ``rows``; returns the predictions to run."""
     tr = res.track
-    rows: list[dict[str, object]] = []
+    todo: list[_ClimbStart] = []
     ok = np.isfinite(pos) & tr.valid
     if ok.sum() < 2:
-        return rows
+        return todo
     t_ok, pos_ok = tr.t_s[ok], np.maximum.accumulate(pos[ok])
+    issue_t = tr.t_s[starts.idx]
     for start_m, end_m in find_climbs(road, res.final("critical_grade_pct_estimated"), settings):
         if not (pos_ok[0] <= start_m <= pos_ok[-1]):
             continue
         t_issue = float(np.interp(start_m, pos_ok, t_ok)) - settings.climb_lead_s
-        k = int(np.searchsorted(tr.t_s[starts.idx], t_issue - 0.5))
-        row: dict[str, object] = {
-            "target_id": tr.target_id,
-            "climb_start_m": start_m,
-            "climb_end_m": end_m,
-            "issued_t_s": np.nan,
-            "predicted_min_speed_mps": np.nan,
-            "predicted_min_at_m": np.nan,
-        }
-        if k < starts.idx.size and abs(tr.t_s[starts.idx[k]] - t_issue) <= 0.5:
-            row.update(_climb_prediction(tr.speed_mps, pos, starts, k, (start_m, end_m), road,
-                                         settings))
-            row["issued_t_s"] = float(np.round(tr.t_s[starts.idx[k]]))
-        row.update(_climb_actual(tr.speed_mps[ok], pos[ok], start_m, end_m))
-        rows.append(row)
-    return rows
+        k = int(np.searchsorted(issue_t, t_issue - 0.5))
+        issued = k < issue_t.size and abs(issue_t[k] - t_issue) <= 0.5
+        rows.append(
+            {
+                "target_id": tr.target_id,
+                "climb_start_m": start_m,
+                "climb_end_m": end_m,
+                "issued_t_s": float(np.round(issue_t[k])) if issued else np.nan,
+                "predicted_min_speed_mps": np.nan,
+                "predicted_min_at_m": np.nan,
+                **_climb_actual(tr.speed_mps[ok], pos[ok], start_m, end_m),
+            }
+        )
+        if issued:
+            i = starts.idx[k]
+            veh, drv = starts.vehicle, starts.driver
+            todo.append(
+                _ClimbStart(
+                    row=len(rows) - 1,
+                    speed_mps=float(tr.speed_mps[i]),
+                    position_m=float(pos[i]),
+                    vehicle=(
+                        float(veh.c_air_per_m[k]),
+                        float(veh.cr[k]),
+                        float(veh.power_per_mass_w_kg[k]),
+                    ),
+                    driver=(float(drv.set_speed_mps[k]), float(drv.hold_speed_mps[k])),
+                    climb_m=(start_m, end_m),
+                )
+            )
+    return todo
 
 
-def _climb_prediction(
-    speed_mps: FloatArray,
-    pos: FloatArray,
-    starts: _Starts,
-    k: int,
-    climb_m: tuple[float, float],
+def _climb_predictions(
+    todo: list[_ClimbStart],
+    rows: list[dict[str, object]],
     road: RoadAhead,
     settings: PredictionSettings,
-) -> dict[str, float]:
-    i = starts.idx[k]
-    n_steps = int(np.ceil(settings.climb_max_horizon_s / settings.step_s))
-    one = slice(k, k + 1)
-    speed, where = integrate_speed(
-        speed_mps[i : i + 1],
-        pos[i : i + 1],
+) -> None:
+    """Integrate every climb prediction of the drive at once; fill their rows' minimum."""
+    if not todo:
+        return
+    vehicle = np.array([c.vehicle for c in todo])
+    driver = np.array([c.driver for c in todo])
+    speed, where = _integrate_past(
+        np.array([c.speed_mps for c in todo]),
+        np.array([c.position_m for c in todo]),
         LumpedVehicle(
-            c_air_per_m=starts.vehicle.c_air_per_m[one],
-            cr=starts.vehicle.cr[one],
-            power_per_mass_w_kg=starts.vehicle.power_per_mass_w_kg[one],
+            c_air_per_m=vehicle[:, 0], cr=vehicle[:, 1], power_per_mass_w_kg=vehicle[:, 2]
         ),
-        DriverSpeeds(
-            set_speed_mps=starts.driver.set_speed_mps[one],
-            hold_speed_mps=starts.driver.hold_speed_mps[one],
-        ),
+        DriverSpeeds(set_speed_mps=driver[:, 0], hold_speed_mps=driver[:, 1]),
+        np.array([c.climb_m[1] for c in todo]),
         road,
-        np.arange(n_steps + 1),
         settings,
     )
-    v, s = speed[:, 0], where[:, 0]
-    with np.errstate(invalid="ignore"):
-        on = (s >= climb_m[0]) & (s <= climb_m[1]) & np.isfinite(v)
-    if not on.any() or not np.nanmax(s) >= climb_m[1]:
-        return {"predicted_min_speed_mps": np.nan, "predicted_min_at_m": np.nan}
-    j = int(np.argmin(np.where(on, v, np.inf)))
-    return {"predicted_min_speed_mps": float(v[j]), "predicted_min_at_m": float(s[j])}
+    for j, climb in enumerate(todo):
+        v, s = speed[:, j], where[:, j]
+        lo, hi = climb.climb_m
+        with np.errstate(invalid="ignore"):
+            on = (s >= lo) & (s <= hi) & np.isfinite(v)
+        if not on.any() or not np.nanmax(s) >= hi:
+            continue
+        k = int(np.argmin(np.where(on, v, np.inf)))
+        rows[climb.row]["predicted_min_speed_mps"] = float(v[k])
+        rows[climb.row]["predicted_min_at_m"] = float(s[k])
+
+
+#: Steps integrated at a time by :func:`_integrate_past` before it checks whether to stop.
+_CHUNK_STEPS = 60
+
+
+def _integrate_past(
+    speed0_mps: FloatArray,
+    position0_m: FloatArray,
+    vehicle: LumpedVehicle,
+    driver: DriverSpeeds,
+    end_m: FloatArray,
+    road: RoadAhead,
+    settings: PredictionSettings,
+) -> tuple[FloatArray, FloatArray]:
+    """Every step's speed and position until each start is past ``end_m`` or off the road
+    (at most ``settings.climb_max_horizon_s``); shape (steps + 1, N)."""
+    n_max = int(np.ceil(settings.climb_max_horizon_s / settings.step_s))
+    chunk = np.arange(_CHUNK_STEPS + 1)
+    speeds, places = [speed0_mps[None, :]], [position0_m[None, :]]
+    v, s = speed0_mps, position0_m
+    done = 0
+    while done < n_max:
+        with np.errstate(invalid="ignore"):
+            if not np.any(np.isfinite(s) & (s <= end_m)):
+                break
+        part_v, part_s = integrate_speed(v, s, vehicle, driver, road, chunk, settings)
+        speeds.append(part_v[1:])
+        places.append(part_s[1:])
+        v, s = part_v[-1], part_s[-1]
+        done += _CHUNK_STEPS
+    return np.concatenate(speeds), np.concatenate(places)
 
 
 def _climb_actual(
@@ -427,7 +501,7 @@ def _climb_actual(
 
 def _climb_table(rows: list[dict[str, object]]) -> pd.DataFrame:
     if not rows:
-        return pd.DataFrame({c: pd.Series(dtype=object if c == "target_id" else float)
-                             for c in CLIMB_COLUMNS})
+        return pd.DataFrame(
+            {c: pd.Series(dtype=object if c == "target_id" else float) for c in CLIMB_COLUMNS}
+        )
     return pd.DataFrame(rows, columns=list(CLIMB_COLUMNS))
-

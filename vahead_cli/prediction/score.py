@@ -17,7 +17,7 @@ import pandas as pd
 
 from vahead_cli.errors import VaheadError
 from vahead_cli.estimation.pipeline import DriveResult
-from vahead_cli.prediction.predict import PREDICTION_COLUMNS, target_positions_m
+from vahead_cli.prediction.predict import PREDICTION_COLUMNS, DrivePrediction, target_positions_m
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -69,7 +69,7 @@ def hindsight_samples(
     out = predictions.copy()
     t = out["t_s"].to_numpy(dtype=np.float64)
     at = t + out["horizon_s"].to_numpy(dtype=np.float64)
-    ids = out["target_id"].astype(str).to_numpy()
+    ids = out["target_id"].astype(str).to_numpy(dtype=object)
     start = np.full(t.size, np.nan)
     actual = np.full(t.size, np.nan)
     where = np.full(t.size, np.nan)
@@ -93,7 +93,9 @@ def hindsight_samples(
     return out
 
 
-def _true_speed(truth: pd.DataFrame | None, ids: npt.NDArray[np.str_], at: FloatArray) -> FloatArray:
+def _true_speed(
+    truth: pd.DataFrame | None, ids: npt.NDArray[np.object_], at: FloatArray
+) -> FloatArray:
     """True target speed at ``at`` where the truth's radar id is the row's and a truck."""
     if truth is None:
         return np.full(at.size, np.nan)
@@ -170,3 +172,44 @@ def climb_errors(climbs: pd.DataFrame) -> dict[str, float]:
         else np.nan,
         "place_median_m": float(np.median(place[ok])) if ok.any() else np.nan,
     }
+
+
+def hindsight_tables(
+    result: DriveResult,
+    prediction: DrivePrediction,
+    *,
+    thesis: tuple[DriveResult, DrivePrediction] | None = None,
+    truth_samples: pd.DataFrame | None = None,
+) -> dict[str, pd.DataFrame]:
+    """The report's prediction tables of one drive.
+
+    ``result`` and ``prediction``: the analysed drive and its :func:`predict_drive` output;
+    ``thesis``: the thesis method's result of the same frame and its prediction (the baseline
+    row); ``truth_samples``: a simulator's per-step truth (truth_samples.csv).
+
+    Returns
+    -------
+    dict
+        ``"measured"``: :func:`error_table` against the measured speed (always); ``"true"``:
+        against the true speed (with truth only); ``"climbs"``: one row per predictor of
+        :func:`climb_errors`. Climb samples are those of ``prediction``'s climbs for both.
+    """
+    samples = {
+        "vahead": hindsight_samples(
+            prediction.predictions, prediction.climbs, result, truth_samples
+        )
+    }
+    climbs = {"vahead": prediction.climbs}
+    if thesis is not None:
+        t_result, t_pred = thesis
+        samples["thesis"] = hindsight_samples(
+            t_pred.predictions, prediction.climbs, t_result, truth_samples
+        )
+        climbs["thesis"] = t_pred.climbs
+    out = {"measured": error_table(samples, "actual_speed_mps")}
+    if truth_samples is not None:
+        out["true"] = error_table(samples, "true_speed_mps")
+    out["climbs"] = pd.DataFrame(
+        [{"predictor": name, **climb_errors(df)} for name, df in climbs.items()]
+    )
+    return out

@@ -1,0 +1,158 @@
+"""Predictions of a simulated drive (vahead_cli.prediction): learning, table, scoring, bands."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from vahead_cli.errors import VaheadError
+from vahead_cli.estimation.methods import get_estimator
+from vahead_cli.estimation.pipeline import DriveResult, analyze_frame, analyze_own
+from vahead_cli.prediction import PredictionSettings, predict_drive
+from vahead_cli.prediction.learn import learn_driver
+from vahead_cli.prediction.predict import (
+    CLIMB_COLUMNS,
+    PREDICTION_COLUMNS,
+    DrivePrediction,
+    resolved_quantiles,
+)
+from vahead_cli.prediction.score import climb_errors, error_table, hindsight_samples
+from vahead_cli.readers import read_drive
+from vahead_cli.simulate import (
+    DriverParams,
+    RouteSpec,
+    Scenario,
+    Traffic,
+    VehicleParams,
+    simulate,
+    write_drive,
+)
+
+HP_W = 745.699872
+SET_SPEED_MPS = 80.0 / 3.6
+#: A hilly 40 min drive of a 40 t, 440 hp truck: climbs steeper than its critical grade.
+SCENARIO = Scenario(
+    name="predict",
+    duration_s=2400.0,
+    route=RouteSpec(name=None, length_m=60_000.0, hilliness_pct=2.5, seed=103),
+    traffic=Traffic(cut_ins=0, slow_vehicles=0),
+    target=VehicleParams(mass_kg=40_000.0, rated_power_w=440 * HP_W),
+    target_driver=DriverParams(set_speed_mps=SET_SPEED_MPS),
+    own=VehicleParams(mass_kg=25_000.0, rated_power_w=600 * HP_W),
+    own_driver=DriverParams(set_speed_mps=88.0 / 3.6),
+)
+
+
+@pytest.fixture(scope="module")
+def drive(tmp_path_factory: pytest.TempPathFactory) -> tuple[DriveResult, pd.DataFrame]:
+    """The drive written as CSV by the real writer, read back and analysed (robust)."""
+    out = tmp_path_factory.mktemp("predict") / "predict.csv"
+    written = write_drive(simulate(SCENARIO, seed=3), out)
+    frame = read_drive([Path(written.path)])
+    result = analyze_frame(frame, estimator=get_estimator("vahead"))
+    return result, pd.read_csv(written.truth_csv)
+
+
+@pytest.fixture(scope="module")
+def prediction(drive: tuple[DriveResult, pd.DataFrame]) -> DrivePrediction:
+    return predict_drive(drive[0])
+
+
+def test_table_follows_the_column_contract(prediction: DrivePrediction) -> None:
+    table = prediction.predictions
+    assert tuple(table.columns) == PREDICTION_COLUMNS
+    assert tuple(prediction.climbs.columns) == CLIMB_COLUMNS
+    assert len(table) > 1000
+    assert set(table["horizon_s"].unique()) == {10.0, 30.0, 60.0, 120.0}
+    t = table["t_s"].to_numpy()
+    assert np.all(t == np.round(t))
+    ok = table["predicted_speed_mps"].notna()
+    v = table.loc[ok, "predicted_speed_mps"].to_numpy()
+    assert np.all(table.loc[ok, "predicted_speed_low_mps"].to_numpy() <= v + 1e-12)
+    assert np.all(table.loc[ok, "predicted_speed_high_mps"].to_numpy() >= v - 1e-12)
+
+
+def test_no_prediction_beyond_the_road_the_log_knows(
+    drive: tuple[DriveResult, pd.DataFrame], prediction: DrivePrediction
+) -> None:
+    table = prediction.predictions
+    last_t = drive[0].frame.t_s[-1]
+    late = table[(table["horizon_s"] == 120.0) & (table["t_s"] > last_t - 60.0)]
+    assert len(late) > 0
+    # The target is ≈ 60 m ahead: 120 s at ≈ 80 km/h reach ≈ 2.6 km past the own log's end.
+    assert late["predicted_speed_mps"].isna().all()
+
+
+def test_learned_set_speed_is_the_simulators(drive: tuple[DriveResult, pd.DataFrame]) -> None:
+    result = drive[0]
+    tr = max(result.tracks, key=lambda r: r.track.n).track
+    idx = np.arange(0, tr.n, 20)  # 1 Hz of the 20 Hz clock
+    learned = learn_driver(
+        np.where(tr.valid[idx], tr.speed_mps[idx], np.nan),
+        tr.accel_mps2[idx],
+        tr.grade_pct[idx],
+        None,
+        PredictionSettings(),
+    )
+    late = learned.set_speed_mps[idx.size // 2 :]
+    assert np.nanmax(np.abs(late - SET_SPEED_MPS)) * 3.6 < 1.0
+    # Downhill speed control: the simulator's brake holds set speed + 5 km/h.
+    hold = learned.hold_speed_mps[-1]
+    assert SET_SPEED_MPS <= hold <= SET_SPEED_MPS + 6.0 / 3.6
+
+
+def test_prediction_beats_constant_speed_on_climbs(
+    drive: tuple[DriveResult, pd.DataFrame], prediction: DrivePrediction
+) -> None:
+    result, truth = drive
+    samples = hindsight_samples(prediction.predictions, prediction.climbs, result, truth)
+    table = error_table({"vahead": samples}, "true_speed_mps")
+    at = table.set_index(["predictor", "horizon_s", "samples"])
+    assert at.loc[("vahead", 60.0, "climb"), "n"] > 50
+    ours = at.loc[("vahead", 60.0, "climb"), "mae_kmh"]
+    const = at.loc[("constant speed", 60.0, "climb"), "mae_kmh"]
+    assert ours < 0.5 * const
+    # Band calibration is measured, not exact: it must hold most samples at every horizon.
+    for h in (10.0, 30.0, 60.0, 120.0):
+        assert 0.7 <= at.loc[("vahead", h, "all"), "band_coverage"] <= 1.0
+
+
+def test_climbs_are_predicted_before_they_start(prediction: DrivePrediction) -> None:
+    climbs = prediction.climbs
+    assert len(climbs) >= 1
+    assert np.all(climbs["climb_end_m"] - climbs["climb_start_m"] >= 300.0)
+    scored = climbs.dropna()
+    assert len(scored) >= 1
+    errors = climb_errors(climbs)
+    assert errors["min_speed_mae_kmh"] < 5.0
+    assert np.all(scored["predicted_min_at_m"] >= scored["climb_start_m"])
+    assert np.all(scored["predicted_min_at_m"] <= scored["climb_end_m"])
+
+
+def test_residual_quantiles_are_causal() -> None:
+    settings = PredictionSettings(residual_min_count=2, residual_refresh_s=1.0)
+    issue = np.array([0.0, 1.0, 2.0, 3.0, 4.0])
+    resolve = issue + 2.0
+    residual = np.array([1.0, -1.0, 5.0, 7.0, 9.0])
+    lo, hi = resolved_quantiles(issue, resolve, residual, (0.0, 1.0), settings)
+    # At t = 3 only the errors resolved at 2 and 3 are known.
+    assert np.isnan(lo[:3]).all()
+    assert (lo[3], hi[3]) == (-1.0, 1.0)
+    assert (lo[4], hi[4]) == (-1.0, 5.0)
+
+
+def test_own_vehicle_result_is_refused(drive: tuple[DriveResult, pd.DataFrame]) -> None:
+    own = analyze_own(drive[0].frame)
+    with pytest.raises(VaheadError, match="result of targets"):
+        predict_drive(own)
+
+
+def test_scoring_refuses_a_table_without_its_columns(
+    drive: tuple[DriveResult, pd.DataFrame], prediction: DrivePrediction
+) -> None:
+    broken = prediction.predictions.rename(columns={"horizon_s": "h"})
+    with pytest.raises(VaheadError, match="horizon_s"):
+        hindsight_samples(broken, prediction.climbs, drive[0])
