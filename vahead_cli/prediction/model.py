@@ -61,6 +61,10 @@ class PredictionSettings:
         keeps p/v finite near standstill.
     min_speed_mps
         The predicted speed stays ≥ this [m/s]: 1, a crawling truck does not roll back.
+    coast_above_set_mps
+        Above set speed + this [m/s] the truck coasts (f = 0): 0. A cruise control asks for
+        no fuel above its set speed (its P term is negative); trucks then coast in gear or
+        with the driveline open (eco-roll) until the speed is back below the set speed.
     hold_offset_default_mps
         Descent hold speed before the target has shown one: set speed + 5 km/h, the factory
         setting of truck downhill speed control (brake cruise offset; the simulator's too).
@@ -97,16 +101,28 @@ class PredictionSettings:
         A 1 Hz sample shows the target's climbing power when the grade is > 1 % (clearly
         uphill: the road load is dominated by the grade, not the uncertain C_air), it
         decelerates by more than 0.05 m/s² (beyond the acceleration noise) and it is more
-        than 1 m/s below its set speed (beyond the ± 0.5 km/h a cruise control holds): a
-        driver who wants the speed back and still loses it gives what the truck has.
+        than 2 m/s below its set speed (7 km/h: far beyond the ± 0.5 km/h a cruise control
+        holds, where its proportional term alone asks for most of full load): a driver who
+        wants the speed back and still loses it gives what the truck has. Measured on the
+        varied set: 1 m/s / 2 m/s / none gave a 60 s climb MAE of 3.3 / 3.2 / 3.4 km/h and a
+        minimum-speed MAE of 3.3 / 3.1 / 3.6 km/h; the running mean instead of the median
+        removed the +1.8 km/h bias but raised the MAE (3.8 km/h), being noisier.
     climb_power_min_count
         The climbing power replaces the envelope's p from this many samples on: 20 (20 s of
         climbing at full power; the median's error is then ≈ σ/4).
     residual_change_mps
-        The residual pools of the band are split by the predicted speed change: predictions
-        that change the speed by more than this [m/s] (1 m/s = 3.6 km/h, beyond the cruise
-        scatter) take their quantiles from the errors of such predictions only. A climb's
-        errors are not those of a cruise; one pool would size the band by the cruise.
+        The band's past errors are scaled by (this + |predicted change|) [m/s] before their
+        quantiles are taken, and the quantiles scaled back by the new prediction's own
+        factor (normalised conformal prediction): 1 m/s (3.6 km/h, beyond the cruise
+        scatter). A climb's errors grow with the speed change it predicts; unscaled, the
+        many cruise errors would size the band of a climb.
+    residual_prior_sd
+        Standard deviation of the scaled error (error / (residual_change_mps + |predicted
+        change|)) before the drive has shown residual_min_count errors: 0.5 — a prediction
+        errs by about half the change it predicts (plus ± 1.8 km/h of cruise scatter). For
+        comparison, measured on the varied set over whole drives: 90 % range of the scaled
+        error −0.6 … +0.5, σ 0.3–0.45 by horizon; the prior is a little wider, as a drive's
+        first minutes are the least known (with no prior, coverage there was 45–66 %).
     residual_min_count
         The band adds the predictor's own past errors (resolved before the issue time) once
         at least this many exist: 30 (their 5 % and 95 % quantiles then rest on ≥ 1.5
@@ -136,6 +152,7 @@ class PredictionSettings:
     inertia_factor: float = 0.03
     force_cap_speed_mps: float = 30.0 / 3.6
     min_speed_mps: float = 1.0
+    coast_above_set_mps: float = 0.0
     hold_offset_default_mps: float = 5.0 / 3.6
     held_max_accel_mps2: float = 0.05
     cruise_grade_pct: tuple[float, float] = (-0.5, 1.0)
@@ -148,9 +165,10 @@ class PredictionSettings:
     cr_tradeoff_speed_mps: float = 80.0 / 3.6
     climb_power_min_grade_pct: float = 1.0
     climb_power_min_decel_mps2: float = 0.05
-    climb_power_speed_deficit_mps: float = 1.0
+    climb_power_speed_deficit_mps: float = 2.0
     climb_power_min_count: int = 20
     residual_change_mps: float = 1.0
+    residual_prior_sd: float = 0.5
     residual_min_count: int = 30
     residual_refresh_s: float = 60.0
     climb_min_length_m: float = 300.0
@@ -278,6 +296,8 @@ def acceleration_mps2(
     f_max = vehicle.power_per_mass_w_kg / v_floor
     tau = settings.controller_time_s
     f = np.clip(load + (driver.set_speed_mps - v) / tau, 0.0, f_max)
+    # Above the set speed the fuel is cut: the truck coasts (eco-roll, or in gear).
+    f = np.where(v > driver.set_speed_mps + settings.coast_above_set_mps, 0.0, f)
     f = np.minimum(f, load + (driver.hold_speed_mps - v) / tau)
     out: FloatArray = (f - load) / (1.0 + settings.inertia_factor)
     return out

@@ -306,14 +306,14 @@ def _prediction_table(issued: list[_Issued], settings: PredictionSettings) -> pd
         t = np.concatenate([x.t_s for x in issued])
         v = np.concatenate([x.speed_mps[h_idx] for x in issued])
         residual = np.concatenate([x.actual_mps[h_idx] for x in issued]) - v
-        change = np.abs(v - np.concatenate([x.start_speed_mps for x in issued]))
-        lo_q, hi_q = np.full(t.size, np.nan), np.full(t.size, np.nan)
-        with np.errstate(invalid="ignore"):
-            changing = change > settings.residual_change_mps
-        for pool in (changing, ~changing):
-            lo_q[pool], hi_q[pool] = resolved_quantiles(
-                t[pool], t[pool] + horizon, residual[pool], (0.05, 0.95), settings
-            )
+        scale = settings.residual_change_mps + np.abs(
+            v - np.concatenate([x.start_speed_mps for x in issued])
+        )
+        lo_q, hi_q = resolved_quantiles(t, t + horizon, residual / scale, (0.05, 0.95), settings)
+        # Before the drive has shown enough errors, the prior spread of the scaled error.
+        prior = settings.band_z * settings.residual_prior_sd
+        lo_q = np.where(np.isfinite(lo_q), lo_q, -prior) * scale
+        hi_q = np.where(np.isfinite(hi_q), hi_q, prior) * scale
         p_lo = np.concatenate([x.param_low_mps[h_idx] for x in issued])
         p_hi = np.concatenate([x.param_high_mps[h_idx] for x in issued])
         r_lo = np.nan_to_num(np.clip(-lo_q, 0, None))
