@@ -143,8 +143,8 @@ def test_residual_quantiles_are_causal() -> None:
     lo, hi = resolved_quantiles(issue, resolve, residual, (0.0, 1.0), settings)
     # At t = 3 only the errors resolved at 2 and 3 are known.
     assert np.isnan(lo[:3]).all()
-    assert (lo[3], hi[3]) == (-1.0, 1.0)
-    assert (lo[4], hi[4]) == (-1.0, 5.0)
+    assert (lo[3], hi[3]) == pytest.approx((-1.0, 1.0), abs=settings.residual_bin)
+    assert (lo[4], hi[4]) == pytest.approx((-1.0, 5.0), abs=settings.residual_bin)
 
 
 def test_own_vehicle_result_is_refused(drive: tuple[DriveResult, pd.DataFrame]) -> None:

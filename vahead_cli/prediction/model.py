@@ -127,6 +127,10 @@ class PredictionSettings:
         The band adds the predictor's own past errors (resolved before the issue time) once
         at least this many exist: 30 (their 5 % and 95 % quantiles then rest on ≥ 1.5
         samples each side).
+    residual_bin, residual_range
+        Resolution and range of the (scaled) error quantiles: 0.005 over ± 10 — at a
+        predicted change of 5 m/s the quantile is exact to 0.03 m/s; the measured 90 % range
+        of the scaled error is −0.6 … +0.5, so ± 10 clips nothing that matters.
     residual_refresh_s
         The residual quantiles are recomputed every this many seconds of issue time: 60 (the
         pool grows by ≤ 60 errors per target in that time, a few % of it after 30 min).
@@ -171,6 +175,8 @@ class PredictionSettings:
     residual_prior_sd: float = 0.5
     residual_min_count: int = 30
     residual_refresh_s: float = 60.0
+    residual_bin: float = 0.005
+    residual_range: float = 10.0
     climb_min_length_m: float = 300.0
     climb_smoothing_m: float = 100.0
     climb_lead_s: float = 60.0

@@ -278,22 +278,28 @@ def resolved_quantiles(
     """Quantiles of the residuals resolved at or before each issue time (NaN until enough).
 
     Recomputed every ``settings.residual_refresh_s`` of issue time, from the residuals whose
-    outcome was known at that refresh time.
+    outcome was known at that refresh time. The q-quantile of n residuals is the
+    ⌈q n⌉-th smallest (at least the smallest), to ``settings.residual_bin`` (a histogram
+    over ± ``settings.residual_range``, cumulated over the refresh times: one array pass
+    instead of one sort per refresh).
     """
-    ok = np.isfinite(residual) & np.isfinite(resolve_t_s)
-    order = np.argsort(resolve_t_s[ok], kind="stable")
-    when, res = resolve_t_s[ok][order], residual[ok][order]
     refresh = np.floor(issue_t_s / settings.residual_refresh_s) * settings.residual_refresh_s
-    lo = np.full(issue_t_s.shape, np.nan)
-    hi = np.full(issue_t_s.shape, np.nan)
-    for r in np.unique(refresh):
-        count = int(np.searchsorted(when, r, side="right"))
-        if count < settings.residual_min_count:
-            continue
-        q = np.quantile(res[:count], quantiles)
-        at = refresh == r
-        lo[at], hi[at] = q[0], q[1]
-    return lo, hi
+    times, at = np.unique(refresh, return_inverse=True)
+    ok = np.isfinite(residual) & np.isfinite(resolve_t_s)
+    width, half = settings.residual_bin, settings.residual_range
+    n_bins = int(np.ceil(2 * half / width))
+    bins = np.clip(((residual[ok] + half) / width).astype(np.int64), 0, n_bins - 1)
+    group = np.searchsorted(times, resolve_t_s[ok], side="left")
+    counts = np.bincount(group * n_bins + bins, minlength=(times.size + 1) * n_bins)
+    cum = np.cumsum(np.cumsum(counts.reshape(times.size + 1, n_bins)[:-1], axis=0), axis=1)
+    n = cum[:, -1]
+    out = []
+    for q in quantiles:
+        target = np.maximum(np.ceil(q * n), 1)
+        k = np.argmax(cum >= target[:, None], axis=1)
+        value = -half + (k + 0.5) * width
+        out.append(np.where(n >= settings.residual_min_count, value, np.nan)[at])
+    return out[0], out[1]
 
 
 def _prediction_table(issued: list[_Issued], settings: PredictionSettings) -> pd.DataFrame:
