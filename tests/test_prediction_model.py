@@ -101,8 +101,8 @@ def test_one_second_steps_agree_with_fine_steps() -> None:
     fine = replace(SETTINGS, step_s=0.1)
     coarse = run(80 / 3.6, road, driver(82, 88), 240)
     exact = run(80 / 3.6, road, driver(82, 88), 240, fine)
-    # measured: 0.15 km/h at most, in the controller transient after the set-speed step
-    assert np.max(np.abs(coarse - exact[::10])) * 3.6 < 0.2
+    # measured: 0.5 km/h at most (first order: 0.3 km/h at 0.5 s steps), in the transients
+    assert np.max(np.abs(coarse - exact[::10])) * 3.6 < 0.6
 
 
 def test_beyond_the_known_road_is_nan() -> None:
@@ -128,6 +128,44 @@ def test_stateful_predictor_steps_like_the_batch_function() -> None:
     pred.reset(22.0, 0.0)
     stepped = [pred.step() for _ in range(30)]
     assert stepped == pytest.approx(run(22.0, road, driver(80, 85), 30)[1:])
+
+
+def test_controller_takes_the_climb_over_with_its_lag() -> None:
+    # 2 % is below this truck's critical grade (≈ 2.6 %): it can hold 80 km/h there, but a
+    # controller that held the flat road's force first loses speed, then takes the load over.
+    road = constant_road(2.0)
+    flat_load = float(VEHICLE.c_air_per_m) * (80 / 3.6) ** 2 + SETTINGS.g_mps2 * float(VEHICLE.cr)
+    steps = np.arange(301)
+    v, _ = integrate_speed(
+        np.array(80 / 3.6),
+        np.array(0.0),
+        VEHICLE,
+        driver(80, 85),
+        road,
+        steps,
+        SETTINGS,
+        np.array(flat_load),
+    )
+    dip_kmh = 80 - 3.6 * v.min()
+    assert 0.5 < dip_kmh < 10
+    assert v[-1] == pytest.approx(80 / 3.6, abs=0.05)
+    instant = replace(SETTINGS, feedforward_time_s=0.0)
+    v0, _ = integrate_speed(
+        np.array(80 / 3.6),
+        np.array(0.0),
+        VEHICLE,
+        driver(80, 85),
+        road,
+        steps,
+        instant,
+        np.array(flat_load),
+    )
+    # Instantly: only the first step, with the force it started from, loses speed.
+    assert np.argmin(v0) == 1
+    assert 80 - 3.6 * v0.min() < 0.5 * dip_kmh
+    pred = SpeedPredictor(VEHICLE, driver(80, 85), road)
+    pred.reset(80 / 3.6, 0.0, flat_load)
+    assert [pred.step() for _ in range(60)] == pytest.approx(v[1:61])
 
 
 def test_bad_road_and_settings_raise() -> None:

@@ -44,8 +44,9 @@ class PredictionSettings:
         Horizons of predictions.csv [s]: 10, 30, 60, 120 (DESIGN.md).
     step_s
         Integration step [s]: 1. The fastest dynamics is the speed controller (τ = 5 s), so
-        explicit Euler at 1 s is stable (step/τ = 0.2) and errs ≤ 0.15 km/h against 0.1 s
-        steps on the closed-form cases of tests/test_prediction_model.py.
+        explicit Euler at 1 s is stable (step/τ = 0.2) and errs ≤ 0.5 km/h against 0.1 s
+        steps in the transients of a climb and a descent (tests/test_prediction_model.py),
+        a quarter of the prediction's own error at 60 s.
     g_mps2
         Gravitational acceleration [m/s²]: 9.82 (thesis Table 4.1).
     controller_time_s
@@ -59,6 +60,12 @@ class PredictionSettings:
         f_cap = p / this speed: 30 km/h. Below it the full-load torque of the lowest highway
         gears, not the power, limits the force; highway climbs stay above it, so it only
         keeps p/v finite near standstill.
+    feedforward_time_s
+        The controller takes over a change of the road load with this time constant [s]: 10.
+        A cruise control does not know the grade; its integral term (reset time ≈ 10 s for
+        a truck's PI speed controller — the simulator's driver uses the same) finds the new
+        load through the speed error, so a climb first costs speed before the throttle
+        follows. The prediction starts from the measured force, road load + (1 + δ) a.
     min_speed_mps
         The predicted speed stays ≥ this [m/s]: 1, a crawling truck does not roll back.
     coast_above_set_mps
@@ -157,6 +164,7 @@ class PredictionSettings:
     force_cap_speed_mps: float = 30.0 / 3.6
     min_speed_mps: float = 1.0
     coast_above_set_mps: float = 0.0
+    feedforward_time_s: float = 10.0
     hold_offset_default_mps: float = 5.0 / 3.6
     held_max_accel_mps2: float = 0.05
     cruise_grade_pct: tuple[float, float] = (-0.5, 1.0)
@@ -287,25 +295,40 @@ class DriverSpeeds:
     hold_speed_mps: FloatArray
 
 
-def acceleration_mps2(
+def road_load_mps2(
     speed_mps: FloatArray,
     sin_a: FloatArray,
     cos_a: FloatArray,
     vehicle: LumpedVehicle,
+    g_mps2: float,
+) -> FloatArray:
+    """C_air v² + g (c_r cos α + sin α) [m/s²]: the specific force that holds the speed."""
+    v = speed_mps
+    load: FloatArray = vehicle.c_air_per_m * v * v + g_mps2 * (vehicle.cr * cos_a + sin_a)
+    return load
+
+
+def acceleration_mps2(
+    speed_mps: FloatArray,
+    load_mps2: FloatArray,
+    feedforward_mps2: FloatArray,
+    vehicle: LumpedVehicle,
     driver: DriverSpeeds,
     settings: PredictionSettings,
 ) -> FloatArray:
-    """dv/dt [m/s²] of the driver model (module docstring) at the given speed and road angle."""
+    """dv/dt [m/s²] of the driver model (module docstring) at the given speed and road load.
+
+    ``feedforward_mps2`` is the controller's held force (the road load it has taken over);
+    with the load itself the controller knows the road at once.
+    """
     v = speed_mps
-    load = vehicle.c_air_per_m * v * v + settings.g_mps2 * (vehicle.cr * cos_a + sin_a)
-    v_floor = np.maximum(v, settings.force_cap_speed_mps)
-    f_max = vehicle.power_per_mass_w_kg / v_floor
+    f_max = vehicle.power_per_mass_w_kg / np.maximum(v, settings.force_cap_speed_mps)
     tau = settings.controller_time_s
-    f = np.clip(load + (driver.set_speed_mps - v) / tau, 0.0, f_max)
+    f = np.clip(feedforward_mps2 + (driver.set_speed_mps - v) / tau, 0.0, f_max)
     # Above the set speed the fuel is cut: the truck coasts (eco-roll, or in gear).
     f = np.where(v > driver.set_speed_mps + settings.coast_above_set_mps, 0.0, f)
-    f = np.minimum(f, load + (driver.hold_speed_mps - v) / tau)
-    out: FloatArray = (f - load) / (1.0 + settings.inertia_factor)
+    f = np.minimum(f, load_mps2 + (driver.hold_speed_mps - v) / tau)
+    out: FloatArray = (f - load_mps2) / (1.0 + settings.inertia_factor)
     return out
 
 
@@ -317,6 +340,7 @@ def integrate_speed(
     road: RoadAhead,
     record_steps: IntArray,
     settings: PredictionSettings,
+    force0_mps2: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """Speed and position of every start after each of ``record_steps`` time steps.
 
@@ -335,6 +359,10 @@ def integrate_speed(
         Increasing step counts at which the state is recorded (0 = the start).
     settings
         Step and model constants.
+    force0_mps2
+        The specific wheel force at the start [m/s²] (measured: road load + (1 + δ) a);
+        the controller's held force starts there and follows the road load with
+        ``settings.feedforward_time_s``. None: it starts at the road load.
 
     Returns
     -------
@@ -346,7 +374,7 @@ def integrate_speed(
     steps = np.asarray(record_steps, dtype=np.int64)
     out_v = np.full((steps.size, *v.shape), np.nan)
     out_s = np.full((steps.size, *v.shape), np.nan)
-    dt = settings.step_s
+    ff = None if force0_mps2 is None else np.array(np.broadcast_to(force0_mps2, v.shape))
     slot = 0
     last = int(steps[-1]) if steps.size else -1
     for k in range(last + 1):
@@ -355,14 +383,35 @@ def integrate_speed(
             slot += 1
         if k == last:
             break
-        cell = road.cell(s)
-        known = cell >= 0
-        c = np.maximum(cell, 0)
-        a = acceleration_mps2(v, road.sin_a[c], road.cos_a[c], vehicle, driver, settings)
-        v_new = np.maximum(v + a * dt, settings.min_speed_mps)
-        s = np.where(known, s + 0.5 * (v + v_new) * dt, np.nan)
-        v = np.where(known, v_new, np.nan)
+        v, s, ff = step_state(v, s, ff, vehicle, driver, road, settings)
     return out_v, out_s
+
+
+def step_state(
+    speed_mps: FloatArray,
+    position_m: FloatArray,
+    force_mps2: FloatArray | None,
+    vehicle: LumpedVehicle,
+    driver: DriverSpeeds,
+    road: RoadAhead,
+    settings: PredictionSettings,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """One step of :func:`integrate_speed`: (speed, position, held force) after ``step_s``.
+
+    ``force_mps2``: the controller's held force [m/s²] (None: the road load here).
+    """
+    dt = settings.step_s
+    cell = road.cell(position_m)
+    known = cell >= 0
+    c = np.maximum(cell, 0)
+    v = speed_mps
+    load = road_load_mps2(v, road.sin_a[c], road.cos_a[c], vehicle, settings.g_mps2)
+    ff = load if force_mps2 is None else force_mps2
+    a = acceleration_mps2(v, load, ff, vehicle, driver, settings)
+    lag = min(dt / settings.feedforward_time_s, 1.0) if settings.feedforward_time_s > 0 else 1.0
+    v_new = np.maximum(v + a * dt, settings.min_speed_mps)
+    s = np.where(known, position_m + 0.5 * (v + v_new) * dt, np.nan)
+    return np.where(known, v_new, np.nan), s, ff + lag * (load - ff)
 
 
 class SpeedPredictor:
@@ -382,23 +431,25 @@ class SpeedPredictor:
         self.settings = settings or PredictionSettings()
         self.speed_mps = float("nan")
         self.position_m = float("nan")
+        self.force_mps2: FloatArray | None = None
 
-    def reset(self, speed_mps: float, position_m: float) -> None:
-        """Start from a speed [m/s] at a position along the road [m]."""
+    def reset(self, speed_mps: float, position_m: float, force_mps2: float | None = None) -> None:
+        """Start from a speed [m/s] at a position along the road [m] (and a force [m/s²])."""
         self.speed_mps, self.position_m = float(speed_mps), float(position_m)
+        self.force_mps2 = None if force_mps2 is None else np.array(force_mps2)
 
     def step(self) -> float:
         """Advance one step; returns the new speed [m/s] (NaN beyond the known road)."""
-        v, s = integrate_speed(
+        v, s, ff = step_state(
             np.array(self.speed_mps),
             np.array(self.position_m),
+            self.force_mps2,
             self.vehicle,
             self.driver,
             self.road,
-            np.array([1]),
             self.settings,
         )
-        self.speed_mps, self.position_m = float(v[0]), float(s[0])
+        self.speed_mps, self.position_m, self.force_mps2 = float(v), float(s), ff
         return self.speed_mps
 
 

@@ -31,6 +31,8 @@ from vahead_cli.prediction.model import (
     RoadAhead,
     integrate_speed,
     road_ahead,
+    road_load_mps2,
+    step_state,
 )
 
 FloatArray = npt.NDArray[np.float64]
@@ -241,7 +243,10 @@ def _predict_track(
     )
     v0 = np.broadcast_to(tr.speed_mps[starts.idx][:, None], variants.c_air_per_m.shape)
     s0 = np.broadcast_to(pos[starts.idx][:, None], v0.shape)
-    speed, _ = integrate_speed(v0, s0, variants, driver, road, steps, settings)
+    force0 = measured_force_mps2(
+        v0, s0, tr.accel_mps2[starts.idx][:, None], variants, road, settings
+    )
+    speed, _ = integrate_speed(v0, s0, variants, driver, road, steps, settings, force0)
     nominal = speed[..., 0]
     # A variant that left the known road earlier than the nominal run adds no spread.
     dev = np.nan_to_num(speed[..., 1:] - nominal[..., None])
@@ -259,6 +264,23 @@ def _predict_track(
         actual_mps=actual,
     )
     return issued, starts
+
+
+def measured_force_mps2(
+    speed_mps: FloatArray,
+    position_m: FloatArray,
+    accel_mps2: FloatArray,
+    vehicle: LumpedVehicle,
+    road: RoadAhead,
+    settings: PredictionSettings,
+) -> FloatArray:
+    """The specific wheel force at the start [m/s²]: road load + (1 + δ) a, at least 0."""
+    cell = np.maximum(road.cell(position_m), 0)
+    load = road_load_mps2(speed_mps, road.sin_a[cell], road.cos_a[cell], vehicle, settings.g_mps2)
+    force: FloatArray = np.maximum(
+        load + (1 + settings.inertia_factor) * np.nan_to_num(accel_mps2), 0.0
+    )
+    return force
 
 
 def _speed_at(t_s: FloatArray, speed_mps: FloatArray, at_s: FloatArray) -> FloatArray:
@@ -370,6 +392,7 @@ class _ClimbStart:
 
     row: int
     speed_mps: float
+    accel_mps2: float
     position_m: float
     vehicle: tuple[float, float, float]
     driver: tuple[float, float]
@@ -416,6 +439,7 @@ def _track_climbs(
                 _ClimbStart(
                     row=len(rows) - 1,
                     speed_mps=float(tr.speed_mps[i]),
+                    accel_mps2=float(tr.accel_mps2[i]),
                     position_m=float(pos[i]),
                     vehicle=(
                         float(veh.c_air_per_m[k]),
@@ -440,12 +464,15 @@ def _climb_predictions(
         return
     vehicle = np.array([c.vehicle for c in todo])
     driver = np.array([c.driver for c in todo])
+    lumped = LumpedVehicle(
+        c_air_per_m=vehicle[:, 0], cr=vehicle[:, 1], power_per_mass_w_kg=vehicle[:, 2]
+    )
+    v0 = np.array([c.speed_mps for c in todo])
+    s0 = np.array([c.position_m for c in todo])
+    a0 = np.array([c.accel_mps2 for c in todo])
     speed, where = _integrate_past(
-        np.array([c.speed_mps for c in todo]),
-        np.array([c.position_m for c in todo]),
-        LumpedVehicle(
-            c_air_per_m=vehicle[:, 0], cr=vehicle[:, 1], power_per_mass_w_kg=vehicle[:, 2]
-        ),
+        (v0, s0, measured_force_mps2(v0, s0, a0, lumped, road, settings)),
+        lumped,
         DriverSpeeds(set_speed_mps=driver[:, 0], hold_speed_mps=driver[:, 1]),
         np.array([c.climb_m[1] for c in todo]),
         road,
@@ -463,36 +490,28 @@ def _climb_predictions(
         rows[climb.row]["predicted_min_at_m"] = float(s[k])
 
 
-#: Steps integrated at a time by :func:`_integrate_past` before it checks whether to stop.
-_CHUNK_STEPS = 60
-
-
 def _integrate_past(
-    speed0_mps: FloatArray,
-    position0_m: FloatArray,
+    start: tuple[FloatArray, FloatArray, FloatArray],
     vehicle: LumpedVehicle,
     driver: DriverSpeeds,
     end_m: FloatArray,
     road: RoadAhead,
     settings: PredictionSettings,
 ) -> tuple[FloatArray, FloatArray]:
-    """Every step's speed and position until each start is past ``end_m`` or off the road
-    (at most ``settings.climb_max_horizon_s``); shape (steps + 1, N)."""
+    """Every step's speed and position from ``start`` (speed, position, force) until each
+    start is past ``end_m`` or off the road (at most ``settings.climb_max_horizon_s``);
+    shape (steps + 1, N)."""
     n_max = int(np.ceil(settings.climb_max_horizon_s / settings.step_s))
-    chunk = np.arange(_CHUNK_STEPS + 1)
-    speeds, places = [speed0_mps[None, :]], [position0_m[None, :]]
-    v, s = speed0_mps, position0_m
-    done = 0
-    while done < n_max:
+    v, s, ff = start
+    speeds, places = [v], [s]
+    for _ in range(n_max):
         with np.errstate(invalid="ignore"):
             if not np.any(np.isfinite(s) & (s <= end_m)):
                 break
-        part_v, part_s = integrate_speed(v, s, vehicle, driver, road, chunk, settings)
-        speeds.append(part_v[1:])
-        places.append(part_s[1:])
-        v, s = part_v[-1], part_s[-1]
-        done += _CHUNK_STEPS
-    return np.concatenate(speeds), np.concatenate(places)
+        v, s, ff = step_state(v, s, ff, vehicle, driver, road, settings)
+        speeds.append(v)
+        places.append(s)
+    return np.stack(speeds), np.stack(places)
 
 
 def _climb_actual(
