@@ -83,25 +83,11 @@ def mae_table(samples: dict[str, pd.DataFrame], reference: str) -> str:
                 row = tab[(tab.predictor == name) & (tab.horizon_s == h) & (tab.samples == subset)]
                 cells.append(_fmt(float(row["mae_kmh"].iloc[0])) if len(row) else "—")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    cov = []
-    for h in horizons:
-        for subset in ("all", "climb"):
-            row = tab[
-                (tab.predictor == "vahead (robust)")
-                & (tab.horizon_s == h)
-                & (tab.samples == subset)
-            ]
-            cov.append(f"{100 * float(row['band_coverage'].iloc[0]):.0f} %")
+    robust = tab[tab.predictor == "vahead (robust)"].set_index(["horizon_s", "samples"])
+    keys = [(h, subset) for h in horizons for subset in ("all", "climb")]
+    cov = [f"{100 * float(robust.loc[k, 'band_coverage']):.0f} %" for k in keys]
     lines.append("| 90 % band coverage (robust) | " + " | ".join(cov) + " |")
-    counts = []
-    for h in horizons:
-        for subset in ("all", "climb"):
-            row = tab[
-                (tab.predictor == "vahead (robust)")
-                & (tab.horizon_s == h)
-                & (tab.samples == subset)
-            ]
-            counts.append(str(int(row["n"].iloc[0])))
+    counts = [str(int(robust.loc[k, "n"])) for k in keys]
     lines.append("| samples | " + " | ".join(counts) + " |")
     return "\n".join(lines)
 

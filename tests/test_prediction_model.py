@@ -135,31 +135,20 @@ def test_controller_takes_the_climb_over_with_its_lag() -> None:
     # controller that held the flat road's force first loses speed, then takes the load over.
     road = constant_road(2.0)
     flat_load = float(VEHICLE.c_air_per_m) * (80 / 3.6) ** 2 + SETTINGS.g_mps2 * float(VEHICLE.cr)
-    steps = np.arange(301)
-    v, _ = integrate_speed(
-        np.array(80 / 3.6),
-        np.array(0.0),
-        VEHICLE,
-        driver(80, 85),
-        road,
-        steps,
-        SETTINGS,
-        np.array(flat_load),
-    )
+
+    def from_flat_force(settings: PredictionSettings) -> np.ndarray:
+        steps = np.arange(301)
+        start = (np.array(80 / 3.6), np.array(0.0))
+        v, _ = integrate_speed(
+            *start, VEHICLE, driver(80, 85), road, steps, settings, np.array(flat_load)
+        )
+        return v
+
+    v = from_flat_force(SETTINGS)
     dip_kmh = 80 - 3.6 * v.min()
     assert 0.5 < dip_kmh < 10
     assert v[-1] == pytest.approx(80 / 3.6, abs=0.05)
-    instant = replace(SETTINGS, feedforward_time_s=0.0)
-    v0, _ = integrate_speed(
-        np.array(80 / 3.6),
-        np.array(0.0),
-        VEHICLE,
-        driver(80, 85),
-        road,
-        steps,
-        instant,
-        np.array(flat_load),
-    )
+    v0 = from_flat_force(replace(SETTINGS, feedforward_time_s=0.0))
     # Instantly: only the first step, with the force it started from, loses speed.
     assert np.argmin(v0) == 1
     assert 80 - 3.6 * v0.min() < 0.5 * dip_kmh

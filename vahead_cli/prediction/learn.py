@@ -25,14 +25,12 @@ import numpy as np
 import numpy.typing as npt
 
 from vahead_cli.estimation.pipeline import AnalysisSettings, TrackResult
+from vahead_cli.estimation.robust import Z95
 from vahead_cli.physics import HIGHWAY_SPEED_MPS, grade_to_rad
 from vahead_cli.prediction.model import PredictionSettings
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
-
-#: Half-width of a two-sided 95 % normal interval [sd] (the robust method's C_air interval).
-Z95 = 1.96
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -253,7 +253,7 @@ def _predict_track(
     low = np.sqrt(np.sum(np.clip(-dev, 0, None) ** 2, -1))
     high = np.sqrt(np.sum(np.clip(dev, 0, None) ** 2, -1))
     t_issue = tr.t_s[starts.idx]
-    actual = np.stack([_speed_at(tr.t_s, tr.speed_mps, t_issue + h) for h in settings.horizons_s])
+    actual = np.stack([value_at(tr.t_s, tr.speed_mps, t_issue + h) for h in settings.horizons_s])
     issued = _Issued(
         target_id=tr.target_id,
         t_s=np.round(t_issue),
@@ -283,11 +283,14 @@ def measured_force_mps2(
     return force
 
 
-def _speed_at(t_s: FloatArray, speed_mps: FloatArray, at_s: FloatArray) -> FloatArray:
-    """The track's speed at times ``at_s`` (nearest sample; NaN outside the track)."""
+def value_at(t_s: FloatArray, x: FloatArray, at_s: FloatArray) -> FloatArray:
+    """A track's samples ``x`` at times ``at_s``: the first sample at or after each time
+    (NaN outside the track's time span)."""
+    if t_s.size == 0:
+        return np.full(np.shape(at_s), np.nan)
     k = np.clip(np.searchsorted(t_s, at_s - 1e-6), 0, t_s.size - 1)
     inside = (at_s >= t_s[0] - 1e-6) & (at_s <= t_s[-1] + 1e-6)
-    return np.where(inside, speed_mps[k], np.nan)
+    return np.where(inside, x[k], np.nan)
 
 
 def resolved_quantiles(

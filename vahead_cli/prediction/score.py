@@ -17,7 +17,12 @@ import pandas as pd
 
 from vahead_cli.errors import VaheadError
 from vahead_cli.estimation.pipeline import DriveResult
-from vahead_cli.prediction.predict import PREDICTION_COLUMNS, DrivePrediction, target_positions_m
+from vahead_cli.prediction.predict import (
+    PREDICTION_COLUMNS,
+    DrivePrediction,
+    target_positions_m,
+    value_at,
+)
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -36,14 +41,6 @@ def _track_lookup(
         speed = np.where(tr.valid, tr.speed_mps, np.nan)
         out.setdefault(tr.target_id, []).append((tr.t_s, speed, pos[tr.start : tr.stop]))
     return out
-
-
-def _at(t_s: FloatArray, x: FloatArray, at_s: FloatArray) -> FloatArray:
-    if t_s.size == 0:
-        return np.full(at_s.shape, np.nan)
-    k = np.clip(np.searchsorted(t_s, at_s - 1e-6), 0, t_s.size - 1)
-    inside = (at_s >= t_s[0] - 1e-6) & (at_s <= t_s[-1] + 1e-6)
-    return np.where(inside, x[k], np.nan)
 
 
 def hindsight_samples(
@@ -78,9 +75,9 @@ def hindsight_samples(
         if not rows.any():
             continue
         for seg_t, speed, pos in segments:
-            start[rows] = np.fmax(start[rows], _at(seg_t, speed, t[rows]))
-            actual[rows] = np.fmax(actual[rows], _at(seg_t, speed, at[rows]))
-            where[rows] = np.fmax(where[rows], _at(seg_t, pos, at[rows]))
+            start[rows] = np.fmax(start[rows], value_at(seg_t, speed, t[rows]))
+            actual[rows] = np.fmax(actual[rows], value_at(seg_t, speed, at[rows]))
+            where[rows] = np.fmax(where[rows], value_at(seg_t, pos, at[rows]))
     on_climb = np.zeros(t.size, dtype=bool)
     for row in climbs.itertuples(index=False):
         rows = ids == str(row.target_id)
