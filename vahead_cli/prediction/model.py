@@ -7,9 +7,10 @@ Per unit of mass, with the lumped values the robust method identifies (docs/accu
 C_air = ρC_dA/(2m) [1/m], c_r the effective rolling resistance, δ the rotating-inertia share,
 f = F_w/m the specific wheel force. The driver picks f:
 
-- cruise: f = load + (v_set − v)/τ — a proportional speed controller towards the set speed,
-  limited to [0, f_max(v)]: below the set speed it is full power, where holding needs no fuel
-  it coasts (f = 0);
+- cruise: f = f_held + (v_set − v)/τ — a proportional speed controller towards the set
+  speed on top of the force it holds, f_held, which follows the road load with a lag (a cruise
+  control does not know the grade) and starts from the measured force; limited to
+  [0, f_max(v)]: well below the set speed it is full power; above it the truck coasts (f = 0);
 - full power: f_max(v) = min(p / v, f_cap), p = P/m the specific power of the full-power
   envelope (constant power through an automated gearbox) and f_cap its low-speed force cap;
 - descent: above the hold speed v_hold the brakes hold it: f = min(f, load + (v_hold − v)/τ).
