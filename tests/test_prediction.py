@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +20,13 @@ from vahead_cli.prediction.predict import (
     DrivePrediction,
     resolved_quantiles,
 )
-from vahead_cli.prediction.score import climb_errors, error_table, hindsight_samples
+from vahead_cli.prediction.score import (
+    ERROR_COLUMNS,
+    climb_errors,
+    error_table,
+    hindsight_samples,
+    hindsight_tables,
+)
 from vahead_cli.readers import read_drive
 from vahead_cli.simulate import (
     DriverParams,
@@ -159,3 +166,18 @@ def test_scoring_refuses_a_table_without_its_columns(
     broken = prediction.predictions.rename(columns={"horizon_s": "h"})
     with pytest.raises(VaheadError, match="horizon_s"):
         hindsight_samples(broken, prediction.climbs, drive[0])
+
+
+def test_a_drive_without_predictions_gives_empty_tables(
+    drive: tuple[DriveResult, pd.DataFrame],
+) -> None:
+    result = drive[0]
+    # Without the own vehicle's grade there is no road ahead: no prediction, no climb.
+    data = result.frame.data.drop(columns=["road_grade_pct"])
+    blind = replace(result, frame=replace(result.frame, data=data))
+    empty = predict_drive(blind)
+    assert tuple(empty.predictions.columns) == PREDICTION_COLUMNS
+    assert len(empty.predictions) == 0 and len(empty.climbs) == 0
+    tables = hindsight_tables(result, empty)
+    assert tuple(tables["measured"].columns) == ERROR_COLUMNS
+    assert np.isnan(tables["climbs"]["min_speed_mae_kmh"].iloc[0])

@@ -28,6 +28,8 @@ FloatArray = npt.NDArray[np.float64]
 
 #: m/s to km/h, for the tables (the issue's targets are in km/h).
 KMH_PER_MPS = 3.6
+#: Columns of :func:`error_table`.
+ERROR_COLUMNS = ("predictor", "horizon_s", "samples", "n", "mae_kmh", "band_coverage")
 
 
 def _track_lookup(
@@ -150,7 +152,7 @@ def error_table(
                         ),
                     }
                 )
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows, columns=list(ERROR_COLUMNS))
 
 
 def climb_errors(climbs: pd.DataFrame) -> dict[str, float]:
