@@ -29,8 +29,9 @@ from test_report import (
     default_truth,
     write_run,
 )
-from vahead_cli.report import PREDICTION_COLUMNS, load_run, read_extras
+from vahead_cli.prediction.predict import PREDICTION_COLUMNS
 from vahead_cli.report import figures as figs
+from vahead_cli.report import load_run, read_extras
 from vahead_cli.report.load import RunData
 from vahead_cli.report.tables import RunExtras
 
@@ -304,7 +305,7 @@ def _prediction_tables(run: RunData) -> tuple[pd.DataFrame, pd.DataFrame]:
         for horizon in (10, 30, 60, 120):
             speed = 22.0 - 0.02 * horizon
             rows.append([issued, tid, horizon, speed, speed - 1.5, speed + 40.0])
-    predictions = pd.DataFrame(rows, columns=list(PREDICTION_COLUMNS["predictions"]))
+    predictions = pd.DataFrame(rows, columns=list(PREDICTION_COLUMNS))
     climbs = pd.DataFrame(
         {
             "target_id": ["17", "23"],

@@ -28,6 +28,7 @@ from vahead_cli.report.tables import (
     run_warnings,
 )
 from vahead_cli.runfolder.files import write_bytes_atomic
+from vahead_cli.runfolder.predictions import CLIMBS_FILE, PREDICTIONS_FILE, read_predictions
 from vahead_cli.runfolder.results import read_results
 
 #: Every figure file stem the report may write besides ``target_<id>`` (stale ones are
@@ -41,27 +42,6 @@ FIGURE_NAMES: Final = (
     "sensitivity",
     "predictions",
 )
-#: The columns of DIR/predictions.csv and DIR/climbs.csv (docs/DESIGN.md).
-PREDICTION_COLUMNS: Final = {
-    "predictions": (
-        "t_s",
-        "target_id",
-        "horizon_s",
-        "predicted_speed_mps",
-        "predicted_speed_low_mps",
-        "predicted_speed_high_mps",
-    ),
-    "climbs": (
-        "target_id",
-        "climb_start_m",
-        "climb_end_m",
-        "issued_t_s",
-        "predicted_min_speed_mps",
-        "predicted_min_at_m",
-        "actual_min_speed_mps",
-        "actual_min_at_m",
-    ),
-}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -141,7 +121,7 @@ def read_extras(run_dir: Path) -> RunExtras:
     """The cards, truth quantities and prediction tables of a run folder (:class:`RunExtras`).
 
     results.json was checked by :func:`load_run`; predictions.csv and climbs.csv are read
-    when both exist.
+    (through :mod:`vahead_cli.runfolder.predictions`) when both exist.
 
     Raises
     ------
@@ -149,24 +129,10 @@ def read_extras(run_dir: Path) -> RunExtras:
         A file cannot be read, or a prediction table lacks a column of docs/DESIGN.md.
     """
     doc = read_results(run_dir / "results.json").to_json()
-    tables = {}
-    for name, columns in PREDICTION_COLUMNS.items():
-        path = run_dir / f"{name}.csv"
-        if not path.is_file():
-            return run_extras(doc)
-        try:
-            frame = pd.read_csv(
-                path, dtype={"target_id": str}, keep_default_na=False, na_values=[""]
-            )
-        except (OSError, ValueError) as err:
-            raise ResultsError(f"{path}: cannot be read ({err})") from err
-        missing = [c for c in columns if c not in frame]
-        if missing:
-            raise ResultsError(
-                f"{path}: column(s) {', '.join(missing)} missing; has {', '.join(frame.columns)}"
-            )
-        tables[name] = frame
-    return run_extras(doc, predictions=tables["predictions"], climbs=tables["climbs"])
+    if not all((run_dir / name).is_file() for name in (PREDICTIONS_FILE, CLIMBS_FILE)):
+        return run_extras(doc)
+    prediction = read_predictions(run_dir)
+    return run_extras(doc, predictions=prediction.predictions, climbs=prediction.climbs)
 
 
 def _store(run: RunData, files: dict[Path, bytes]) -> None:
@@ -189,7 +155,6 @@ def _store(run: RunData, files: dict[Path, bytes]) -> None:
 
 __all__ = [
     "FIGURE_NAMES",
-    "PREDICTION_COLUMNS",
     "RenderResult",
     "RunData",
     "RunExtras",

@@ -34,6 +34,8 @@ DATA_FILES = (
     "confusion.csv",
     "sensitivity.json",
     "sensitivity.csv",
+    "predictions.csv",
+    "climbs.csv",
 )
 #: The files a run folder holds (analyze, validate, sensitivity and the report write them).
 RUN_FILES = (
@@ -44,6 +46,8 @@ RUN_FILES = (
     "confusion.csv",
     "sensitivity.json",
     "sensitivity.csv",
+    "predictions.csv",
+    "climbs.csv",
     "report.html",
     "errors.md",
     "errors.csv",

@@ -16,7 +16,7 @@ import pandas as pd
 
 from vahead_cli.errors import ResultsError
 from vahead_cli.prediction.predict import CLIMB_COLUMNS, PREDICTION_COLUMNS, DrivePrediction
-from vahead_cli.runfolder.results import make_run_dir, write_csv_atomic
+from vahead_cli.runfolder.files import make_run_dir, write_csv_atomic
 
 PREDICTIONS_FILE = "predictions.csv"
 CLIMBS_FILE = "climbs.csv"
@@ -62,9 +62,12 @@ def _read(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:
         raise ResultsError(f"{path}: no such file") from err
     except (OSError, ValueError, pd.errors.ParserError) as err:
         raise ResultsError(f"{path}: cannot be read as CSV ({err})") from err
-    if list(table.columns) != list(columns):
+    missing = [c for c in columns if c not in table.columns]
+    if missing or list(table.columns) != list(columns):
+        what = f"column(s) {', '.join(missing)} missing" if missing else "columns in another order"
         raise ResultsError(
-            f"{path}: columns {', '.join(map(str, table.columns))}; expected {', '.join(columns)}"
+            f"{path}: {what}; has {', '.join(map(str, table.columns))}, "
+            f"expected {', '.join(columns)}"
         )
     try:
         return _contract(table, columns, str(path))
