@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from vahead_cli.apps.batch import BatchOptions, LogTask, run_batch, run_log
+from vahead_cli.apps.options import JobOptions
 
 
 def generate(folder: Path, n_logs: int) -> Path:
@@ -167,7 +168,7 @@ def main() -> None:
     fleet = generate(work, args.logs)
     warm_up()  # this process too: the in-process runs must not pay the imports either
     # Fleet logs have no truth beside them: the simulator's truth files are not used.
-    options = BatchOptions(report=args.report, truth_beside=False)
+    options = BatchOptions(job=JobOptions(report=args.report), truth_beside=False)
     print(f"per-log report: {'yes' if args.report else 'no (--no-report)'}; best of {args.repeat}")
 
     setups = [("local", 1), ("local", 2), ("dask", 1), ("dask", 2)]

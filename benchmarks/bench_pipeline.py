@@ -328,6 +328,7 @@ def run_stage(stage: str, log: Path, repeat: int) -> dict[str, float]:
         import shutil
 
         from vahead_cli.apps.jobs import analyze_log
+        from vahead_cli.apps.options import JobOptions
 
         variant = stage.split(":", 1)[1] if ":" in stage else ""
         target = WORK / f"{log.name}.analyze"
@@ -335,11 +336,11 @@ def run_stage(stage: str, log: Path, repeat: int) -> dict[str, float]:
         def analyze() -> None:
             shutil.rmtree(target, ignore_errors=True)
             if variant == "":
-                analyze_log([log], target)  # the CLI's defaults: --method vahead, report
+                analyze_log([log], target)  # the CLI's defaults: --method robust, report
             elif variant == "noreport":
-                analyze_log([log], target, report=False)
+                analyze_log([log], target, JobOptions(report=False))
             else:
-                analyze_log([log], target, method=variant)
+                analyze_log([log], target, JobOptions(method=variant))
 
         out["before_mb"] = _rss_mb()
         out["s"] = _best_of(repeat, analyze)

@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from vahead_cli.apps.validation import load_vehicle_file, validate_frame
+from vahead_cli.apps.validation import validate_frame
+from vahead_cli.apps.vehicle import load_vehicle_file
 from vahead_cli.readers import read_drive
 from vahead_cli.simulate import load_scenario, simulate, write_drive
 
@@ -65,7 +66,7 @@ def main() -> None:
                 ego = json.loads(Path(written.truth_json).read_text())["ego"]
                 vehicle = load_vehicle_file(_vehicle_file(folder / f"{name}.toml", ego))
                 frame = read_drive([Path(written.path)], need_truth=True)
-                run = validate_frame(frame, vehicle=vehicle, detector="vahead")
+                run = validate_frame(frame, vehicle=vehicle, method="robust")
                 result = run.result.tracks[0]
                 track, t = result.track, result.track.t_s
                 coasting = run.estimates["true_coasting"].to_numpy()

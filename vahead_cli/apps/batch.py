@@ -39,8 +39,7 @@ import sys
 import tempfile
 import time
 import uuid
-from collections import deque
-from collections.abc import Callable, Generator, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Final, Literal, TextIO
@@ -48,13 +47,16 @@ from typing import Any, Final, Literal, TextIO
 import pandas as pd
 
 from vahead_cli import __version__
-from vahead_cli.errors import (
-    InputFileError,
-    MissingExtraError,
-    ResultsError,
-    VaheadError,
+from vahead_cli.apps.executor import (
+    ExecutorSettings,
+    connect_scheduler,
+    execute,
+    one_line,
+    require_extra,
 )
-from vahead_cli.readers.detect import CAN_FORMATS, LOG_SUFFIXES, detect_format
+from vahead_cli.apps.logs import group_drives, is_log_folder, walk_logs
+from vahead_cli.apps.options import METHOD_ALIASES, JobOptions, detector_of, method_name
+from vahead_cli.errors import InputFileError, ResultsError, VaheadError
 from vahead_cli.runfolder.results import check_run_dir, write_bytes_atomic
 
 Status = Literal["ok", "failed", "error"]
@@ -112,34 +114,8 @@ LOG_COLUMNS: Final[dict[str, str]] = {
     "error": "string",
 }
 
-#: Part of the name of files beside a log that are never logs themselves: the simulator's
-#: truth (``drive.truth.json``, ``drive.truth.csv[.gz]``).
-_COMPANION_MARK: Final = ".truth."
-#: Suffixes that mark a file as meant to be a log: such a file is taken even when its first
-#: bytes are not a known format, so a corrupt or empty log is reported instead of ignored.
-#: Only suffixes that mean nothing else (not ``.asc`` or ``.log``, which also name PGP
-#: signatures and text logs: ASC and candump files are recognised by their content).
-_LOG_LIKE_SUFFIXES: Final = (
-    ".mcap",
-    ".bag",
-    ".db3",
-    ".mf4",
-    ".blf",
-    ".csv",
-    ".tsv",
-    ".csv.gz",
-    ".csv.bz2",
-    ".csv.xz",
-    ".csv.zst",
-)
-#: Suffixes taken off a file name to find the drive it belongs to (``drive42.mf4`` → drive42).
-_STEM_SUFFIXES: Final = tuple(
-    sorted({*_LOG_LIKE_SUFFIXES, *(s.lower() for s in LOG_SUFFIXES), ".asc", ".log"}, key=len)
-)[::-1]
 #: Characters kept in a run folder name; anything else becomes ``_``.
 _UNSAFE_NAME_CHARS: Final = re.compile(r"[^A-Za-z0-9._-]+")
-#: Formats whose messages carry calendar time, so a CAN log of the same drive merges on it.
-_CLOCKED_FORMATS: Final = ("mcap", "ros1", "ros2")
 _TMP_PREFIX: Final = ".tmp-"
 _OLD_PREFIX: Final = ".old-"
 
@@ -154,37 +130,25 @@ class BatchSettings:
     manifest_interval_s: float = 1.0
     #: Least time between two progress redraws [s]: five a second reads as live.
     progress_interval_s: float = 0.2
-    #: Logs in flight per worker process of the local pool: 2 keeps every process busy
-    #: while the parent gathers a result, and bounds what a crashed pool takes down.
-    pool_window_per_worker: int = 2
-    #: How long to wait for a Dask scheduler to answer [s]: a scheduler on the network
-    #: answers in milliseconds; ten seconds covers a loaded one without hanging a script.
-    connect_timeout_s: float = 10.0
     #: Longest run-folder name [characters] before the hash suffix: well under the 255-byte
     #: limit of common file systems, with room for the temporary-folder prefix.
     max_name_chars: int = 96
+    #: The pool and the Dask connection.
+    executor: ExecutorSettings = field(default_factory=ExecutorSettings)
+
+
+#: The per-log options of a batch that is given none: ``vahead analyze``'s defaults.
+_ANALYZE_DEFAULTS: Final = JobOptions()
 
 
 @dataclass(frozen=True, kw_only=True)
 class BatchOptions:
-    """How every log of a batch is analysed (the options of ``vahead analyze``)."""
+    """How every log of a batch is analysed."""
 
-    #: Signal map (TOML), or None for the built-in map.
-    signal_map: Path | None = None
-    #: Estimation method (``vahead_cli.estimation.methods``); the default of ``vahead analyze``.
-    method: str = "vahead"
-    #: Situation detector (``thesis`` or ``slettengren``), as ``vahead analyze --detector``.
-    detector: str = "thesis"
-    #: CAN databases for CAN logs, before vahead's J1939 DBC.
-    dbc: tuple[Path, ...] = ()
-    #: Draw each log's figures and report.html (the costly part of a short log).
-    report: bool = True
+    #: The options of ``vahead analyze`` (method, map, DBC, vehicle file, report, ...).
+    job: JobOptions = _ANALYZE_DEFAULTS
     #: Use ``<log>.truth.json`` beside a log when it exists (simulated drives).
     truth_beside: bool = True
-    #: Read the intact part of truncated MCAP logs instead of failing them.
-    recover: bool = False
-    #: Vehicle file of the targets' known parameters (``vahead analyze --vehicle``), or None.
-    vehicle_file: Path | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -221,21 +185,14 @@ class LogTask:
     """What a worker needs to analyse one log: small, picklable, absolute paths only."""
 
     #: The files of the drive, the message log first.
-    log_paths: tuple[str, ...]
+    log_paths: tuple[Path, ...]
     log: str
     run: str
-    runs_dir: str
-    signal_map: str | None
-    method: str
-    report: bool
-    truth_beside: bool
-    recover: bool = False
-    detector: str = "thesis"
-    dbc: tuple[str, ...] = ()
-    vehicle_file: str | None = None
+    runs_dir: Path
+    options: BatchOptions = BatchOptions()
 
     @property
-    def log_path(self) -> str:
+    def log_path(self) -> Path:
         """The drive's main file (named in messages)."""
         return self.log_paths[0]
 
@@ -256,6 +213,8 @@ class BatchResult:
     #: Where the logs ran, in words ("2 local processes", "Dask scheduler tcp://…").
     runner: str
     paths: tuple[Path, ...] = field(default_factory=tuple)
+    #: What the batch noticed besides the logs (a Dask worker of another vahead version).
+    notes: tuple[str, ...] = ()
 
     @property
     def skipped(self) -> int:
@@ -325,9 +284,9 @@ def discover_logs(
         p = Path(os.path.abspath(given))
         if not p.exists():
             raise InputFileError(f"{given}: no such file or folder")
-        if p.is_dir() and not _is_bag_folder(p):
+        if p.is_dir() and not is_log_folder(p):
             roots.append(p)
-            found += list(_walk(p, excluded))
+            found += list(walk_logs(p, exclude=excluded))
         else:
             roots.append(p.parent)
             found.append(p)
@@ -362,53 +321,6 @@ def discover_logs(
     return logs
 
 
-def group_drives(paths: Sequence[Path]) -> list[list[Path]]:
-    """The drives among ``paths``: one per file, except CAN logs that go with a message log.
-
-    A CAN log (MDF 4, BLF, ASC, candump) in the same folder and with the same stem as a
-    message log with a calendar clock (MCAP, ROS 1/2 bag) is the own truck's bus of that drive
-    (``drive42.mcap`` + ``drive42.mf4``) and is read with it, as ``vahead analyze`` merges the
-    files it is given. A CSV has only relative time and stays alone; a CAN log without such a
-    partner is a drive of its own.
-
-    Returns
-    -------
-    list of list of Path
-        Per drive its files, the message log first, in the order of ``paths``.
-    """
-    formats = {p: _format_or_none(p) for p in paths}
-    groups: dict[tuple[Path, str], list[Path]] = {}
-    for p in paths:
-        if p.is_file():
-            groups.setdefault((p.parent, _stem(p.name)), []).append(p)
-    attached: dict[Path, list[Path]] = {}
-    for members in groups.values():
-        can = [p for p in members if formats[p] in CAN_FORMATS]
-        clocked = [p for p in members if formats[p] in _CLOCKED_FORMATS]
-        if can and clocked:
-            for p in clocked:
-                attached[p] = can
-    with_partner = {c for cans in attached.values() for c in cans}
-    return [[p, *attached.get(p, [])] for p in paths if p not in with_partner]
-
-
-def _format_or_none(path: Path) -> str | None:
-    if path.is_dir():
-        return "ros2"
-    try:
-        return detect_format(path)
-    except InputFileError:
-        return None
-
-
-def _stem(name: str) -> str:
-    lower = name.lower()
-    for suffix in _STEM_SUFFIXES:
-        if lower.endswith(suffix):
-            return name[: -len(suffix)]
-    return name
-
-
 def run_name(log: str, *, settings: BatchSettings = BatchSettings()) -> str:
     """The run-folder name of a log: its relative path made file-name safe, plus a hash.
 
@@ -419,45 +331,6 @@ def run_name(log: str, *, settings: BatchSettings = BatchSettings()) -> str:
     readable = _UNSAFE_NAME_CHARS.sub("_", log.replace("/", "__")).strip("._") or "log"
     digest = hashlib.sha1(log.encode("utf-8")).hexdigest()[:8]
     return f"{readable[: settings.max_name_chars]}-{digest}"
-
-
-def _is_bag_folder(p: Path) -> bool:
-    return (p / "metadata.yaml").is_file()
-
-
-def _is_run_folder(p: Path) -> bool:
-    return (p / "results.json").is_file() and (p / "estimates.csv").is_file()
-
-
-def _walk(root: Path, excluded: Sequence[Path]) -> Iterator[Path]:
-    for dirpath, dirnames, filenames in os.walk(root):
-        here = Path(dirpath)
-        keep = []
-        for d in sorted(dirnames):
-            sub = here / d
-            if d.startswith(".") or sub.resolve() in excluded or _is_run_folder(sub):
-                continue
-            if _is_bag_folder(sub):
-                yield sub
-                continue
-            keep.append(d)
-        dirnames[:] = keep
-        for name in sorted(filenames):
-            if name.startswith(".") or _COMPANION_MARK in name.lower():
-                continue
-            path = here / name
-            if _is_log_file(path):
-                yield path
-
-
-def _is_log_file(path: Path) -> bool:
-    if path.name.lower().endswith(_LOG_LIKE_SUFFIXES):
-        return True
-    try:
-        fmt = detect_format(path)
-    except InputFileError:
-        return False
-    return fmt != "csv"
 
 
 def _size_mtime(path: Path) -> tuple[int, int]:
@@ -489,28 +362,18 @@ def run_log(task: LogTask) -> Record:
         ``log``, ``run``, ``status``, ``error``, ``error_type``, ``rows`` (the fleet-table
         rows of its targets), ``drive_duration_s`` [s] and ``wall_s`` [s]: plain values only.
     """
-    from vahead_cli.apps.jobs import analyze_log, truth_beside
+    from vahead_cli.apps.jobs import analyze_log
+    from vahead_cli.apps.logs import truth_beside
 
     started = time.perf_counter()
-    runs_dir = Path(task.runs_dir)
+    runs_dir = task.runs_dir
     final = runs_dir / task.run
     tmp: Path | None = None
     try:
         runs_dir.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f"{_TMP_PREFIX}{task.run}-", dir=runs_dir))
-        truth = truth_beside(Path(task.log_path)) if task.truth_beside else None
-        job = analyze_log(
-            [Path(p) for p in task.log_paths],
-            tmp,
-            signal_map=Path(task.signal_map) if task.signal_map else None,
-            truth=truth,
-            method=task.method,
-            detector=task.detector,
-            vehicle_file=Path(task.vehicle_file) if task.vehicle_file else None,
-            recover=task.recover,
-            report=task.report,
-            dbc=[Path(p) for p in task.dbc],
-        )
+        truth = truth_beside(task.log_path) if task.options.truth_beside else None
+        job = analyze_log(list(task.log_paths), tmp, task.options.job, truth=truth)
         _replace_folder(tmp, final)
         tmp = None
         doc = job.document
@@ -526,7 +389,7 @@ def run_log(task: LogTask) -> Record:
         return _record(
             task,
             status="failed",
-            error=_one_line(message),
+            error=one_line(message),
             error_type=type(err).__name__,
             wall_s=time.perf_counter() - started,
         )
@@ -534,7 +397,7 @@ def run_log(task: LogTask) -> Record:
         return _record(
             task,
             status="error",
-            error=_one_line(f"{task.log_path}: {type(err).__name__}: {err}"),
+            error=one_line(f"{task.log_path}: {type(err).__name__}: {err}"),
             error_type=type(err).__name__,
             wall_s=time.perf_counter() - started,
         )
@@ -575,10 +438,6 @@ def _replace_folder(tmp: Path, final: Path) -> None:
     os.replace(tmp, final)
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
-
-
-def _one_line(text: str) -> str:
-    return " ".join(text.split())
 
 
 def _num(x: object) -> float | None:
@@ -658,188 +517,11 @@ def _str_or_none(x: object) -> str | None:
     return None if x is None else str(x)
 
 
-# --------------------------------------------------------------------------- runners
-
-
-def _error_record(task: LogTask, reason: str, error_type: str) -> Record:
-    return _record(task, status="error", error=_one_line(reason), error_type=error_type)
-
-
-def run_inline(
-    tasks: Sequence[LogTask], task_fn: TaskFunction = run_log
-) -> Generator[Record, None, None]:
-    """Run the tasks one after another in this process (``--jobs 1``)."""
-    for task in tasks:
-        yield task_fn(task)
-
-
-def run_pool(
-    tasks: Sequence[LogTask],
-    jobs: int,
-    task_fn: TaskFunction = run_log,
-    *,
-    settings: BatchSettings = BatchSettings(),
-) -> Generator[Record, None, None]:
-    """Run the tasks in a pool of ``jobs`` worker processes; records in completion order.
-
-    At most ``jobs × pool_window_per_worker`` logs are in flight. When a worker process dies
-    the pool is broken and every log in flight fails with it: the pool is restarted and those
-    logs are re-run one at a time, so only the log that kills a worker again is recorded, as
-    status ``"error"``.
-    """
-    from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-    from concurrent.futures.process import BrokenProcessPool
-
-    pending = deque(tasks)
-    suspects: deque[LogTask] = deque()
-    window = max(1, jobs * settings.pool_window_per_worker)
-    pool = ProcessPoolExecutor(max_workers=jobs)
-    inflight: dict[Future[Record], tuple[LogTask, bool]] = {}
-    try:
-        while pending or suspects or inflight:
-            if suspects:
-                if not inflight:
-                    task = suspects.popleft()
-                    inflight[pool.submit(task_fn, task)] = (task, True)
-            else:
-                while pending and len(inflight) < window:
-                    task = pending.popleft()
-                    inflight[pool.submit(task_fn, task)] = (task, False)
-            done, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
-            broken = False
-            for fut in done:
-                task, alone = inflight.pop(fut)
-                try:
-                    yield fut.result()
-                except BrokenProcessPool:
-                    broken = True
-                    if alone:
-                        yield _error_record(
-                            task,
-                            f"{task.log_path}: the worker process died while analysing this "
-                            "log (killed by the system, e.g. out of memory, or crashed)",
-                            "WorkerDied",
-                        )
-                    else:
-                        suspects.append(task)
-                except Exception as err:
-                    yield _error_record(
-                        task, f"{task.log_path}: {type(err).__name__}: {err}", type(err).__name__
-                    )
-            if broken:
-                rest, _ = wait(list(inflight))
-                for fut in rest:
-                    task, _alone = inflight.pop(fut)
-                    if fut.exception() is None:
-                        yield fut.result()
-                    else:
-                        suspects.append(task)
-                pool.shutdown(wait=True, cancel_futures=True)
-                pool = ProcessPoolExecutor(max_workers=jobs)
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
-
-
-def connect_scheduler(
-    address: str, *, settings: BatchSettings = BatchSettings()
-) -> Any:  # distributed.Client; Any keeps distributed out of the import-time types
-    """A ``distributed.Client`` of the scheduler at ``address`` whose workers can run vahead.
-
-    Raises
-    ------
-    MissingExtraError
-        dask/distributed are not installed (the ``[fleet]`` extra).
-    VaheadError
-        Nothing answers at ``address``, or its workers cannot import ``vahead_cli``.
-    """
-    distributed = _require("distributed", "vahead batch --scheduler")
-    _require("dask", "vahead batch --scheduler")
-    from distributed.comm.addressing import parse_address, parse_host_port
-
-    try:
-        # Checked first: a Client given a malformed address fails, then blocks for 20 s in
-        # its __del__ and prints a traceback while the process exits.
-        scheme, location = parse_address(address)
-        if scheme in ("tcp", "tls"):
-            parse_host_port(location)
-    except ValueError as err:
-        raise VaheadError(
-            f"--scheduler {address}: not a scheduler address ({err}); expected tcp://host:port"
-        ) from err
-    try:
-        client = distributed.Client(
-            address, timeout=f"{settings.connect_timeout_s}s", set_as_default=False
-        )
-    except (OSError, TimeoutError, ValueError) as err:
-        raise VaheadError(
-            f"--scheduler {address}: no Dask scheduler answers there within "
-            f"{settings.connect_timeout_s:g} s ({_one_line(str(err)) or type(err).__name__}); "
-            "start one with 'dask scheduler' (see docs/fleet.md)"
-        ) from err
-    try:
-        versions = client.run(_worker_version)
-    except Exception as err:
-        client.close()
-        raise VaheadError(
-            f"--scheduler {address}: its workers cannot run vahead ({type(err).__name__}: "
-            f"{_one_line(str(err))}); install vahead_cli[fleet] on every worker"
-        ) from err
-    other = sorted({v for v in versions.values() if v != __version__})
-    if other:
-        print(
-            f"vahead batch: warning: workers run vahead {', '.join(other)}, this is {__version__}",
-            file=sys.stderr,
-        )
-    return client
-
-
-def _worker_version() -> str:
-    return __version__
-
-
-def run_dask(
-    tasks: Sequence[LogTask], client: Any, task_fn: TaskFunction = run_log
-) -> Generator[Record, None, None]:
-    """Run the tasks on a Dask cluster, one task per log; records in completion order.
-
-    Every task is a call of ``task_fn`` on a :class:`LogTask`; its result is the small record
-    (never a frame). A task whose worker died more often than the scheduler allows
-    (``KilledWorker``) or that was lost gives a status ``"error"`` record.
-    """
-    distributed = _require("distributed", "vahead batch --scheduler")
-    batch_id = uuid.uuid4().hex[:12]
-    by_key: dict[str, LogTask] = {}
-    futures = []
-    for task in tasks:
-        key = f"vahead-batch-{batch_id}-{task.run}"
-        by_key[key] = task
-        futures.append(client.submit(task_fn, task, key=key, pure=False))
-    try:
-        for fut in distributed.as_completed(futures, loop=client.loop):
-            task = by_key[fut.key]
-            try:
-                record = fut.result()
-            except Exception as err:
-                record = _error_record(
-                    task,
-                    f"{task.log_path}: task failed on the cluster: {type(err).__name__}: {err}",
-                    type(err).__name__,
-                )
-            fut.release()
-            yield record
-    finally:
-        for fut in futures:
-            if not fut.done():
-                fut.cancel()
-
-
-def _require(module: str, purpose: str) -> Any:
-    import importlib
-
-    try:
-        return importlib.import_module(module)
-    except ImportError as err:
-        raise MissingExtraError("fleet", module, purpose) from err
+def _failed(task: LogTask, reason: str, error_type: str) -> Record:
+    """The record of a log whose worker died or whose task was lost (:func:`execute`)."""
+    return _record(
+        task, status="error", error=one_line(f"{task.log_path}: {reason}"), error_type=error_type
+    )
 
 
 # --------------------------------------------------------------------------- manifest
@@ -859,7 +541,7 @@ def load_manifest(path: Path) -> dict[str, dict[str, Any]]:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
         raise ResultsError(
-            f"{path}: unreadable batch manifest ({_one_line(str(err))}); delete it or run "
+            f"{path}: unreadable batch manifest ({one_line(err)}); delete it or run "
             "without --resume"
         ) from err
     logs = doc.get("logs") if isinstance(doc, dict) else None
@@ -888,15 +570,17 @@ def write_manifest(path: Path, entries: Mapping[str, Mapping[str, Any]]) -> None
 
 def _options_key(options: BatchOptions) -> dict[str, Any]:
     """What a run folder depends on besides its input: compared on ``--resume``."""
+    job = options.job
+    method = method_name(job.method)
     return {
-        "method": options.method,
-        "detector": options.detector,
-        "signal_map_sha256": _sha256(options.signal_map) if options.signal_map else None,
-        "dbc_sha256": [_sha256(p) for p in options.dbc],
-        "vehicle_sha256": _sha256(options.vehicle_file) if options.vehicle_file else None,
-        "report": options.report,
+        "method": method,
+        "detector": detector_of(method),
+        "signal_map_sha256": _sha256(job.signal_map) if job.signal_map else None,
+        "dbc_sha256": [_sha256(p) for p in job.dbc],
+        "vehicle_sha256": _sha256(job.vehicle_file) if job.vehicle_file else None,
+        "report": job.report,
         "truth_beside": options.truth_beside,
-        "recover": options.recover,
+        "recover": job.recover,
     }
 
 
@@ -943,6 +627,9 @@ def _resumed_record(
         return None
     if entry.get("parts") != [str(p) for p in log.parts]:
         return None
+    # A manifest of an older version names the robust method by its old name.
+    method = str(entry.get("method"))
+    entry = {**entry, "method": METHOD_ALIASES.get(method, method)}
     compared = ("method", "detector", "signal_map_sha256", "dbc_sha256", "vehicle_sha256")
     for key in (*compared, "truth_beside", "recover"):
         if entry.get(key) != options_key[key]:
@@ -1032,7 +719,7 @@ def table_parquet(frame: pd.DataFrame) -> bytes:
     MissingExtraError
         pyarrow is not installed (the ``[fleet]`` extra).
     """
-    _require("pyarrow", "the fleet table targets.parquet")
+    require_extra("pyarrow", "the fleet table targets.parquet")
     buffer = io.BytesIO()
     frame.to_parquet(buffer, engine="pyarrow", index=False)
     return buffer.getvalue()
@@ -1127,14 +814,6 @@ def _is_terminal(stream: TextIO) -> bool:
 # --------------------------------------------------------------------------- the batch
 
 
-def default_jobs() -> int:
-    """Worker processes by default: the cores this process may run on."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not on Linux
-        return max(1, os.cpu_count() or 1)
-
-
 def run_batch(
     paths: Sequence[str | Path],
     out_dir: str | Path,
@@ -1188,77 +867,83 @@ def run_batch(
         The manifest is corrupt (with ``resume``), another batch writes to ``out_dir``, or
         the outputs cannot be written.
     """
-    from vahead_cli.apps.jobs import estimator_name
-    from vahead_cli.apps.validation import load_vehicle_file
-    from vahead_cli.estimation.methods import get_estimator
-    from vahead_cli.readers import load_signal_map
-
     out = Path(os.path.abspath(out_dir))
     if out.exists() and not out.is_dir():
         raise InputFileError(f"--out {out_dir}: exists and is not a folder")
     check_run_dir(out, files=BATCH_FILES, folders=("runs", "figures"))
     if jobs is not None and jobs < 1:
         raise VaheadError(f"--jobs {jobs}: expected a number of processes >= 1")
-    _require("pyarrow", "the fleet table targets.parquet")
-    get_estimator(estimator_name(options.method, options.detector))  # both names checked
-    smap = options.signal_map
-    if smap is not None:
-        smap = Path(os.path.abspath(smap))
-        load_signal_map(smap)
-        options = replace(options, signal_map=smap)
-    if options.dbc:
-        from vahead_cli.readers.can import load_databases
-
-        dbc = tuple(Path(os.path.abspath(p)) for p in options.dbc)
-        load_databases(list(dbc))
-        options = replace(options, dbc=dbc)
-    if options.vehicle_file is not None:
-        vehicle_file = Path(os.path.abspath(options.vehicle_file))
-        load_vehicle_file(vehicle_file)  # a bad file fails the batch once, not every log
-        options = replace(options, vehicle_file=vehicle_file)
+    require_extra("pyarrow", "the fleet table targets.parquet")
+    options = _checked_options(options)
     options_key = _options_key(options)
     logs = discover_logs(paths, exclude=[out], settings=settings)
     if resume:
         load_manifest(out / "manifest.json")  # a corrupt manifest fails before any write
-
-    client: Any = None
-    own_client = False
-    if scheduler is not None:
-        if isinstance(scheduler, str):
-            client, own_client = connect_scheduler(scheduler, settings=settings), True
-        else:
-            client = scheduler
+    client: Any = scheduler
+    notes: tuple[str, ...] = ()
+    if isinstance(scheduler, str):
+        cluster = connect_scheduler(scheduler, settings=settings.executor)
+        client, notes = cluster.client, tuple(filter(None, [cluster.warning]))
+    plan = _Plan(
+        options=options,
+        options_key=options_key,
+        jobs=jobs,
+        client=client,
+        resume=resume,
+        progress=progress,
+        task_fn=task_fn,
+        settings=settings,
+    )
     try:
-        return _run(
-            logs,
-            out,
-            options=options,
-            options_key=options_key,
-            jobs=jobs if jobs is not None else default_jobs(),
-            client=client,
-            resume=resume,
-            progress=progress,
-            task_fn=task_fn,
-            settings=settings,
-        )
+        return replace(_run(logs, out, plan), notes=notes)
     finally:
-        if own_client:
+        if isinstance(scheduler, str) and client is not None:
             client.close()
 
 
-def _run(
-    logs: Sequence[LogFile],
-    out: Path,
-    *,
-    options: BatchOptions,
-    options_key: Mapping[str, Any],
-    jobs: int,
-    client: Any,
-    resume: bool,
-    progress: bool,
-    task_fn: TaskFunction,
-    settings: BatchSettings,
-) -> BatchResult:
+def _checked_options(options: BatchOptions) -> BatchOptions:
+    """``options`` with absolute paths, every file checked once (not once per log).
+
+    Raises
+    ------
+    VaheadError
+        An unknown method, or a signal map, DBC or vehicle file that cannot be used.
+    """
+    from vahead_cli.apps.vehicle import load_vehicle_file
+    from vahead_cli.readers import load_signal_map
+
+    job = replace(options.job, method=method_name(options.job.method))
+    if job.signal_map is not None:
+        signal_map = Path(os.path.abspath(job.signal_map))
+        load_signal_map(signal_map)
+        job = replace(job, signal_map=signal_map)
+    if job.dbc:
+        from vahead_cli.readers.can import load_databases
+
+        job = replace(job, dbc=tuple(Path(os.path.abspath(p)) for p in job.dbc))
+        load_databases(list(job.dbc))
+    if job.vehicle_file is not None:
+        vehicle_file = Path(os.path.abspath(job.vehicle_file))
+        load_vehicle_file(vehicle_file)
+        job = replace(job, vehicle_file=vehicle_file)
+    return replace(options, job=replace(job, progress=False))
+
+
+@dataclass(frozen=True, kw_only=True)
+class _Plan:
+    """What :func:`run_batch` decided before the logs run."""
+
+    options: BatchOptions
+    options_key: Mapping[str, Any]
+    jobs: int | None
+    client: Any
+    resume: bool
+    progress: bool
+    task_fn: TaskFunction
+    settings: BatchSettings
+
+
+def _run(logs: Sequence[LogFile], out: Path, plan: _Plan) -> BatchResult:
     runs_dir = out / "runs"
     try:
         runs_dir.mkdir(parents=True, exist_ok=True)
@@ -1270,40 +955,41 @@ def _run(
         try:
             manifest = load_manifest(manifest_path)
         except ResultsError:
-            if resume:
+            if plan.resume:
                 raise
             manifest = {}
         by_log = {log.log: log for log in logs}
         records: list[Record] = []
         todo: list[LogTask] = []
         for log in logs:
-            entry = manifest.get(str(log.path)) if resume else None
-            previous = _resumed_record(log, entry, out, options_key)
+            entry = manifest.get(str(log.path)) if plan.resume else None
+            previous = _resumed_record(log, entry, out, plan.options_key)
             if previous is not None:
                 records.append(previous)
             else:
-                todo.append(_task(log, runs_dir, options))
-        bar = BatchProgress(len(logs), enabled=progress, interval_s=settings.progress_interval_s)
+                todo.append(_task(log, runs_dir, plan.options))
+        settings = plan.settings
+        bar = BatchProgress(
+            len(logs), enabled=plan.progress, interval_s=settings.progress_interval_s
+        )
         for record in records:
             bar.update(record)
-        if client is not None:
-            stream = run_dask(todo, client, task_fn)
-            runner = f"Dask scheduler {client.scheduler.address}"
-        elif jobs == 1 or len(todo) <= 1:
-            stream = run_inline(todo, task_fn)
-            runner = "this process"
-        else:
-            workers = min(jobs, len(todo))
-            stream = run_pool(todo, workers, task_fn, settings=settings)
-            runner = f"{workers} local processes"
+        run = execute(
+            todo,
+            plan.task_fn,
+            _failed,
+            jobs=plan.jobs,
+            client=plan.client,
+            settings=settings.executor,
+        )
         started = time.perf_counter()
         last_write = started
         dirty = False
         try:
-            for record in stream:
+            for _task_done, record in run.finished:
                 records.append(record)
                 log = by_log[record["log"]]
-                manifest[str(log.path)] = _manifest_entry(log, record, options_key)
+                manifest[str(log.path)] = _manifest_entry(log, record, plan.options_key)
                 dirty = True
                 bar.update(record)
                 now = time.perf_counter()
@@ -1311,29 +997,18 @@ def _run(
                     write_manifest(manifest_path, manifest)
                     last_write, dirty = now, False
         finally:
-            stream.close()
+            run.finished.close()
             bar.close()
             if dirty:
                 write_manifest(manifest_path, manifest)
         elapsed = time.perf_counter() - started
         write_manifest(manifest_path, manifest)
-        return _finish(out, records, analysed=len(todo), elapsed_s=elapsed, runner=runner)
+        return _finish(out, records, analysed=len(todo), elapsed_s=elapsed, runner=run.runner)
 
 
 def _task(log: LogFile, runs_dir: Path, options: BatchOptions) -> LogTask:
     return LogTask(
-        log_paths=tuple(str(p) for p in log.parts),
-        log=log.log,
-        run=log.name,
-        runs_dir=str(runs_dir),
-        signal_map=str(options.signal_map) if options.signal_map else None,
-        method=options.method,
-        report=options.report,
-        truth_beside=options.truth_beside,
-        recover=options.recover,
-        detector=options.detector,
-        dbc=tuple(str(p) for p in options.dbc),
-        vehicle_file=str(options.vehicle_file) if options.vehicle_file else None,
+        log_paths=log.parts, log=log.log, run=log.name, runs_dir=runs_dir, options=options
     )
 
 

@@ -1,8 +1,15 @@
-"""Whole jobs on files: read a log, estimate, write the run folder, draw the report.
+"""The one job skeleton: read the logs, estimate, write the run folder(s), draw the report.
 
-The CLI commands, ``vahead regress`` and ``vahead batch`` all call these, so a run folder is
-the same whichever way it was made. Nothing is written until the log has been read and
-estimated: bad input leaves no partial output.
+``vahead analyze``, ``vahead validate`` and ``vahead sensitivity`` are jobs of this skeleton
+(:func:`run_job`); ``vahead batch`` and ``vahead regress`` call the same jobs per log, so a
+run folder is the same whichever way it was made. Every job takes the same
+:class:`JobOptions` (the options ``--map``, ``--dbc``, ``--vehicle``, ``--recover``,
+``--no-report``, ``--svg`` and ``--method`` of every command). Nothing is written until the
+log has been read and every estimate computed: bad input leaves no partial output. The run
+folders are written in one place (:func:`write_folder`, through
+:func:`vahead_cli.runfolder.results.write_run`).
+
+The options and the method names are in :mod:`vahead_cli.apps.options`.
 """
 
 from __future__ import annotations
@@ -10,119 +17,224 @@ from __future__ import annotations
 import gzip
 import shutil
 import zlib
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Final, Protocol
 
+import numpy.typing as npt
 import pandas as pd
 
-from vahead_cli.apps.validation import load_vehicle_file, with_vehicle
-from vahead_cli.errors import InputFileError, OutputError, VaheadError
+from vahead_cli.apps.options import DEFAULT_OPTIONS, JobOptions, detector_of, method_name
+from vahead_cli.apps.vehicle import OwnVehicle, load_vehicle_file, with_vehicle
+from vahead_cli.errors import InputFileError, OutputError
 from vahead_cli.estimation.methods import get_estimator
-from vahead_cli.estimation.pipeline import AnalysisSettings, DriveResult, analyze_frame
+from vahead_cli.estimation.pipeline import (
+    AnalysisSettings,
+    DriveResult,
+    TrackEstimator,
+    analyze_frame,
+)
+from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.readers import read_drive
-from vahead_cli.runfolder.results import check_run_dir, write_run
+from vahead_cli.runfolder.results import (
+    WrittenRun,
+    check_run_dir,
+    write_csv_atomic,
+    write_json_atomic,
+    write_run,
+)
 from vahead_cli.runfolder.truth import load_truth
+
+#: The estimator registry's name of a method where it differs
+#: (:func:`vahead_cli.estimation.methods.get_estimator` knows the robust method as "vahead").
+_ESTIMATOR_NAMES: Final = {"robust": "vahead"}
+
+
+def estimator_of(method: str) -> TrackEstimator:
+    """The track estimator of a method (:data:`~vahead_cli.apps.options.METHODS`)."""
+    canonical = method_name(method)
+    return get_estimator(_ESTIMATOR_NAMES.get(canonical, canonical))
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunFolder:
+    """One run folder a job computed, ready to be written by :func:`write_folder`."""
+
+    result: DriveResult
+    #: Method that ran (:data:`METHODS`).
+    method: str
+    #: Sub-folder of the job's output folder; "" = the output folder itself.
+    name: str = ""
+    #: The truth document stored in results.json, and the truth file it came from (its
+    #: per-sample truth is copied beside).
+    truth: Mapping[str, Any] | None = None
+    truth_file: Path | None = None
+    #: The vehicle file whose parameters the run used (recorded in results.json).
+    vehicle_file: Path | None = None
+    #: Per-sample columns appended to estimates.csv, and warnings added to results.json.
+    extra_columns: Mapping[str, npt.ArrayLike] = field(default_factory=dict)
+    extra_warnings: tuple[str, ...] = ()
+    #: Further files of the folder: JSON documents and CSV tables by file name.
+    documents: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    tables: Mapping[str, pd.DataFrame] = field(default_factory=dict)
 
 
 @dataclass(frozen=True, kw_only=True)
 class JobOutput:
-    """What a job wrote."""
+    """What a job wrote into one run folder."""
 
     out_dir: Path
+    #: The results.json document.
     document: dict[str, Any]
     result: DriveResult
+    #: The folder's other documents (validation.json, sensitivity.json) by file name.
+    documents: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     #: Terminal text of the error tables (None without truth or without the report).
     error_text: str | None = None
 
 
-def truth_beside(log: Path) -> Path | None:
-    """``<log without suffix>.truth.json`` when it exists (the simulator writes it there)."""
-    base = log.name
-    for suffix in (".csv.gz", ".mcap", ".bag", ".csv", ".db3", ".mf4", ".MF4", ".blf"):
-        if base.endswith(suffix):
-            base = base[: -len(suffix)]
-            break
-    candidate = log.parent / f"{base}.truth.json"
-    return candidate if candidate.exists() else None
+class Job(Protocol):
+    """One kind of job: what it checks before reading and what it computes from the drive."""
+
+    @property
+    def need_truth(self) -> bool:
+        """Read the own vehicle's CAN truth columns too (``vahead validate``)."""
+
+    def prepare(self, out_dir: Path) -> None:
+        """Check everything that can be checked before the log is read (raise VaheadError)."""
+
+    def compute(
+        self, frame: DriveFrame, settings: AnalysisSettings, vehicle: OwnVehicle | None
+    ) -> Sequence[RunFolder]:
+        """The run folders of one drive; ``vehicle``: the ``--vehicle`` file, if any."""
 
 
-#: The situation detectors of ``--detector``: the thesis's and the Slettengren baseline.
-SITUATION_DETECTORS = ("thesis", "slettengren")
+def run_job(
+    paths: Sequence[Path], out_dir: Path, options: JobOptions, job: Job
+) -> tuple[JobOutput, ...]:
+    """Read ``paths`` once, let ``job`` estimate, write its run folders, draw the reports.
 
-
-def estimator_name(method: str, detector: str) -> str:
-    """The track estimator for a ``--method`` and ``--detector`` pair.
-
-    The Slettengren baseline is a detector with its own lumped estimates, so
-    ``--detector slettengren`` selects it whatever the method; otherwise the method decides.
+    Returns
+    -------
+    tuple of JobOutput
+        One per run folder, the one in ``out_dir`` first.
 
     Raises
     ------
     VaheadError
-        ``detector`` is neither ``"thesis"`` nor ``"slettengren"``.
+        Bad input (a missing file, a bad option value, map, vehicle file or log): nothing
+        is written.
     """
-    if detector not in SITUATION_DETECTORS:
-        raise VaheadError(
-            f"unknown detector {detector!r}; available: {', '.join(SITUATION_DETECTORS)}"
+    for p in paths:
+        if not Path(p).exists():
+            raise InputFileError(f"{p}: no such file or folder")
+    method_name(options.method)
+    job.prepare(out_dir)
+    settings = options.settings or AnalysisSettings()
+    vehicle = None
+    if options.vehicle_file is not None:
+        vehicle = load_vehicle_file(options.vehicle_file, settings.vehicle)
+    frame = read_drive(
+        list(paths),
+        signal_map=options.signal_map,
+        recover=options.recover,
+        progress=options.progress,
+        need_truth=job.need_truth,
+        dbc=options.dbc,
+    )
+    folders = job.compute(frame, settings, vehicle)
+    outputs = []
+    for folder in folders:
+        target = out_dir / folder.name if folder.name else out_dir
+        written = write_folder(target, folder)
+        error_text = None
+        if options.report:
+            error_text = render_report(target, svg=options.svg, estimates=written.estimates)
+        outputs.append(
+            JobOutput(
+                out_dir=target,
+                document=written.document,
+                result=folder.result,
+                documents=folder.documents,
+                error_text=error_text,
+            )
         )
-    return "slettengren" if detector == "slettengren" else method
+    return tuple(outputs)
+
+
+def write_folder(out_dir: Path, folder: RunFolder) -> WrittenRun:
+    """Write one run folder: results.json and estimates.csv, then the job's own files."""
+    written = write_run(
+        out_dir,
+        folder.result,
+        method=folder.method,
+        detector=detector_of(folder.method),
+        truth=folder.truth,
+        vehicle_file=folder.vehicle_file,
+        extra_columns=folder.extra_columns,
+        extra_warnings=folder.extra_warnings,
+    )
+    for name, table in folder.tables.items():
+        write_csv_atomic(out_dir / name, table)
+    for name, doc in folder.documents.items():
+        write_json_atomic(out_dir / name, doc)
+    if folder.truth_file is not None:
+        copy_truth_samples(folder.truth_file, out_dir)
+    return written
+
+
+@dataclass(frozen=True, kw_only=True)
+class AnalyzeJob:
+    """``vahead analyze``: estimate every target of one drive."""
+
+    method: str = "robust"
+    #: The truth document (vahead.truth/1) for the error tables and the file it came from.
+    truth: Mapping[str, Any] | None = None
+    truth_file: Path | None = None
+    vehicle_file: Path | None = None
+    need_truth: bool = False
+
+    def prepare(self, out_dir: Path) -> None:
+        check_run_dir(out_dir)
+
+    def compute(
+        self, frame: DriveFrame, settings: AnalysisSettings, vehicle: OwnVehicle | None
+    ) -> Sequence[RunFolder]:
+        if vehicle is not None:
+            settings = with_vehicle(settings, vehicle)
+        result = analyze_frame(frame, settings, estimator=estimator_of(self.method))
+        return [
+            RunFolder(
+                result=result,
+                method=method_name(self.method),
+                truth=self.truth,
+                truth_file=self.truth_file,
+                vehicle_file=self.vehicle_file,
+            )
+        ]
 
 
 def analyze_log(
     paths: Sequence[Path],
     out_dir: Path,
+    options: JobOptions = DEFAULT_OPTIONS,
     *,
-    signal_map: Path | None = None,
     truth: Path | None = None,
-    method: str = "vahead",
-    detector: str = "thesis",
-    settings: AnalysisSettings | None = None,
-    vehicle_file: Path | None = None,
-    recover: bool = False,
-    progress: bool = False,
-    report: bool = True,
-    svg: bool = False,
-    dbc: Sequence[Path] = (),
 ) -> JobOutput:
     """``vahead analyze``: estimate every target of one drive into ``out_dir``.
 
-    ``vehicle_file``: the targets' known parameters (a vehicle file, docs/validation.md):
-    nominal parameters, density and c_r prior instead of Table 4.1 and the robust priors.
-    ``dbc``: CAN databases for CAN logs among ``paths`` (before vahead's J1939 DBC).
+    ``options.vehicle_file``: the targets' known parameters (a vehicle file,
+    docs/validation.md): nominal parameters, density and c_r prior instead of Table 4.1 and
+    the robust priors. ``truth``: a truth file for the error tables.
     """
-    for p in paths:
-        if not Path(p).exists():
-            raise InputFileError(f"{p}: no such file or folder")
-    check_run_dir(out_dir)
-    if vehicle_file is not None:
-        settings = settings or AnalysisSettings()
-        vehicle = load_vehicle_file(vehicle_file, settings.vehicle)
-        settings = with_vehicle(settings, vehicle)
-    truth_doc = load_truth(truth) if truth is not None else None
-    frame = read_drive(
-        list(paths), signal_map=signal_map, recover=recover, progress=progress, dbc=dbc
+    job = AnalyzeJob(
+        method=options.method,
+        truth=load_truth(truth) if truth is not None else None,
+        truth_file=truth,
+        vehicle_file=options.vehicle_file,
     )
-    result = analyze_frame(
-        frame, settings, estimator=get_estimator(estimator_name(method, detector))
-    )
-    written = write_run(
-        out_dir,
-        result,
-        method=method,
-        detector=detector,
-        truth=truth_doc,
-        vehicle_file=vehicle_file,
-    )
-    if truth is not None:
-        copy_truth_samples(truth, out_dir)
-    error_text = None
-    if report:
-        error_text = render_report(out_dir, svg=svg, estimates=written.estimates)
-    return JobOutput(
-        out_dir=out_dir, document=written.document, result=result, error_text=error_text
-    )
+    return run_job(paths, out_dir, options, job)[0]
 
 
 def copy_truth_samples(truth: Path, out_dir: Path) -> None:

@@ -34,10 +34,7 @@ reported. Nothing is written (baseline, JUnit) before every log has been run.
 
 from __future__ import annotations
 
-import importlib
-import inspect
 import json
-import multiprocessing
 import os
 import platform
 import tempfile
@@ -45,7 +42,6 @@ import time
 import traceback
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
 from pathlib import Path, PurePath
@@ -54,9 +50,12 @@ from typing import Any, Final, Literal
 import pandas as pd
 
 from vahead_cli import __version__
-from vahead_cli.apps.jobs import analyze_log, estimator_name, truth_beside
+from vahead_cli.apps.executor import DEFAULT_EXECUTOR, ExecutorSettings, execute, one_line
+from vahead_cli.apps.jobs import analyze_log
+from vahead_cli.apps.logs import truth_beside, walk_logs, walk_truths
+from vahead_cli.apps.options import METHOD_ALIASES, JobOptions, detector_of, method_name
+from vahead_cli.apps.validation import validate_log
 from vahead_cli.errors import InputFileError, ResultsError, VaheadError
-from vahead_cli.estimation.methods import get_estimator
 from vahead_cli.estimation.pipeline import AnalysisSettings
 from vahead_cli.evaluate import (
     Confusion,
@@ -273,18 +272,13 @@ class Discovery:
     orphan_truths: tuple[Path, ...]
 
 
-def _is_log_folder(path: Path) -> bool:
-    """A folder that is one log: a ROS 2 bag (``metadata.yaml``) or a log with truth beside it."""
-    return (path / "metadata.yaml").is_file() or truth_beside(path) is not None
-
-
 def discover_logs(roots: Sequence[Path]) -> Discovery:
     """Every log with a truth file beside it under ``roots``, searched recursively.
 
-    A log is any file or folder for which ``<name without suffix>.truth.json`` exists beside it
-    (:func:`vahead_cli.apps.jobs.truth_beside`); whether the readers accept it is found out when it
-    is run, so a damaged log is reported rather than silently skipped. ROS 2 bag folders are
-    logs themselves and are not descended into; hidden entries (``.name``) are skipped. A root
+    The logs are those :func:`vahead_cli.apps.logs.walk_logs` finds (as ``vahead batch``)
+    that have ``<name without suffix>.truth.json`` beside them
+    (:func:`vahead_cli.apps.logs.truth_beside`); whether the readers accept a log is found
+    out when it is run, so a damaged log is reported rather than silently skipped. A root
     may itself be a log.
 
     Parameters
@@ -304,8 +298,7 @@ def discover_logs(roots: Sequence[Path]) -> Discovery:
     """
     logs: dict[Path, None] = {}
     truths: dict[Path, None] = {}
-    for root in roots:
-        root = Path(root)
+    for root in map(Path, roots):
         if not root.exists():
             raise InputFileError(f"{root}: no such folder to search for logs")
         if truth_beside(root) is not None:
@@ -315,32 +308,13 @@ def discover_logs(roots: Sequence[Path]) -> Discovery:
             raise InputFileError(
                 f"{root}: not a folder, and no truth file {root.stem}.truth.json beside it"
             )
-        for log, truth in _walk(root):
-            if log is not None:
+        for log in walk_logs(root):
+            if truth_beside(log) is not None:
                 logs[log.resolve()] = None
-            if truth is not None:
-                truths[truth.resolve()] = None
-    claimed = {p for log in logs if (p := truth_beside(log)) is not None}
-    orphans = sorted(t for t in truths if t not in {c.resolve() for c in claimed})
+        truths.update(dict.fromkeys(t.resolve() for t in walk_truths(root)))
+    claimed = {p.resolve() for log in logs if (p := truth_beside(log)) is not None}
+    orphans = sorted(t for t in truths if t not in claimed)
     return Discovery(logs=tuple(sorted(logs)), orphan_truths=tuple(orphans))
-
-
-def _walk(folder: Path) -> list[tuple[Path | None, Path | None]]:
-    found: list[tuple[Path | None, Path | None]] = []
-    for entry in sorted(folder.iterdir()):
-        if entry.name.startswith("."):
-            continue
-        if entry.name.endswith(".truth.json"):
-            found.append((None, entry))
-        elif entry.is_dir():
-            if _is_log_folder(entry):
-                if truth_beside(entry) is not None:
-                    found.append((entry, None))
-            elif not entry.is_symlink():
-                found.extend(_walk(entry))
-        elif truth_beside(entry) is not None:
-            found.append((entry, None))
-    return found
 
 
 def log_key(log: Path, baseline_dir: Path) -> str:
@@ -355,10 +329,15 @@ def log_key(log: Path, baseline_dir: Path) -> str:
 class RunSpec:
     """How every log is analysed (passed to the worker processes, so it pickles)."""
 
-    method: str = "vahead"
-    detector: str = "thesis"
+    #: Estimation method of analyze and validate (:data:`~vahead_cli.apps.options.METHODS`).
+    method: str = "robust"
     #: None = the defaults of :class:`~vahead_cli.estimation.pipeline.AnalysisSettings`.
     settings: AnalysisSettings | None = None
+
+    @property
+    def options(self) -> JobOptions:
+        """The job options of every run: no report (regress reads the numbers only)."""
+        return JobOptions(method=self.method, settings=self.settings, report=False)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -375,23 +354,18 @@ class LogRun:
     error_type: str | None = None
     #: Longer text of the error (a traceback for a crash), for the JUnit file.
     error_detail: str | None = None
-    #: True when ``validate`` ran on the log (own-vehicle metrics present).
-    validated: bool = False
-    #: Why validate did not run although the log has own-vehicle truth, or None.
-    validate_note: str | None = None
+    #: The method ``validate`` scored the own vehicle with (as its validation.json says),
+    #: None when the log has no own-vehicle truth (no own-vehicle metrics).
+    validated_method: str | None = None
     #: Time the log took [s] (JUnit ``time``).
     duration_s: float = 0.0
-
-
-def _one_line(text: str) -> str:
-    return " ".join(str(text).split())
 
 
 def _read_csv(path: Path) -> pd.DataFrame:
     try:
         frame = pd.read_csv(path, dtype={"target_id": "string"})
     except (OSError, ValueError, pd.errors.ParserError) as err:
-        raise ResultsError(f"{path}: cannot be read as CSV ({_one_line(str(err))})") from err
+        raise ResultsError(f"{path}: cannot be read as CSV ({one_line(err)})") from err
     if "target_id" in frame:
         frame["target_id"] = frame["target_id"].astype("string").fillna("").str.strip()
     return frame
@@ -441,7 +415,7 @@ def analysis_metrics(
     try:
         doc = json.loads(results_path.read_text(encoding="utf-8"))
     except (OSError, json.JSONDecodeError) as err:
-        raise ResultsError(f"{results_path}: cannot be read ({_one_line(str(err))})") from err
+        raise ResultsError(f"{results_path}: cannot be read ({one_line(err)})") from err
     if not isinstance(doc, dict):
         raise ResultsError(f"{results_path}: top level is {type(doc).__name__}, expected object")
     targets = parse_targets(doc.get("targets"), where=str(results_path))
@@ -486,7 +460,7 @@ def validation_metrics(path: Path) -> dict[str, float | None]:
     try:
         doc = json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, json.JSONDecodeError) as err:
-        raise ResultsError(f"{where}: cannot be read ({_one_line(str(err))})") from err
+        raise ResultsError(f"{where}: cannot be read ({one_line(err)})") from err
     if not isinstance(doc, Mapping):
         raise ResultsError(f"{where}: top level is {type(doc).__name__}, expected an object")
     if doc.get("schema", VALIDATION_SCHEMA) != VALIDATION_SCHEMA:
@@ -525,47 +499,21 @@ def validation_metrics(path: Path) -> dict[str, float | None]:
     return out
 
 
-def _validate_function() -> Callable[..., Any] | None:
-    """``vahead_cli.apps.validation.validate_log`` when installed, else None."""
-    try:
-        module = importlib.import_module("vahead_cli.apps.validation")
-    except ModuleNotFoundError as err:
-        if err.name != "vahead_cli.apps.validation":
-            raise
-        return None
-    fn = getattr(module, "validate_log", None)
-    return fn if callable(fn) else None
-
-
-def _run_validate(case: LogCase, spec: RunSpec, out_dir: Path) -> dict[str, float | None] | None:
-    validate_log = _validate_function()
-    if validate_log is None:
-        return None
-    offered = {
-        "settings": spec.settings,
-        "method": spec.method,
-        "detector": spec.detector,
-        "report": False,
-    }
-    accepted = inspect.signature(validate_log).parameters
-    kwargs = {k: v for k, v in offered.items() if k in accepted}
-    validate_log([case.path], out_dir, **kwargs)
-    return validation_metrics(out_dir / "validation.json")
-
-
 def run_case(case: LogCase, spec: RunSpec) -> LogRun:
     """Analyse (and validate) one log in a temporary folder and compute its metrics.
 
-    A top-level function so that it runs in spawned worker processes. Never raises for a
-    broken log: a :class:`~vahead_cli.errors.VaheadError` becomes ``error`` (one line), any
-    other exception an ``internal`` error with its traceback in ``error_detail``.
+    A log whose frame has the own vehicle's CAN truth (:data:`VALIDATE_COLUMNS`) is also
+    validated (:func:`vahead_cli.apps.validation.validate_log`) with the same method. A
+    top-level function so that it runs in spawned worker processes. Never raises for a broken
+    log: a :class:`~vahead_cli.errors.VaheadError` becomes ``error`` (one line), any other
+    exception an ``internal`` error with its traceback in ``error_detail``.
 
     Parameters
     ----------
     case
         The log.
     spec
-        Method, detector and settings.
+        Method and settings.
 
     Returns
     -------
@@ -576,64 +524,48 @@ def run_case(case: LogCase, spec: RunSpec) -> LogRun:
     try:
         with tempfile.TemporaryDirectory(prefix="vahead-regress-") as tmp:
             run_dir = Path(tmp) / "analyze"
-            job = analyze_log(
-                [case.path],
-                run_dir,
-                truth=case.truth,
-                method=spec.method,
-                detector=spec.detector,
-                settings=spec.settings,
-                report=False,
-            )
+            job = analyze_log([case.path], run_dir, spec.options, truth=case.truth)
             metrics = analysis_metrics(run_dir, truth_samples=truth_samples_beside(case.truth))
-            validated, note = False, None
+            validated_method = None
             if all(job.result.frame.has(c) for c in VALIDATE_COLUMNS):
-                own = _run_validate(case, spec, Path(tmp) / "validate")
-                if own is None:
-                    note = (
-                        "vahead_cli.apps.validation is not installed: own-vehicle metrics skipped"
-                    )
-                else:
-                    metrics.update(own)
-                    validated = True
+                own = validate_log([case.path], Path(tmp) / "validate", spec.options)
+                path = own.out_dirs[0] / "validation.json"
+                metrics.update(validation_metrics(path))
+                validated_method = own.methods[0]
     except VaheadError as err:
-        message = _one_line(str(err))
-        return LogRun(
-            key=case.key,
-            path=case.path,
-            error=message,
-            error_type=type(err).__name__,
-            error_detail=message,
-            duration_s=time.perf_counter() - start,
-        )
+        return _failed_run(case, one_line(err), type(err).__name__, start=start)
     except Exception as err:
-        return LogRun(
-            key=case.key,
-            path=case.path,
-            error=f"internal error: {type(err).__name__}: {_one_line(str(err))}",
-            error_type="internal",
-            error_detail=traceback.format_exc(),
-            duration_s=time.perf_counter() - start,
+        return _failed_run(
+            case,
+            f"internal error: {type(err).__name__}: {one_line(err)}",
+            "internal",
+            start=start,
+            detail=traceback.format_exc(),
         )
     return LogRun(
         key=case.key,
         path=case.path,
         metrics=metrics,
-        validated=validated,
-        validate_note=note,
+        validated_method=validated_method,
         duration_s=time.perf_counter() - start,
     )
 
 
+def _failed_run(
+    case: LogCase, error: str, error_type: str, *, start: float | None = None, detail: str = ""
+) -> LogRun:
+    """The run of a log that could not be run (``detail``: a traceback, else ``error``)."""
+    return LogRun(
+        key=case.key,
+        path=case.path,
+        error=error,
+        error_type=error_type,
+        error_detail=detail or error,
+        duration_s=0.0 if start is None else time.perf_counter() - start,
+    )
+
+
 ProgressFn = Callable[[int, int, LogRun], None]
-
-
-def default_jobs() -> int:
-    """Worker processes by default: the cores this process may use."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not on Linux
-        return max(1, os.cpu_count() or 1)
 
 
 def run_cases(
@@ -642,7 +574,7 @@ def run_cases(
     *,
     jobs: int | None = None,
     progress: ProgressFn | None = None,
-    start_method: str | None = None,
+    settings: ExecutorSettings = DEFAULT_EXECUTOR,
 ) -> list[LogRun]:
     """Run every log, in parallel over worker processes when ``jobs`` > 1.
 
@@ -651,50 +583,45 @@ def run_cases(
     cases
         The logs.
     spec
-        Method, detector and settings for all of them.
+        Method and settings for all of them.
     jobs
-        Worker processes; None = :func:`default_jobs`; 1 runs in this process.
+        Worker processes; None = :func:`vahead_cli.apps.executor.default_jobs`; 1 runs in
+        this process.
     progress
         Called as ``progress(done, total, run)`` after each log.
-    start_method
-        ``multiprocessing`` start method of the workers; None = the platform's default
-        (fork on Linux: no re-import per worker, and it works from ``python -``). The worker
-        :func:`run_case` and its arguments are spawn-safe, as macOS and Windows need.
+    settings
+        The executor's (e.g. ``start_method="spawn"``, as macOS and Windows start workers).
 
     Returns
     -------
     list of LogRun
         One per case, in the order of ``cases``.
     """
-    workers = min(jobs or default_jobs(), len(cases))
+    tasks = [_Task(index=i, case=case, spec=spec) for i, case in enumerate(cases)]
     runs: dict[int, LogRun] = {}
-
-    def finished(i: int, run: LogRun) -> None:
-        runs[i] = run
+    run = execute(tasks, _run_task, _failed_task, jobs=jobs, settings=settings)
+    for task, log_run in run.finished:
+        runs[task.index] = log_run
         if progress is not None:
-            progress(len(runs), len(cases), run)
-
-    if workers <= 1:
-        for i, case in enumerate(cases):
-            finished(i, run_case(case, spec))
-        return [runs[i] for i in range(len(cases))]
-    context = multiprocessing.get_context(start_method)
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        futures = {pool.submit(run_case, case, spec): i for i, case in enumerate(cases)}
-        for future in as_completed(futures):
-            i = futures[future]
-            try:
-                run = future.result()
-            except Exception as err:  # a worker died (killed, out of memory): that log fails
-                run = LogRun(
-                    key=cases[i].key,
-                    path=cases[i].path,
-                    error=f"worker process failed: {type(err).__name__}: {_one_line(str(err))}",
-                    error_type="internal",
-                    error_detail=traceback.format_exc(),
-                )
-            finished(i, run)
+            progress(len(runs), len(cases), log_run)
     return [runs[i] for i in range(len(cases))]
+
+
+@dataclass(frozen=True, kw_only=True)
+class _Task:
+    """One log for the executor: its place in the list, the log and the spec."""
+
+    index: int
+    case: LogCase
+    spec: RunSpec
+
+
+def _run_task(task: _Task) -> LogRun:
+    return run_case(task.case, task.spec)
+
+
+def _failed_task(task: _Task, reason: str, error_type: str) -> LogRun:
+    return _failed_run(task.case, f"worker process failed: {one_line(reason)}", "internal")
 
 
 # --------------------------------------------------------------------------- baseline
@@ -737,7 +664,7 @@ def load_baseline(path: Path) -> Baseline:
             f"{path}: baseline not found; create it with vahead regress --update-baseline"
         ) from err
     except (OSError, UnicodeDecodeError) as err:
-        raise InputFileError(f"{path}: cannot read the baseline ({_one_line(str(err))})") from err
+        raise InputFileError(f"{path}: cannot read the baseline ({one_line(err)})") from err
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as err:
@@ -804,7 +731,6 @@ def baseline_document(
     old: Baseline | None,
     *,
     method: str,
-    detector: str,
 ) -> dict[str, Any]:
     """A new baseline from this run's metrics, keeping the tolerances of ``old``.
 
@@ -816,8 +742,8 @@ def baseline_document(
         Runs without error.
     old
         The previous baseline, or None.
-    method, detector
-        Recorded in the file.
+    method
+        Recorded in the file, with the situation detector it runs.
     """
     logs: dict[str, dict[str, dict[str, Any]]] = {}
     for run in sorted(runs, key=lambda r: r.key):
@@ -837,7 +763,7 @@ def baseline_document(
         "schema": BASELINE_SCHEMA,
         "vahead_version": __version__,
         "method": method,
-        "detector": detector,
+        "detector": detector_of(method),
         "logs": logs,
     }
 
@@ -955,8 +881,11 @@ class RegressReport:
     unsearched: tuple[str, ...] = ()
     orphan_truths: tuple[Path, ...] = ()
     notes: tuple[str, ...] = ()
-    method: str = "vahead"
-    detector: str = "thesis"
+    method: str = "robust"
+    #: Logs in the baseline file (0 without one).
+    baseline_logs: int = 0
+    #: True with --allow-new: a log without baseline entry is accepted (a first run).
+    allow_new: bool = False
     #: True when --update-baseline wrote the baseline file.
     baseline_written: bool = False
     #: Why --update-baseline did not write, or None.
@@ -982,11 +911,32 @@ class RegressReport:
         return tuple(sorted(keys - known))
 
     @property
+    def rejected_new(self) -> tuple[str, ...]:
+        """New logs that fail the run: every new log, unless ``allow_new``."""
+        return () if self.allow_new else self.new_logs
+
+    @property
+    def compared(self) -> int:
+        """Metrics compared with a baseline value."""
+        return sum(r.verdict != "new" for r in self.rows)
+
+    @property
+    def compared_nothing(self) -> bool:
+        """A baseline was given, but no metric of it was compared (and not ``allow_new``)."""
+        return self.baseline_logs > 0 and self.compared == 0 and not self.allow_new
+
+    @property
+    def failed_logs(self) -> int:
+        """Logs that fail the run: not run, gone, without truth, or new without --allow-new."""
+        lost = len(self.missing) + len(self.untruthed) + len(self.rejected_new)
+        return len(self.errors) + lost + (len(self.unsearched) if self.compared_nothing else 0)
+
+    @property
     def passed(self) -> bool:
-        """No regression, no unreadable log, no log lost from disk or from its truth."""
+        """No regression, no failed log, something compared (or the baseline written)."""
         if self.baseline_written:
             return True
-        return not (self.regressions or self.errors or self.missing or self.untruthed)
+        return not (self.regressions or self.failed_logs or self.compared_nothing)
 
     @property
     def exit_code(self) -> int:
@@ -1016,9 +966,26 @@ class RegressReport:
         for key in self.untruthed:
             lines.append(f"ERROR {key}: in the baseline but no truth file beside it any more")
         for key in self.new_logs:
-            lines.append(f"new log {key}: no baseline entry (add it with --update-baseline)")
-        for key in self.unsearched:
-            lines.append(f"note: {key} is in the baseline but outside the searched folders")
+            if self.allow_new:
+                lines.append(f"new log {key}: no baseline entry (accepted: --allow-new)")
+            else:
+                lines.append(
+                    f"ERROR {key}: new log without baseline entry (accept it with "
+                    "--allow-new, or add it with --update-baseline)"
+                )
+        if self.compared_nothing:
+            lines.append(
+                f"ERROR compared no metric: none of the {self.baseline_logs} log(s) of "
+                f"{self.baseline_path} is among the logs run"
+            )
+            lines.extend(
+                f"ERROR baseline log {key} missing: not searched" for key in self.unsearched
+            )
+        else:
+            lines.extend(
+                f"note: {key} is in the baseline but outside the searched folders"
+                for key in self.unsearched
+            )
         for truth in self.orphan_truths:
             lines.append(f"note: {truth}: truth file without a log beside it")
         lines.extend(f"note: {n}" for n in self.notes)
@@ -1032,10 +999,10 @@ class RegressReport:
         improved = sum(r.verdict in ("improved", "appeared") for r in self.rows)
         parts = [
             f"{len(self.runs)} log(s)",
-            f"{sum(r.verdict != 'new' for r in self.rows)} metric(s) compared",
+            f"{self.compared} metric(s) compared",
             f"{len(self.regressions)} regressed",
             f"{improved} improved",
-            f"{len(self.errors) + len(self.missing) + len(self.untruthed)} log(s) failed",
+            f"{self.failed_logs} log(s) failed",
             f"{len(self.new_logs)} new",
         ]
         if self.baseline_written:
@@ -1154,6 +1121,12 @@ def junit_element(report: RegressReport) -> ET.Element:
     for key in report.untruthed:
         why = "in the baseline but no truth file beside it any more"
         error(case(key, "log", 0.0), why, "missing", why)
+    for key in report.rejected_new:
+        why = "new log without baseline entry (--allow-new accepts it)"
+        error(case(key, "baseline", 0.0), why, "new", why)
+    if report.compared_nothing:
+        why = f"compared no metric: no log of {report.baseline_path} among the logs run"
+        error(case("regress", "baseline", 0.0), why, "nothing-compared", why)
     totals = {k: str(v) for k, v in counts.items()}
     totals["time"] = f"{report.duration_s:.3f}"
     suite = ET.Element(
@@ -1169,7 +1142,7 @@ def junit_element(report: RegressReport) -> ET.Element:
     for name, value in (
         ("baseline", str(report.baseline_path)),
         ("method", report.method),
-        ("detector", report.detector),
+        ("detector", detector_of(report.method)),
         ("vahead_version", __version__),
     ):
         ET.SubElement(props, "property", name=name, value=value)
@@ -1196,8 +1169,8 @@ def regress(
     jobs: int | None = None,
     junit: Path | None = None,
     update_baseline: bool = False,
-    method: str = "vahead",
-    detector: str = "thesis",
+    allow_new: bool = False,
+    method: str = "robust",
     settings: AnalysisSettings | None = None,
     progress: ProgressFn | None = None,
 ) -> RegressReport:
@@ -1216,8 +1189,11 @@ def regress(
     update_baseline
         Rewrite the baseline with this run's values, keeping tolerances. Refused (nothing
         written, exit code 1) when a log could not be run.
-    method, detector
-        As ``vahead analyze --method/--detector``.
+    allow_new
+        Accept logs without baseline entry (and a missing baseline file): a first run.
+        Otherwise a new log fails, and so does a run that compared no metric.
+    method
+        As ``vahead analyze --method``; also the method ``validate`` scores the own vehicle by.
     settings
         Analysis settings for every log (e.g. a perturbed C_d); None = the defaults.
     progress
@@ -1231,20 +1207,15 @@ def regress(
     Raises
     ------
     VaheadError
-        Bad input: no folder given, a folder missing, no log with truth found, unknown method
-        or detector, missing or malformed baseline (exit 2).
+        Bad input: no folder given, a folder missing, no log with truth found, unknown
+        method, missing or malformed baseline (exit 2).
     """
     start = time.perf_counter()
     timestamp = datetime.now(timezone.utc).replace(microsecond=0).isoformat()
     if not dirs:
         raise InputFileError("no folder given to search for logs")
-    get_estimator(estimator_name(method, detector))
-    first = Path(dirs[0])
-    baseline_path = (
-        Path(baseline)
-        if baseline is not None
-        else ((first if first.is_dir() else first.parent) / BASELINE_NAME)
-    )
+    method = method_name(method)
+    baseline_path = _baseline_path(dirs, baseline)
     if junit is not None:
         check_output_file(Path(junit), "--junit")
     if update_baseline:
@@ -1254,28 +1225,18 @@ def regress(
         raise InputFileError(
             f"no log with a truth file (<log>.truth.json) beside it in {', '.join(map(str, dirs))}"
         )
-    if update_baseline and not baseline_path.exists():
-        old: Baseline | None = None
-    else:
-        old = load_baseline(baseline_path)
-    base_dir = baseline_path.parent
+    first_run = update_baseline or allow_new
+    old = None if first_run and not baseline_path.exists() else load_baseline(baseline_path)
     cases = [
-        LogCase(path=log, truth=_truth_of(log), key=log_key(log, base_dir)) for log in found.logs
+        LogCase(path=log, truth=_truth_of(log), key=log_key(log, baseline_path.parent))
+        for log in found.logs
     ]
-    spec = RunSpec(method=method, detector=detector, settings=settings)
-    runs = run_cases(cases, spec, jobs=jobs, progress=progress)
-
+    runs = run_cases(cases, RunSpec(method=method, settings=settings), jobs=jobs, progress=progress)
     rows: list[MetricRow] = []
     for run in runs:
         if run.error is None:
             rows.extend(compare_run(run, None if old is None else old.logs.get(run.key)))
     missing, untruthed, unsearched = _baseline_logs_not_run(old, runs, dirs)
-    notes = [r.validate_note for r in runs if r.validate_note is not None][:1]
-    if old is not None and (old.method, old.detector) != (method, detector):
-        notes.append(
-            f"the baseline was made with method {old.method!r}, detector {old.detector!r}; "
-            f"this run used {method!r}, {detector!r}"
-        )
     report = RegressReport(
         baseline_path=baseline_path,
         runs=tuple(runs),
@@ -1284,9 +1245,10 @@ def regress(
         untruthed=untruthed,
         unsearched=unsearched,
         orphan_truths=found.orphan_truths,
-        notes=tuple(notes),
+        notes=_method_notes(old, method),
         method=method,
-        detector=detector,
+        baseline_logs=0 if old is None else len(old.logs),
+        allow_new=allow_new,
         duration_s=time.perf_counter() - start,
         timestamp=timestamp,
     )
@@ -1295,6 +1257,24 @@ def regress(
     if junit is not None:
         write_bytes_atomic(Path(junit), junit_bytes(report))
     return report
+
+
+def _baseline_path(dirs: Sequence[Path], baseline: Path | None) -> Path:
+    """``--baseline``, or ``baseline.json`` in the first searched folder."""
+    if baseline is not None:
+        return Path(baseline)
+    first = Path(dirs[0])
+    return (first if first.is_dir() else first.parent) / BASELINE_NAME
+
+
+def _method_notes(old: Baseline | None, method: str) -> tuple[str, ...]:
+    """A note when the baseline was made with another method than this run's."""
+    if old is None or old.method is None:
+        return ()
+    made_with = METHOD_ALIASES.get(old.method, old.method)
+    if made_with == method:
+        return ()
+    return (f"the baseline was made with method {old.method!r}; this run used {method!r}",)
 
 
 def _truth_of(log: Path) -> Path:
@@ -1342,7 +1322,7 @@ def _update(report: RegressReport, old: Baseline | None) -> RegressReport:
                     metrics={name: m.value for name, m in old.logs[key].items()},
                 )
             )
-    doc = baseline_document(kept, old, method=report.method, detector=report.detector)
+    doc = baseline_document(kept, old, method=report.method)
     write_json_atomic(report.baseline_path, doc)
     return replace(report, baseline_written=True)
 
@@ -1366,7 +1346,6 @@ __all__ = [
     "analysis_metrics",
     "baseline_document",
     "compare_run",
-    "default_jobs",
     "discover_logs",
     "junit_bytes",
     "junit_element",

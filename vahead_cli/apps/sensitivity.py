@@ -15,7 +15,7 @@ The mass estimate scales with the assumed ρC_dA (m = −ρC_dA/(2κ)) and shift
 enters κ as g c_r/v²), while the critical grade (5.9) depends only on the lumped ratios the data
 determine (κ and F_w,max/m): it should move far less. :func:`finding` states what the runs show.
 
-With the robust method (``detector="vahead"``) a c_r variant is a *known* c_r: the centre of
+With the robust method (``method="robust"``) a c_r variant is a *known* c_r: the centre of
 its c_r prior with the σ of a measured tyre
 (:func:`vahead_cli.estimation.estimators.known_priors`, as a
 vehicle file's ``cr``); its nominal level is its own prior (0.0075 ± 0.0015). C_d and A enter
@@ -25,7 +25,7 @@ only the conversion of C_air into mass.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Final
@@ -34,9 +34,11 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from vahead_cli.errors import InputFileError, MissingSignalError, VaheadError
+from vahead_cli.apps.jobs import JobOutput, RunFolder, estimator_of, run_job
+from vahead_cli.apps.options import DEFAULT_OPTIONS, JobOptions, detector_of, method_name
+from vahead_cli.apps.vehicle import OwnVehicle, with_vehicle
+from vahead_cli.errors import MissingSignalError, VaheadError
 from vahead_cli.estimation.estimators import known_priors
-from vahead_cli.estimation.methods import get_estimator
 from vahead_cli.estimation.pipeline import (
     AnalysisSettings,
     DriveResult,
@@ -46,15 +48,7 @@ from vahead_cli.estimation.pipeline import (
 )
 from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.physics import VehicleParams
-from vahead_cli.readers import read_drive
-from vahead_cli.runfolder.results import (
-    check_run_dir,
-    finite_or_none,
-    make_run_dir,
-    results_document,
-    write_csv_atomic,
-    write_json_atomic,
-)
+from vahead_cli.runfolder.results import check_run_dir, finite_or_none
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -227,65 +221,79 @@ def finding(spread: dict[str, dict[str, Any]], runs: int) -> str:
     )
 
 
-def _check_subject(own: bool, target_id: str | None) -> None:
-    if own and target_id is not None:
-        raise VaheadError(
-            f"--target {target_id} names a vehicle ahead, --own the own vehicle: give one"
-        )
+@dataclass(frozen=True, kw_only=True)
+class SensitivityStudy:
+    """What a sensitivity job varies and whom it reports.
+
+    Attributes
+    ----------
+    own
+        Estimate the own vehicle (thesis 7.2 used truck B) instead of the vehicles ahead.
+    limits
+        Parameter limits (default Table 7.2).
+    grid
+        All 27 combinations (True) or one parameter at a time (7 runs).
+    target_id
+        Which target to report (default: the longest estimated segment with a mass estimate
+        in the nominal run); not with ``own``.
+    """
+
+    own: bool = False
+    limits: SensitivityLimits = field(default_factory=SensitivityLimits)
+    grid: bool = True
+    target_id: str | None = None
+
+    def check(self) -> None:
+        """Raise VaheadError when ``own`` and ``target_id`` are both given."""
+        if self.own and self.target_id is not None:
+            raise VaheadError(
+                f"--target {self.target_id} names a vehicle ahead, --own the own vehicle: give one"
+            )
 
 
 def run_sensitivity(
     frame: DriveFrame,
+    study: SensitivityStudy = SensitivityStudy(),
     *,
-    own: bool = False,
+    method: str = "thesis",
     settings: AnalysisSettings | None = None,
-    limits: SensitivityLimits | None = None,
-    grid: bool = True,
-    detector: str = "thesis",
-    target_id: str | None = None,
 ) -> SensitivityResult:
-    """Re-estimate one drive with every parameter variant.
+    """Re-estimate one drive with every parameter variant of ``study``.
 
     Parameters
     ----------
     frame
         The drive.
-    own
-        Estimate the own vehicle (thesis 7.2 used truck B) instead of the vehicles ahead.
+    study
+        Subject, limits, grid or one at a time, target.
+    method
+        Track estimator: ``"thesis"``, ``"slettengren"`` or ``"robust"`` (alias ``"vahead"``).
     settings
         Base settings; their ``vehicle`` is the nominal parameter set.
-    limits
-        Parameter limits (default Table 7.2).
-    grid
-        All 27 combinations (True) or one parameter at a time (7 runs).
-    detector
-        Track estimator: ``"thesis"``, ``"slettengren"`` or ``"vahead"`` (the robust method).
-    target_id
-        Which target to report (default: the longest estimated segment with a mass estimate
-        in the nominal run); not with ``own``.
 
     Raises
     ------
     VaheadError
-        ``own`` and ``target_id`` both given.
+        ``own`` and ``target_id`` both given, or an unknown method.
     MissingSignalError
         No such target, or no heavy target to re-estimate.
     """
-    _check_subject(own, target_id)
+    study.check()
+    method = method_name(method)
     base = settings or AnalysisSettings()
-    estimator = get_estimator(detector)
+    estimator = estimator_of(method)
     runs: list[SensitivityRun] = []
     chosen: str | None = None
-    for variant in variants(base.vehicle, limits, grid=grid):
+    for variant in variants(base.vehicle, study.limits, grid=study.grid):
         cfg = replace(base, vehicle=variant.vehicle)
-        if detector == "vahead" and variant.levels["cr"] != "nominal":
+        if method == "robust" and variant.levels["cr"] != "nominal":
             cfg = replace(cfg, robust=known_priors(base.robust, variant.vehicle, {"cr_light"}))
-        if own:
+        if study.own:
             result = analyze_own(frame, cfg, estimator=estimator)
             track = result.tracks[0]
         else:
             result = analyze_frame(frame, cfg, estimator=estimator)
-            track = _pick_track(result, chosen if chosen is not None else target_id)
+            track = _pick_track(result, chosen if chosen is not None else study.target_id)
         if chosen is None:
             chosen = track.track.target_id
         runs.append(SensitivityRun(variant=variant, result=result, track=track, settings=cfg))
@@ -296,6 +304,25 @@ def run_sensitivity(
         col = np.full(t.size, np.nan)
         col[run.track.track.start : run.track.track.stop] = run.track.samples["mass_kg"]
         table[run.variant.label] = col
+    document = _document(frame, study, runs, method=method, target_id=chosen)
+    return SensitivityResult(
+        subject=document["subject"],
+        target_id=chosen,
+        runs=tuple(runs),
+        document=document,
+        mass_table=pd.DataFrame(table),
+    )
+
+
+def _document(
+    frame: DriveFrame,
+    study: SensitivityStudy,
+    runs: Sequence[SensitivityRun],
+    *,
+    method: str,
+    target_id: str,
+) -> dict[str, Any]:
+    """sensitivity.json (schema :data:`SCHEMA`) of the runs, the nominal one first."""
     nominal = runs[0]
     spread = {
         "mass_kg": _spread([r.mass_kg for r in runs], nominal.mass_kg, absolute=False),
@@ -304,15 +331,16 @@ def run_sensitivity(
             [r.critical_grade_pct for r in runs], nominal.critical_grade_pct, absolute=True
         ),
     }
-    veh = base.vehicle
-    robust = detector == "vahead"
-    document: dict[str, Any] = {
+    veh = nominal.settings.vehicle
+    robust = method == "robust"
+    return {
         "schema": SCHEMA,
         "input": list(frame.meta.source),
-        "subject": "own" if own else "targets",
-        "target_id": chosen,
-        "detector": detector,
-        "grid": grid,
+        "subject": "own" if study.own else "targets",
+        "target_id": target_id,
+        "method": method,
+        "detector": detector_of(method),
+        "grid": study.grid,
         "nominal": {
             "cd": veh.cd,
             "front_area_m2": veh.front_area_m2,
@@ -335,13 +363,6 @@ def run_sensitivity(
         "spread": spread,
         "finding": finding(spread, len(runs)),
     }
-    return SensitivityResult(
-        subject=document["subject"],
-        target_id=chosen,
-        runs=tuple(runs),
-        document=document,
-        mass_table=pd.DataFrame(table),
-    )
 
 
 def _cr_fields(settings: AnalysisSettings, *, robust: bool) -> dict[str, float]:
@@ -352,57 +373,58 @@ def _cr_fields(settings: AnalysisSettings, *, robust: bool) -> dict[str, float]:
     return {"cr": settings.vehicle.cr_light, "cr_heavy": settings.vehicle.cr_heavy}
 
 
+@dataclass(frozen=True, kw_only=True)
+class SensitivityJob:
+    """``vahead sensitivity``: the study's runs, written as the nominal run's folder."""
+
+    study: SensitivityStudy
+    method: str
+    vehicle_file: Path | None = None
+    need_truth: bool = False
+
+    def prepare(self, out_dir: Path) -> None:
+        self.study.check()
+        check_run_dir(out_dir)
+
+    def compute(
+        self, frame: DriveFrame, settings: AnalysisSettings, vehicle: OwnVehicle | None
+    ) -> Sequence[RunFolder]:
+        if vehicle is not None:
+            settings = with_vehicle(settings, vehicle)
+        try:
+            result = run_sensitivity(frame, self.study, method=self.method, settings=settings)
+        except MissingSignalError as err:
+            raise MissingSignalError(f"{', '.join(frame.meta.source)}: {err}") from err
+        return [
+            RunFolder(
+                result=result.nominal.result,
+                method=method_name(self.method),
+                vehicle_file=self.vehicle_file,
+                documents={"sensitivity.json": result.document},
+                tables={"sensitivity.csv": result.mass_table},
+            )
+        ]
+
+
 def sensitivity_log(
     paths: Sequence[Path],
     out_dir: Path,
+    options: JobOptions = DEFAULT_OPTIONS,
     *,
-    own: bool = False,
-    signal_map: Path | None = None,
-    settings: AnalysisSettings | None = None,
-    limits: SensitivityLimits | None = None,
-    grid: bool = True,
-    detector: str = "thesis",
-    target_id: str | None = None,
-    recover: bool = False,
-    progress: bool = False,
-) -> SensitivityResult:
+    study: SensitivityStudy = SensitivityStudy(),
+) -> JobOutput:
     """``vahead sensitivity``: read the log once, run every variant, write the run folder.
 
     Writes ``sensitivity.json`` and ``sensitivity.csv`` plus the nominal run's
-    ``results.json`` and ``estimates.csv`` (so the folder is a run folder the report can draw);
-    nothing is written before every run is computed. The caller draws the report.
+    ``results.json`` and ``estimates.csv`` (so the folder is a run folder the report can
+    draw, and draws it unless ``options.report`` is off); nothing is written before every
+    run is computed. ``options.vehicle_file`` gives the nominal parameters.
     """
-    for p in paths:
-        if not Path(p).exists():
-            raise InputFileError(f"{p}: no such file or folder")
-    _check_subject(own, target_id)
-    check_run_dir(out_dir)
-    frame = read_drive(list(paths), signal_map=signal_map, recover=recover, progress=progress)
-    try:
-        result = run_sensitivity(
-            frame,
-            own=own,
-            settings=settings,
-            limits=limits,
-            grid=grid,
-            detector=detector,
-            target_id=target_id,
-        )
-    except MissingSignalError as err:
-        raise MissingSignalError(f"{', '.join(map(str, paths))}: {err}") from err
-    nominal = result.nominal.result
-    method = "vahead" if detector == "vahead" else "thesis"
-    results = results_document(nominal, method=method, detector=detector)
-    estimates = nominal.estimates_table()
-    make_run_dir(out_dir)
-    write_csv_atomic(out_dir / "estimates.csv", estimates)
-    write_csv_atomic(out_dir / "sensitivity.csv", result.mass_table)
-    write_json_atomic(out_dir / "results.json", results)
-    write_json_atomic(out_dir / "sensitivity.json", result.document)
-    return result
+    job = SensitivityJob(study=study, method=options.method, vehicle_file=options.vehicle_file)
+    return run_job(paths, out_dir, options, job)[0]
 
 
-def sensitivity_table(document: dict[str, Any]) -> str:
+def sensitivity_table(document: Mapping[str, Any]) -> str:
     """The runs as a terminal table: parameters and final estimates."""
     heads = ["run", "C_d", "A [m²]", "C_dA [m²]", "c_r", "mass [t]", "P_max [kW]", "crit. [%]"]
     rows = []

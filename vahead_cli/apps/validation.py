@@ -29,10 +29,8 @@ numbers on the simulated trucks A, B and C.
 
 from __future__ import annotations
 
-import math
-import sys
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Final
 
@@ -40,38 +38,22 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from vahead_cli.errors import InputFileError, VaheadError
-from vahead_cli.estimation.estimators import RobustSettings, known_priors
-from vahead_cli.estimation.methods import get_estimator
+from vahead_cli.apps.jobs import JobOutput, RunFolder, estimator_of, run_job
+from vahead_cli.apps.options import DEFAULT_OPTIONS, METHODS, JobOptions, detector_of, method_name
+from vahead_cli.apps.vehicle import FullLoadCurve, OwnVehicle, with_vehicle
 from vahead_cli.estimation.pipeline import AnalysisSettings, DriveResult, analyze_own
 from vahead_cli.evaluate import Confusion, detector_confusion, error_pct
 from vahead_cli.frame.drive import DriveFrame
-from vahead_cli.physics import VehicleParams, own_net_wheel_power_w
-from vahead_cli.readers import read_drive
-from vahead_cli.runfolder.results import (
-    check_run_dir,
-    finite_or_none,
-    make_run_dir,
-    results_document,
-    write_csv_atomic,
-    write_json_atomic,
-)
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
+from vahead_cli.physics import own_net_wheel_power_w
+from vahead_cli.runfolder.results import check_run_dir, finite_or_none, warnings_for
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 
 SCHEMA: Final = "vahead.validation/1"
-#: The detectors ``vahead validate --detector`` can score: the robust method (default, as
-#: ``analyze --method``), the thesis method and the Slettengren 2006 baseline.
-DETECTORS: Final = ("vahead", "thesis", "slettengren")
-#: What ``--detector both`` (section 6.2.1's comparison) and ``--detector all`` run, the first
-#: into ``--out``, each other one into ``--out/<name>``.
-DETECTOR_SETS: Final = {"both": ("thesis", "slettengren"), "all": DETECTORS}
+#: What ``--method both`` (section 6.2.1's comparison) and ``--method all`` run, the first
+#: into ``--out``, each other one into ``--out/<method>``.
+METHOD_SETS: Final = {"both": ("thesis", "slettengren"), "all": METHODS}
 #: estimates.csv columns a validate run adds (report/load.py VALIDATION_COLUMNS + the power).
 TRUTH_COLUMNS: Final = (
     "true_coasting",
@@ -147,26 +129,6 @@ class TruthSettings:
 # --------------------------------------------------------------------------- full-load curve
 
 
-@dataclass(frozen=True, kw_only=True)
-class FullLoadCurve:
-    """Full-load net flywheel torque [N·m] against engine speed [rpm], linear between knots."""
-
-    rpm: tuple[float, ...]
-    torque_nm: tuple[float, ...]
-    #: "vehicle file" or "drive" (estimated from the drive's upper envelope).
-    source: str
-
-    def torque_at_nm(self, engine_speed_rpm: npt.ArrayLike) -> FloatArray:
-        """Full-load torque [N·m] at each engine speed; NaN outside the curve's range."""
-        x = np.asarray(engine_speed_rpm, dtype=np.float64)
-        return np.interp(x, self.rpm, self.torque_nm, left=np.nan, right=np.nan)
-
-    @property
-    def peak_torque_nm(self) -> float:
-        """Largest full-load torque [N·m]."""
-        return float(max(self.torque_nm))
-
-
 def upper_concave_hull(x: FloatArray, y: FloatArray) -> npt.NDArray[np.int64]:
     """Indices of the points on the upper concave hull of (x, y), in increasing x.
 
@@ -240,145 +202,6 @@ def full_load_from_drive(
     grid = np.unique(np.concatenate([np.arange(hx[0], hx[-1], 10.0), [hx[-1]]]))
     torque = np.interp(grid, hx, hy) / (2.0 * np.pi * grid / 60.0)
     return FullLoadCurve(rpm=tuple(grid.tolist()), torque_nm=tuple(torque.tolist()), source="drive")
-
-
-# --------------------------------------------------------------------------- vehicle file
-
-
-@dataclass(frozen=True, kw_only=True)
-class OwnVehicle:
-    """What is known about the own truck besides its CAN log (``--vehicle FILE``)."""
-
-    #: Nominal parameters for the estimator and η of eq. (3.6).
-    params: VehicleParams = field(default_factory=VehicleParams)
-    #: Full-load net torque curve; None = estimate it from the drive.
-    full_load: FullLoadCurve | None = None
-    #: The file it came from, or "defaults".
-    source: str = "defaults"
-    #: Names of the ``params`` fields the file set (the rest are Table 4.1 defaults).
-    given: frozenset[str] = frozenset()
-
-
-_PARAM_KEYS: Final = frozenset(f.name for f in fields(VehicleParams))
-
-
-#: Ranges beyond which a vehicle-file value is a typo or a unit mistake, not a vehicle: C_d
-#: of road vehicles 0.2–1.5 (Table 7.2: 0.64–1.1 for trucks), frontal areas 1–15 m² (Table
-#: 7.2: 9–12), air density 0.9–1.5 kg/m³ (−40…+50 °C, sea level to 2500 m), g 9.76–9.84 m/s²
-#: (equator to pole, with altitude).
-_PLAUSIBLE: Final = {
-    "cd": (0.2, 1.5),
-    "front_area_m2": (1.0, 15.0),
-    "rho_kg_m3": (0.9, 1.5),
-    "g_mps2": (9.76, 9.84),
-}
-
-
-def parse_vehicle(
-    doc: Mapping[str, Any], *, where: str, base: VehicleParams | None = None
-) -> OwnVehicle:
-    """Build an :class:`OwnVehicle` from a parsed vehicle file.
-
-    Keys (all optional): every field of :class:`~vahead_cli.physics.VehicleParams`
-    (``driveline_efficiency``, ``cd``, ``front_area_m2``, ``rho_kg_m3``, ``cr_light``,
-    ``cr_heavy``, ``heavy_mass_kg``, ``g_mps2``); ``cr`` sets both c_r values (no 31 t
-    switch); ``full_load_curve`` = ``[[rpm, N·m], ...]`` of the net flywheel torque, at least
-    two points with increasing engine speed; ``name`` (text, ignored).
-
-    Raises
-    ------
-    InputFileError
-        An unknown key, a value of the wrong type or out of its physical range.
-    """
-    params = base or VehicleParams()
-    changes: dict[str, float] = {}
-    curve: FullLoadCurve | None = None
-    for key, value in doc.items():
-        if key == "name":
-            continue
-        if key == "full_load_curve":
-            curve = _parse_curve(value, f"{where}: full_load_curve")
-            continue
-        if key != "cr" and key not in _PARAM_KEYS:
-            allowed = ", ".join(sorted({*_PARAM_KEYS, "cr", "full_load_curve", "name"}))
-            raise InputFileError(f"{where}: unknown key {key!r} (expected one of {allowed})")
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise InputFileError(f"{where}: {key} = {value!r}, expected a number")
-        number = float(value)
-        if not (math.isfinite(number) and number > 0):
-            raise InputFileError(f"{where}: {key} = {value!r}, expected a positive number")
-        if key == "cr":
-            changes["cr_light"] = changes["cr_heavy"] = number
-        else:
-            changes[key] = number
-    if "driveline_efficiency" in changes and not 0.5 <= changes["driveline_efficiency"] <= 1.0:
-        eta = changes["driveline_efficiency"]
-        raise InputFileError(f"{where}: driveline_efficiency = {eta!r}, expected 0.5 to 1")
-    for key in ("cr", "cr_light", "cr_heavy"):
-        value = doc.get(key)
-        if isinstance(value, int | float) and not isinstance(value, bool) and value >= 0.05:
-            raise InputFileError(f"{where}: {key} = {value!r}, expected a c_r below 0.05")
-    both = sorted({"cr_light", "cr_heavy"} & set(doc))
-    if "cr" in doc and both:
-        raise InputFileError(f"{where}: cr sets both c_r values; give it or {' and '.join(both)}")
-    for key, (lo, hi) in _PLAUSIBLE.items():
-        if key in changes and not lo <= changes[key] <= hi:
-            raise InputFileError(f"{where}: {key} = {doc[key]!r}, expected {lo:g} to {hi:g}")
-    return OwnVehicle(
-        params=replace(params, **changes),
-        full_load=curve,
-        source=where,
-        given=frozenset(changes),
-    )
-
-
-def _parse_curve(value: Any, where: str) -> FullLoadCurve:
-    if not isinstance(value, list) or len(value) < 2:
-        raise InputFileError(f"{where} = {value!r}, expected at least two [rpm, N·m] pairs")
-    rpm: list[float] = []
-    torque: list[float] = []
-    for i, pair in enumerate(value):
-        ok = (
-            isinstance(pair, list)
-            and len(pair) == 2
-            and all(isinstance(p, int | float) and not isinstance(p, bool) for p in pair)
-        )
-        if not ok:
-            raise InputFileError(f"{where}[{i}] = {pair!r}, expected [rpm, N·m]")
-        r, m = float(pair[0]), float(pair[1])
-        if not (math.isfinite(r) and math.isfinite(m) and r > 0 and m >= 0):
-            raise InputFileError(f"{where}[{i}] = {pair!r}, expected rpm > 0 and N·m >= 0")
-        if rpm and r <= rpm[-1]:
-            raise InputFileError(
-                f"{where}[{i}]: engine speed {r:g} rpm after {rpm[-1]:g} rpm, expected increasing"
-            )
-        rpm.append(r)
-        torque.append(m)
-    if max(torque) <= 0:
-        raise InputFileError(f"{where}: every torque is 0, expected a full-load curve")
-    return FullLoadCurve(rpm=tuple(rpm), torque_nm=tuple(torque), source="vehicle file")
-
-
-def load_vehicle_file(path: Path, base: VehicleParams | None = None) -> OwnVehicle:
-    """Read a vehicle file (TOML, keys: :func:`parse_vehicle`).
-
-    Raises
-    ------
-    InputFileError
-        Missing, unreadable, not TOML, or a key or value :func:`parse_vehicle` refuses.
-    """
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError as err:
-        raise InputFileError(f"{path}: vehicle file not found") from err
-    except (OSError, UnicodeDecodeError) as err:
-        raise InputFileError(f"{path}: cannot read the vehicle file ({err})") from err
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise InputFileError(f"{path}: not valid TOML ({err})") from err
-    return parse_vehicle(doc, where=str(path), base=base)
 
 
 # --------------------------------------------------------------------------- truth
@@ -541,53 +364,61 @@ def _score(conf: Confusion) -> dict[str, float | int | None]:
 
 @dataclass(frozen=True, kw_only=True)
 class ValidationRun:
-    """One detector's validation of one drive, ready to be written."""
+    """One method's validation of one drive, ready to be written."""
 
-    detector: str
+    method: str
     result: DriveResult
     truth: OwnTruth
     #: validation.json
     document: dict[str, Any]
-    #: results.json
-    results: dict[str, Any]
-    #: estimates.csv (with the truth columns)
-    estimates: pd.DataFrame
     #: confusion.csv
     confusion: pd.DataFrame
 
+    def truth_columns(self) -> dict[str, npt.NDArray[np.float64]]:
+        """The columns :data:`TRUTH_COLUMNS` estimates.csv gains, per sample."""
+        truth = self.truth
+        return {
+            "true_coasting": truth.true_coasting,
+            "true_full_power": truth.true_full_power,
+            "engine_torque_pct": truth.engine_torque_pct,
+            "brake_active": truth.brake_active,
+            "true_mass_kg": truth.mass_kg_samples,
+            "true_max_power_w": np.full(truth.true_coasting.size, truth.max_power_w),
+            "net_wheel_power_w": truth.net_wheel_power_w,
+        }
 
-def known_road_load(vehicle: OwnVehicle, robust: RobustSettings) -> RobustSettings:
-    """The robust method's priors where the vehicle file knows the own truck
-    (:func:`~vahead_cli.estimation.estimators.known_priors` of the keys the file set)."""
-    return known_priors(robust, vehicle.params, vehicle.given)
+    @property
+    def estimates(self) -> pd.DataFrame:
+        """estimates.csv's table: the estimates and the truth columns."""
+        table = self.result.estimates_table()
+        for name, values in self.truth_columns().items():
+            table[name] = values
+        return table
 
-
-def with_vehicle(settings: AnalysisSettings, vehicle: OwnVehicle) -> AnalysisSettings:
-    """``settings`` estimating a vehicle whose parameters a vehicle file gives.
-
-    The file's parameters become the nominal ones (both methods) and, through
-    :func:`known_road_load`, the robust method's density and c_r prior.
-    """
-    settings = replace(settings, vehicle=vehicle.params)
-    return replace(settings, robust=known_road_load(vehicle, settings.robust))
-
-
-def _estimator_name(detector: str) -> str:
-    if detector not in DETECTORS:
-        raise VaheadError(f"unknown detector {detector!r}; expected one of {', '.join(DETECTORS)}")
-    return detector
+    def folder(self, name: str, vehicle_file: Path | None) -> RunFolder:
+        """The run folder ``name`` (under ``--out``; "" = ``--out``) of this run."""
+        return RunFolder(
+            result=self.result,
+            method=self.method,
+            name=name,
+            vehicle_file=vehicle_file,
+            extra_columns=self.truth_columns(),
+            extra_warnings=self.truth.warnings,
+            documents={"validation.json": self.document},
+            tables={"confusion.csv": self.confusion},
+        )
 
 
 def validate_frame(
     frame: DriveFrame,
     *,
     vehicle: OwnVehicle | None = None,
-    detector: str = "vahead",
+    method: str = "robust",
     settings: AnalysisSettings | None = None,
     truth_settings: TruthSettings | None = None,
     truth: OwnTruth | None = None,
 ) -> ValidationRun:
-    """Estimate the own vehicle with one detector and score it against the CAN truth.
+    """Estimate the own vehicle with one method and score it against the CAN truth.
 
     Parameters
     ----------
@@ -595,53 +426,41 @@ def validate_frame(
         The drive (read with ``need_truth=True``).
     vehicle
         Vehicle file contents: nominal parameters and η (default: Table 4.1 values, η 0.9).
-    detector
-        ``"vahead"`` (the robust method), ``"thesis"`` or ``"slettengren"``.
+    method
+        ``"robust"`` (alias ``"vahead"``), ``"thesis"`` or ``"slettengren"``.
     settings
         Analysis settings; their ``vehicle`` is replaced by ``vehicle.params``.
     truth_settings
         Thresholds of the truth derivation.
     truth
-        A truth already derived from this frame (saves the work when several detectors run).
+        A truth already derived from this frame (saves the work when several methods run).
     """
+    method = method_name(method)
     settings = settings or AnalysisSettings()
     vehicle = vehicle or OwnVehicle(params=settings.vehicle)
     settings = with_vehicle(settings, vehicle)
     truth = truth or derive_truth(frame, vehicle, truth_settings)
-    result = analyze_own(frame, settings, estimator=get_estimator(_estimator_name(detector)))
-    method = "vahead" if detector == "vahead" else "thesis"
-    source = None if vehicle.source == "defaults" else Path(vehicle.source)
-    results = results_document(result, method=method, detector=detector, vehicle_file=source)
-    results["warnings"] = [*results["warnings"], *truth.warnings]
+    result = analyze_own(frame, settings, estimator=estimator_of(method))
     table = result.estimates_table()
-    table["true_coasting"] = truth.true_coasting
-    table["true_full_power"] = truth.true_full_power
-    table["engine_torque_pct"] = truth.engine_torque_pct
-    table["brake_active"] = truth.brake_active
-    table["true_mass_kg"] = truth.mass_kg_samples
-    table["true_max_power_w"] = np.full(len(table), truth.max_power_w)
-    table["net_wheel_power_w"] = truth.net_wheel_power_w
     detected = {
         "coasting": table["coasting"].to_numpy(dtype=np.float64),
         "full_power": table["full_power"].to_numpy(dtype=np.float64),
     }
     true_states = {"coasting": truth.true_coasting, "full_power": truth.true_full_power}
-    confusion = cumulative_confusion(frame.t_s, detected, true_states)
     scores = {
         name: _score(detector_confusion(detected[name], true_states[name])) for name in detected
     }
     own = result.tracks[0]
-    estimated_mass = own.final("mass_kg")
-    estimated_power = own.final("max_power_w")
     grade_est = finite_or_none(own.final("critical_grade_pct_estimated"))
     grade_meas = finite_or_none(own.final("critical_grade_pct_measured"))
     document: dict[str, Any] = {
         "schema": SCHEMA,
         "input": list(frame.meta.source),
-        "detector": detector,
+        "method": method,
+        "detector": detector_of(method),
         "vehicle_file": vehicle.source,
-        "mass_kg": _compare(estimated_mass, truth.mass_kg),
-        "max_power_w": _compare(estimated_power, truth.max_power_w),
+        "mass_kg": _compare(own.final("mass_kg"), truth.mass_kg),
+        "max_power_w": _compare(own.final("max_power_w"), truth.max_power_w),
         "critical_grade_pct": {
             "estimated": grade_est,
             "measured": grade_meas,
@@ -650,16 +469,14 @@ def validate_frame(
         "detectors": scores,
         "truth": _truth_summary(truth, truth_settings or TruthSettings()),
         "params": settings.flat(),
-        "warnings": results["warnings"],
+        "warnings": [*warnings_for(result), *truth.warnings],
     }
     return ValidationRun(
-        detector=detector,
+        method=method,
         result=result,
         truth=truth,
         document=document,
-        results=results,
-        estimates=table,
-        confusion=confusion,
+        confusion=cumulative_confusion(frame.t_s, detected, true_states),
     )
 
 
@@ -694,79 +511,93 @@ def _truth_summary(truth: OwnTruth, cfg: TruthSettings) -> dict[str, Any]:
 
 @dataclass(frozen=True, kw_only=True)
 class ValidationOutput:
-    """What :func:`validate_log` wrote: one run folder per detector, the first in ``--out``."""
+    """What :func:`validate_log` wrote: one run folder per method, the first in ``--out``."""
 
-    runs: tuple[ValidationRun, ...]
-    out_dirs: tuple[Path, ...]
+    outputs: tuple[JobOutput, ...]
+
+    @property
+    def documents(self) -> tuple[Mapping[str, Any], ...]:
+        """The validation.json document of each run folder."""
+        return tuple(out.documents["validation.json"] for out in self.outputs)
+
+    @property
+    def methods(self) -> tuple[str, ...]:
+        """The method of each run folder."""
+        return tuple(str(doc["method"]) for doc in self.documents)
+
+    @property
+    def out_dirs(self) -> tuple[Path, ...]:
+        """The run folders, ``--out`` first."""
+        return tuple(out.out_dir for out in self.outputs)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ValidateJob:
+    """``vahead validate``: the own vehicle estimated and scored by each method of a set."""
+
+    methods: tuple[str, ...]
+    truth_settings: TruthSettings | None = None
+    vehicle_file: Path | None = None
+    need_truth: bool = True
+
+    def prepare(self, out_dir: Path) -> None:
+        check_run_dir(out_dir, self.methods[1:])
+
+    def compute(
+        self, frame: DriveFrame, settings: AnalysisSettings, vehicle: OwnVehicle | None
+    ) -> Sequence[RunFolder]:
+        truth = derive_truth(frame, vehicle, self.truth_settings)
+        runs = [
+            validate_frame(
+                frame,
+                vehicle=vehicle,
+                method=name,
+                settings=settings,
+                truth_settings=self.truth_settings,
+                truth=truth,
+            )
+            for name in self.methods
+        ]
+        if len(runs) > 1:
+            runs[0].document["compare"] = {
+                run.method: {
+                    key: run.document[key]
+                    for key in ("mass_kg", "max_power_w", "critical_grade_pct", "detectors")
+                }
+                for run in runs[1:]
+            }
+        return [
+            run.folder(run.method if i else "", self.vehicle_file) for i, run in enumerate(runs)
+        ]
+
+
+def validate_methods(method: str) -> tuple[str, ...]:
+    """The methods ``--method`` names: one (an alias resolved), or a set of :data:`METHOD_SETS`."""
+    return METHOD_SETS.get(method) or (method_name(method),)
 
 
 def validate_log(
     paths: Sequence[Path],
     out_dir: Path,
+    options: JobOptions = DEFAULT_OPTIONS,
     *,
-    signal_map: Path | None = None,
-    vehicle_file: Path | None = None,
-    detector: str = "vahead",
-    settings: AnalysisSettings | None = None,
     truth_settings: TruthSettings | None = None,
-    recover: bool = False,
-    progress: bool = False,
-    dbc: Sequence[Path] = (),
 ) -> ValidationOutput:
     """``vahead validate``: read once, estimate the own vehicle, score, write the run folder(s).
 
-    ``detector`` is ``"vahead"``, ``"thesis"``, ``"slettengren"``, ``"both"`` (thesis and
-    baseline, section 6.2.1) or ``"all"``; with several the first run goes to ``out_dir`` (its
-    validation.json gains ``"compare"`` with the others' numbers) and each other one to
-    ``out_dir/<detector>``. Each folder holds validation.json,
-    results.json, estimates.csv and confusion.csv; the report is drawn by the caller
-    (``jobs.render_report``). Nothing is written before every run is computed.
+    ``options.method`` is a method (``"robust"``, ``"thesis"``, ``"slettengren"``) or a set:
+    ``"both"`` (thesis and baseline, section 6.2.1) or ``"all"``; with several the first run
+    goes to ``out_dir`` (its validation.json gains ``"compare"`` with the others' numbers) and
+    each other one to ``out_dir/<method>``. Each folder holds validation.json, results.json,
+    estimates.csv (with the truth columns), confusion.csv and, unless ``options.report`` is
+    off, the report. Nothing is written before every run is computed.
     """
-    names = DETECTOR_SETS.get(detector) or (_estimator_name(detector),)
-    for p in paths:
-        if not Path(p).exists():
-            raise InputFileError(f"{p}: no such file or folder")
-    check_run_dir(out_dir, names[1:])
-    base = settings.vehicle if settings is not None else None
-    vehicle = load_vehicle_file(vehicle_file, base) if vehicle_file is not None else None
-    if vehicle is None and base is not None:
-        vehicle = OwnVehicle(params=base)
-    frame = read_drive(
-        list(paths),
-        signal_map=signal_map,
-        recover=recover,
-        progress=progress,
-        need_truth=True,
-        dbc=dbc,
+    methods = validate_methods(options.method)
+    job = ValidateJob(
+        methods=methods, truth_settings=truth_settings, vehicle_file=options.vehicle_file
     )
-    truth = derive_truth(frame, vehicle, truth_settings)
-    runs = tuple(
-        validate_frame(
-            frame,
-            vehicle=vehicle,
-            detector=name,
-            settings=settings,
-            truth_settings=truth_settings,
-            truth=truth,
-        )
-        for name in names
-    )
-    if len(runs) > 1:
-        runs[0].document["compare"] = {
-            run.detector: {
-                key: run.document[key]
-                for key in ("mass_kg", "max_power_w", "critical_grade_pct", "detectors")
-            }
-            for run in runs[1:]
-        }
-    dirs = tuple([out_dir] + [out_dir / run.detector for run in runs[1:]])
-    for run, folder in zip(runs, dirs, strict=True):
-        make_run_dir(folder)
-        write_csv_atomic(folder / "estimates.csv", run.estimates)
-        write_csv_atomic(folder / "confusion.csv", run.confusion)
-        write_json_atomic(folder / "results.json", run.results)
-        write_json_atomic(folder / "validation.json", run.document)
-    return ValidationOutput(runs=runs, out_dirs=dirs)
+    outputs = run_job(paths, out_dir, replace(options, method=methods[0]), job)
+    return ValidationOutput(outputs=outputs)
 
 
 # --------------------------------------------------------------------------- text
@@ -780,7 +611,7 @@ def validation_table(documents: Sequence[Mapping[str, Any]]) -> str:
     """The validation table for the terminal, one column pair per detector side by side."""
     heads = ["quantity"]
     for doc in documents:
-        name = str(doc.get("detector", "?"))
+        name = str(doc.get("method", "?"))
         heads += [f"{name} est.", "truth", "error"]
     rows: list[list[str]] = []
     for label, key, spec, scale, unit in (

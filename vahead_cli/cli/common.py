@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import functools
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
 import click
 
+from vahead_cli.apps.options import METHOD_ALIASES, METHODS, JobOptions
 from vahead_cli.errors import InputFileError
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -126,15 +129,133 @@ def _interval(bounds: list[float | None] | None, spec: str, unit: str, scale: fl
     return f" [{fmt(lo, spec, '', scale)}–{fmt(hi, spec, unit, scale)}]"
 
 
-def run_options(default_out: str) -> Callable[[F], F]:
-    """``--recover``, ``--out DIR`` (default ``default_out``), ``--svg`` and ``--no-report``.
+class MethodChoice(click.Choice):  # type: ignore[type-arg]
+    """``--method``: the methods (and, for validate, sets of them); old names are accepted and
+    mapped (``vahead`` → ``robust``) but not listed."""
 
-    The options every command that reads one drive and writes a run folder shares.
+    def __init__(self, extra: Sequence[str] = ()) -> None:
+        super().__init__([*METHODS, *extra])
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        return super().convert(METHOD_ALIASES.get(value, value), param, ctx)
+
+
+def method_option(
+    *, default: str = "robust", extra: Sequence[str] = (), detector_is_method: bool = False
+) -> Callable[[F], F]:
+    """``--method`` and the deprecated ``--detector`` (hidden), folded into ``method``.
+
+    ``--detector slettengren`` was the Slettengren baseline and is now ``--method
+    slettengren``. With ``detector_is_method`` (validate, sensitivity, where ``--detector``
+    chose the method) every ``--detector`` value is a method; otherwise ``--detector thesis``
+    (the default situation detector) changes nothing.
     """
 
+    def fold(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
+        if value is None:
+            return None
+        use = value if detector_is_method else ("slettengren" if value == "slettengren" else None)
+        click.echo(
+            f"{ctx.command_path}: warning: --detector is deprecated; "
+            + (f"use --method {use}" if use else "it has no effect here, drop it"),
+            err=True,
+        )
+        return use
+
     def decorate(func: F) -> F:
+        func = click.option(
+            "--detector",
+            "detector_method",
+            type=MethodChoice(extra)
+            if detector_is_method
+            else click.Choice(["thesis", "slettengren"]),
+            default=None,
+            hidden=True,
+            callback=fold,
+            help="Deprecated: use --method.",
+        )(func)
+        return click.option(
+            "--method",
+            type=MethodChoice(extra),
+            default=default,
+            show_default=True,
+            help="Estimation method: robust (physics-tested coasts, lumped C_air/c_r, power "
+            "envelope, intervals; docs/accuracy.md; 'vahead' is its old name), thesis "
+            "(Felixson 2014 exactly, docs/method.md) or slettengren (the Slettengren 2006 "
+            "baseline: fixed limits, lumped C_air and driving force over mass)"
+            + (", " + " / ".join(extra) if extra else "")
+            + ".",
+        )(func)
+
+    return decorate
+
+
+def chosen_method(method: str, detector_method: str | None) -> str:
+    """``--method``, or what the deprecated ``--detector`` chose instead."""
+    return detector_method if detector_method is not None else method
+
+
+def jobs_option(help_text: str) -> Callable[[F], F]:
+    """``--jobs/-j N``: worker processes (default: the cores)."""
+    return click.option(
+        "--jobs",
+        "-j",
+        type=click.IntRange(min=1),
+        default=None,
+        help=f"{help_text}  [default: the cores]",
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class JobArgs:
+    """The shared options of a job command, bundled: ``--out`` and the job options."""
+
+    out_dir: Path
+    options: JobOptions
+
+
+def job_options(
+    *,
+    default_out: str | None,
+    vehicle_help: str,
+    method_default: str = "robust",
+    method_extra: Sequence[str] = (),
+    detector_is_method: bool = False,
+) -> Callable[[Callable[..., None]], Callable[..., None]]:
+    """The options every job command shares, passed to the command as ``job`` (:class:`JobArgs`).
+
+    ``--map``, ``--dbc``, ``--vehicle``, ``--method`` (and the deprecated ``--detector``),
+    ``--recover``, ``--out`` (default ``default_out``; required when None), ``--svg`` and
+    ``--no-report``.
+    """
+
+    def decorate(func: Callable[..., None]) -> Callable[..., None]:
+        @functools.wraps(func)
+        def command(*args: Any, **params: Any) -> None:
+            options = JobOptions(
+                signal_map=params.pop("signal_map"),
+                dbc=tuple(params.pop("dbc")),
+                vehicle_file=params.pop("vehicle_file"),
+                method=chosen_method(params.pop("method"), params.pop("detector_method")),
+                recover=params.pop("recover"),
+                progress=progress_enabled(),
+                report=not params.pop("no_report"),
+                svg=params.pop("svg"),
+            )
+            job = JobArgs(out_dir=params.pop("out_dir"), options=options)
+            func(*args, job=job, **params)
+
+        wrapped: Callable[..., None] = command
         for option in reversed(
             (
+                map_option,
+                dbc_option,
+                vehicle_option(vehicle_help),
+                method_option(
+                    default=method_default,
+                    extra=method_extra,
+                    detector_is_method=detector_is_method,
+                ),
                 click.option(
                     "--recover", is_flag=True, help="Read the intact part of a truncated log."
                 ),
@@ -142,8 +263,9 @@ def run_options(default_out: str) -> Callable[[F], F]:
                     "--out",
                     "out_dir",
                     type=NonEmptyPath(file_okay=False),
-                    default=Path(default_out),
-                    show_default=True,
+                    default=None if default_out is None else Path(default_out),
+                    required=default_out is None,
+                    show_default=default_out is not None,
                     help="Output folder (created if absent).",
                 ),
                 click.option("--svg", is_flag=True, help="Also write the figures as SVG."),
@@ -152,7 +274,7 @@ def run_options(default_out: str) -> Callable[[F], F]:
                 ),
             )
         ):
-            func = option(func)
-        return func
+            wrapped = option(wrapped)
+        return wrapped
 
     return decorate

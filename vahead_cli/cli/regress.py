@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from vahead_cli.cli.common import progress_enabled
+from vahead_cli.cli.common import chosen_method, jobs_option, method_option, progress_enabled
 
 
 @click.command("regress")
@@ -17,13 +17,7 @@ from vahead_cli.cli.common import progress_enabled
     default=None,
     help="Baseline file (JSON). Default: <first DIR>/baseline.json.",
 )
-@click.option(
-    "--jobs",
-    "-j",
-    type=click.IntRange(min=1),
-    default=None,
-    help="Logs analysed in parallel (worker processes). Default: the number of cores.",
-)
+@jobs_option("Logs analysed in parallel (worker processes).")
 @click.option(
     "--junit",
     type=click.Path(path_type=Path, dir_okay=False),
@@ -36,15 +30,12 @@ from vahead_cli.cli.common import progress_enabled
     help="Rewrite the baseline with this run's values, keeping the tolerances.",
 )
 @click.option(
-    "--method", default="vahead", show_default=True, help="Estimation method (as analyze)."
+    "--allow-new",
+    is_flag=True,
+    help="Accept logs without baseline entry (and no baseline file at all): a first run. "
+    "Without it a new log fails, and so does a run that compared no metric.",
 )
-@click.option(
-    "--detector",
-    type=click.Choice(["thesis", "slettengren"]),
-    default="thesis",
-    show_default=True,
-    help="Situation detector: thesis or slettengren (the fixed-limit baseline).",
-)
+@method_option()
 @click.option("--verbose", "-v", is_flag=True, help="Show every metric, not only what moved.")
 @click.pass_context
 def command(
@@ -54,18 +45,20 @@ def command(
     jobs: int | None,
     junit: Path | None,
     update_baseline: bool,
+    allow_new: bool,
     method: str,
-    detector: str,
+    detector_method: str | None,
     verbose: bool,
 ) -> None:
     """Run every log with a truth file under DIRS and compare its errors with the baseline.
 
-    DIRS are searched recursively for logs (.mcap, .bag, .csv, ROS 2 bag folders) with a
-    <log>.truth.json beside them; default: ./sample_logs. Each is analysed (and validated
-    where it carries own-vehicle truth); mass, power and critical-grade errors, time to first
-    estimate and detector precision/recall are compared with the baseline. Exit status 0 =
-    no regression, 1 = a metric worse than its tolerance or a log that failed, 2 = bad input
-    (no logs found, bad baseline).
+    DIRS are searched recursively for logs (as vahead batch finds them: .mcap, .bag, ROS 2
+    bag folders, .csv[.gz|.zst|...], CAN logs) with a <log>.truth.json beside them; default:
+    ./sample_logs. Each is analysed (and, where it carries own-vehicle truth, validated) with
+    --method; mass, power and critical-grade errors, time to first estimate and detector
+    precision/recall are compared with the baseline. Exit status 0 = no regression, 1 = a
+    metric worse than its tolerance, a log that failed, a new log (without --allow-new) or
+    nothing compared, 2 = bad input (no logs found, bad baseline).
     """
     from vahead_cli.apps.regress import LogRun, regress
 
@@ -83,8 +76,8 @@ def command(
         jobs=jobs,
         junit=junit,
         update_baseline=update_baseline,
-        method=method,
-        detector=detector,
+        allow_new=allow_new,
+        method=chosen_method(method, detector_method),
         progress=show if progress_enabled() else None,
     )
     click.echo(report.render_text(verbose=verbose))

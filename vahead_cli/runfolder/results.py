@@ -335,9 +335,14 @@ def write_run(
     detector: str = "thesis",
     truth: Mapping[str, Any] | None = None,
     vehicle_file: Path | None = None,
+    extra_columns: Mapping[str, Any] | None = None,
+    extra_warnings: Sequence[str] = (),
 ) -> WrittenRun:
     """Write results.json and estimates.csv into ``out_dir`` (``vehicle_file``: as
     :func:`results_document`).
+
+    ``extra_columns``: per-sample columns appended to estimates.csv (``vahead validate``'s
+    truth columns); ``extra_warnings``: appended to the document's warnings.
 
     Returns
     -------
@@ -347,7 +352,10 @@ def write_run(
     doc = results_document(
         result, method=method, detector=detector, truth=truth, vehicle_file=vehicle_file
     )
+    doc["warnings"] = [*doc["warnings"], *extra_warnings]
     table = result.estimates_table()
+    for name, values in (extra_columns or {}).items():
+        table[name] = values
     make_run_dir(out_dir)
     written = write_csv_atomic(out_dir / "estimates.csv", table)
     write_json_atomic(out_dir / "results.json", doc)

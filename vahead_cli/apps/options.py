@@ -1,0 +1,75 @@
+"""The options every job shares and the names of the estimation methods.
+
+Light on purpose (no numerics imported): the command-line modules build their options from it.
+
+Methods (``--method``): ``robust`` (the default; ``vahead`` is its old name and still
+accepted), ``thesis`` (Felixson 2014 exactly) and ``slettengren`` (the fixed-limit baseline of
+Slettengren 2006, with its own situation detector).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Final
+
+from vahead_cli.errors import VaheadError
+
+if TYPE_CHECKING:
+    from vahead_cli.estimation.pipeline import AnalysisSettings
+
+#: The estimation methods of ``--method``, the default first.
+METHODS: Final = ("robust", "thesis", "slettengren")
+#: Old method names that are still accepted, and the method each names.
+METHOD_ALIASES: Final = {"vahead": "robust"}
+
+
+def method_name(name: str) -> str:
+    """The method ``name`` stands for (``vahead`` → ``robust``).
+
+    Raises
+    ------
+    VaheadError
+        ``name`` is no method.
+    """
+    method = METHOD_ALIASES.get(name, name)
+    if method not in METHODS:
+        raise VaheadError(
+            f"unknown method {name!r}; available: {', '.join(METHODS)} (vahead = robust)"
+        )
+    return method
+
+
+def detector_of(method: str) -> str:
+    """The situation detector a method runs: the Slettengren baseline's own, else the thesis's
+    (recorded as ``detector`` in results.json)."""
+    return "slettengren" if method_name(method) == "slettengren" else "thesis"
+
+
+@dataclass(frozen=True, kw_only=True)
+class JobOptions:
+    """The options every job shares (the same command-line options everywhere)."""
+
+    #: Signal map (TOML), or None for the built-in map (``--map``).
+    signal_map: Path | None = None
+    #: CAN databases for CAN logs, before vahead's J1939 DBC (``--dbc``).
+    dbc: tuple[Path, ...] = ()
+    #: Vehicle file (``--vehicle``): the targets' parameters (analyze, sensitivity) or the
+    #: own truck's (validate).
+    vehicle_file: Path | None = None
+    #: Estimation method (``--method``, :data:`METHODS` or an alias).
+    method: str = "robust"
+    #: Read the intact part of a truncated log (``--recover``).
+    recover: bool = False
+    #: Show the readers' progress on stderr.
+    progress: bool = False
+    #: Draw figures, tables and report.html (not with ``--no-report``).
+    report: bool = True
+    #: Also write the figures as SVG (``--svg``).
+    svg: bool = False
+    #: Analysis settings; None = the defaults.
+    settings: AnalysisSettings | None = None
+
+
+#: The options of a job that is given none: the commands' defaults.
+DEFAULT_OPTIONS: Final = JobOptions()
