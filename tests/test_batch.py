@@ -35,7 +35,9 @@ from vahead_cli.apps.batch import (
     run_name,
     target_rows,
 )
+from vahead_cli.apps.executor import ExecutorSettings
 from vahead_cli.apps.jobs import analyze_log
+from vahead_cli.apps.options import JobOptions
 from vahead_cli.cli.main import main
 from vahead_cli.errors import InputFileError, MissingExtraError, ResultsError, VaheadError
 from vahead_cli.report.fleet import (
@@ -45,7 +47,8 @@ from vahead_cli.report.fleet import (
     render_fleet,
 )
 
-NO_REPORT = BatchOptions(report=False)
+NO_QUIET = JobOptions(report=False)
+NO_REPORT = BatchOptions(job=NO_QUIET)
 #: The synthetic drives: (sub folder, file, true mass [kg], seed). 300 s hold two hills, so
 #: every truck gets a mass estimate.
 SYNTH_LOGS = (
@@ -124,7 +127,7 @@ def test_discovery_finds_logs_by_magic_and_suffix_only(fleet: Path, tmp_path: Pa
     (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
     (bag / "rosbag2_x_0.db3").write_bytes(b"SQLite format 3\x00" + b"\x00" * 100)
     # A vahead run folder and an output folder are not searched.
-    analyze_log([root / "truck1" / "a.csv"], root / "old_run", report=False)
+    analyze_log([root / "truck1" / "a.csv"], root / "old_run", NO_QUIET)
     out = root / "out"
     (out / "runs" / "x").mkdir(parents=True)
     shutil.copy(root / "truck1" / "a.csv", out / "runs" / "x" / "a.csv")
@@ -194,22 +197,13 @@ def test_run_name_is_a_safe_file_name(rel: str) -> None:
 
 
 def _log_task(log_path: Path, log: str, run: str, runs_dir: Path) -> LogTask:
-    return LogTask(
-        log_paths=(str(log_path),),
-        log=log,
-        run=run,
-        runs_dir=str(runs_dir),
-        signal_map=None,
-        method="vahead",
-        report=False,
-        truth_beside=True,
-    )
+    return LogTask(log_paths=(log_path,), log=log, run=run, runs_dir=runs_dir, options=NO_REPORT)
 
 
 def test_task_writes_the_run_folder_of_analyze(fleet: Path, tmp_path: Path) -> None:
     log = fleet / "truck1" / "b.csv"
     record = run_log(_log_task(log, "truck1/b.csv", "b-run", tmp_path / "runs"))
-    direct = analyze_log([log], tmp_path / "direct", method="vahead", report=False).document
+    direct = analyze_log([log], tmp_path / "direct", NO_QUIET).document
 
     assert record["status"] == "ok" and record["error"] is None
     assert record["rows"] == target_rows(direct, log="truck1/b.csv", run="runs/b-run")
@@ -334,7 +328,8 @@ def test_reference_batch(reference: BatchResult, fleet: Path) -> None:
     pair = next(r for r in reference.records if r["log"] == "can/drive.mcap")
     pair_doc = json.loads((out / pair["run"] / "results.json").read_text())
     assert pair_doc["drive"]["format"] == "mcap-ros2+mdf"
-    assert table["method"].unique().tolist() == ["vahead"]
+    # Per target the robust estimator's own name (estimation/robust.py), else the run's method.
+    assert table["method"].unique().tolist() in (["vahead"], ["robust"])
     assert (out / "fleet.html").exists()
 
 
@@ -409,11 +404,11 @@ def test_vehicle_file_reaches_every_log_and_its_change_reruns_them(
     log = fleet / "truck1" / "a.csv"
     vehicle = tmp_path / "truck.toml"
     vehicle.write_text("cr = 0.005\n")
-    options = dataclasses.replace(NO_REPORT, vehicle_file=vehicle)
+    options = BatchOptions(job=dataclasses.replace(NO_QUIET, vehicle_file=vehicle))
     out = tmp_path / "out"
     first = run_batch([log], out, options=options, jobs=1)
-    direct = analyze_log([log], tmp_path / "direct", vehicle_file=vehicle, report=False)
-    nominal = analyze_log([log], tmp_path / "nominal", report=False)
+    direct = analyze_log([log], tmp_path / "direct", options.job)
+    nominal = analyze_log([log], tmp_path / "nominal", NO_QUIET)
     written = json.loads((out / first.records[0]["run"] / "results.json").read_text())
     assert written["targets"] == json.loads(json.dumps(direct.document["targets"]))
     assert written["params"]["robust.cr_prior"] == 0.005
@@ -475,15 +470,15 @@ def test_a_dying_worker_costs_only_its_own_log(
 def test_bad_options_fail_before_anything_is_written(fleet: Path, tmp_path: Path) -> None:
     out = tmp_path / "out"
     with pytest.raises(VaheadError, match="unknown method"):
-        run_batch([fleet], out, options=BatchOptions(method="nope"))
-    with pytest.raises(VaheadError, match="unknown detector"):
-        run_batch([fleet], out, options=BatchOptions(detector="nope"))
+        run_batch([fleet], out, options=BatchOptions(job=JobOptions(method="nope")))
     with pytest.raises(VaheadError, match="signal map"):
-        run_batch([fleet], out, options=BatchOptions(signal_map=tmp_path / "none.toml"))
+        run_batch([fleet], out, options=BatchOptions(job=JobOptions(signal_map=tmp_path / "x")))
     with pytest.raises(InputFileError, match="no such file"):
         run_batch([fleet / "missing.mcap"], out)
     with pytest.raises(InputFileError, match=r"none\.toml: vehicle file not found"):
-        run_batch([fleet], out, options=BatchOptions(vehicle_file=tmp_path / "none.toml"))
+        run_batch(
+            [fleet], out, options=BatchOptions(job=JobOptions(vehicle_file=tmp_path / "none.toml"))
+        )
     (tmp_path / "file").write_text("x")
     with pytest.raises(InputFileError, match="not a folder"):
         run_batch([fleet], tmp_path / "file")
@@ -494,7 +489,7 @@ def test_bad_options_fail_before_anything_is_written(fleet: Path, tmp_path: Path
             [fleet],
             out,
             scheduler="tcp://127.0.0.1:1",
-            settings=BatchSettings(connect_timeout_s=0.5),
+            settings=BatchSettings(executor=ExecutorSettings(connect_timeout_s=0.5)),
         )
     assert not out.exists()
     (out / "failures.csv").mkdir(parents=True)  # a folder where the fleet table goes

@@ -37,7 +37,7 @@ def drive_csv(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-@pytest.mark.parametrize("method", ["thesis", "vahead"])
+@pytest.mark.parametrize("method", ["thesis", "robust"])
 def test_analyze_csv_writes_the_design_outputs(
     drive_csv: Path, tmp_path: Path, method: str
 ) -> None:
@@ -45,7 +45,7 @@ def test_analyze_csv_writes_the_design_outputs(
     res = vahead("analyze", str(drive_csv), "--method", method, "--out", str(out), cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     assert "target 17 (truck)" in res.stdout
-    if method == "vahead":  # the mass and power intervals on screen, as in results.json
+    if method == "robust":  # the mass and power intervals on screen, as in results.json
         lo, hi = (
             v / 1000
             for v in json.loads((out / "results.json").read_text())["targets"][0][
@@ -97,6 +97,38 @@ def test_a_truth_naming_no_target_of_the_drive_is_said(drive_csv: Path, tmp_path
     said = "the truth names targets 999; the drive has 17: no target is scored against it"
     assert f"warning: {said}" in res.stdout
     assert said in json.loads((out / "results.json").read_text())["warnings"]
+
+
+@pytest.mark.parametrize(
+    "args, method, detector",
+    [
+        (["--method", "vahead"], "robust", "thesis"),  # the robust method's old name
+        (["--method", "slettengren"], "slettengren", "slettengren"),
+        (["--detector", "slettengren"], "slettengren", "slettengren"),  # deprecated spelling
+        (["--method", "thesis", "--detector", "thesis"], "thesis", "thesis"),
+    ],
+)
+def test_method_names_say_what_ran(
+    drive_csv: Path, tmp_path: Path, args: list[str], method: str, detector: str
+) -> None:
+    out = tmp_path / "run"
+    res = vahead("analyze", str(drive_csv), *args, "--no-report", "--out", str(out), cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    doc = json.loads((out / "results.json").read_text())
+    assert (doc["method"], doc["detector"]) == (method, detector)
+    assert {t["method"] for t in doc["targets"] if "method" in t} <= {method, "vahead"}
+    assert ("--detector is deprecated" in res.stderr) == ("--detector" in args)
+
+
+def test_help_lists_the_methods_not_the_old_names(tmp_path: Path) -> None:
+    res = vahead("analyze", "--help", cwd=tmp_path)
+    assert "[robust|thesis|slettengren]" in " ".join(res.stdout.split())
+    assert "--detector" not in res.stdout
+    for command in ("analyze", "validate", "sensitivity", "batch"):
+        text = vahead(command, "--help", cwd=tmp_path).stdout
+        for option in ("--map", "--dbc", "--vehicle", "--method", "--recover", "--out",
+                       "--no-report", "--svg"):  # fmt: skip
+            assert option in text, (command, option)
 
 
 def _bad(path: Path, content: bytes) -> Path:
@@ -200,7 +232,7 @@ def test_simulated_drive_with_its_truth_scores_the_detectors(tmp_path: Path) -> 
     assert "precision" in errors.lower()
 
 
-@pytest.mark.parametrize("method", ["vahead", "thesis"])
+@pytest.mark.parametrize("method", ["robust", "thesis"])
 def test_vehicle_file_gives_the_targets_road_load(tmp_path: Path, method: str) -> None:
     """A truck on tyres of c_r 0.005, below both methods' nominal c_r (0.0075 prior, 0.007):
     from the nominal values its mass comes out ≈ 25 % high; told its c_r, ρ and C_d·A by a
@@ -224,7 +256,7 @@ def test_vehicle_file_gives_the_targets_road_load(tmp_path: Path, method: str) -
     assert docs["known"]["vehicle_file"] == str(vehicle) and docs["nominal"]["vehicle_file"] is None
     params = docs["known"]["params"]
     assert params["vehicle.cr_light"] == params["vehicle.cr_heavy"] == 0.005
-    if method == "vahead":
+    if method == "robust":
         assert params["robust.cr_prior"] == 0.005 and params["robust.rho_kg_m3"] == 1.125
         lo, hi = known["mass_kg_interval"]
         wide_lo, wide_hi = nominal["mass_kg_interval"]

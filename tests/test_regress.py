@@ -20,7 +20,9 @@ import pandas as pd
 import pytest
 from mcap.writer import Writer
 
+from vahead_cli.apps.executor import ExecutorSettings
 from vahead_cli.apps.jobs import analyze_log
+from vahead_cli.apps.options import JobOptions
 from vahead_cli.apps.regress import (
     ANALYSIS_METRICS,
     BASELINE_SCHEMA,
@@ -37,6 +39,7 @@ from vahead_cli.apps.regress import (
     validation_metrics,
     verdict,
 )
+from vahead_cli.apps.validation import validate_log
 from vahead_cli.cli.main import main
 from vahead_cli.errors import InputFileError, VaheadError
 from vahead_cli.estimation.pipeline import AnalysisSettings
@@ -366,7 +369,11 @@ def test_spawned_workers_give_the_numbers_of_the_in_process_run(logs: Path) -> N
     spec = RunSpec(settings=perturbed_cd())
     seen: list[tuple[int, int]] = []
     spawned = run_cases(
-        cases, spec, jobs=2, start_method="spawn", progress=lambda d, n, _: seen.append((d, n))
+        cases,
+        spec,
+        jobs=2,
+        settings=ExecutorSettings(start_method="spawn"),
+        progress=lambda d, n, _: seen.append((d, n)),
     )
     in_process = run_cases(cases[:1], spec, jobs=1)
     assert [r.key for r in spawned] == ["sim/a.csv", "sim/bad.csv"]
@@ -382,10 +389,10 @@ def test_a_crash_on_one_log_is_its_error_with_the_traceback(
 
     real = regress_module.analyze_log
 
-    def analyze_log(paths: list[Path], out_dir: Path, **kwargs: Any) -> Any:
+    def analyze_log(paths: list[Path], out_dir: Path, *args: Any, **kwargs: Any) -> Any:
         if paths[0].name == "a.csv":
             raise ZeroDivisionError("a bug in an estimator")
-        return real(paths, out_dir, **kwargs)
+        return real(paths, out_dir, *args, **kwargs)
 
     monkeypatch.setattr(regress_module, "analyze_log", analyze_log)
     junit = logs / "junit.xml"
@@ -481,7 +488,7 @@ def test_improvements_and_null_changes_are_reported(logs: Path) -> None:
     assert report.exit_code == 1
 
 
-def test_missing_log_fails_and_new_log_is_reported(logs: Path) -> None:
+def test_missing_log_fails_and_new_log_fails_unless_allowed(logs: Path) -> None:
     doc = _baseline(logs)
     doc["logs"]["sim/gone.csv"] = doc["logs"]["sim/a.csv"]
     _save_baseline(logs, doc)
@@ -489,21 +496,45 @@ def test_missing_log_fails_and_new_log_is_reported(logs: Path) -> None:
     junit = logs / "junit.xml"
     report = regress([logs], jobs=1, junit=junit)
     assert report.missing == ("sim/gone.csv",)
-    assert report.new_logs == ("new/c.csv",)
+    assert report.new_logs == report.rejected_new == ("new/c.csv",)
     assert report.exit_code == 1
     text = report.render_text()
     assert "ERROR sim/gone.csv: in the baseline but not found on disk" in text
-    assert "new log new/c.csv: no baseline entry" in text
+    assert "ERROR new/c.csv: new log without baseline entry" in text
     root = ET.parse(junit).getroot()
     _check_junit_shape(root)
     skipped = [tc for tc in root.iter("testcase") if tc.get("classname") == "new/c.csv"]
-    assert len(skipped) == len(ANALYSIS_METRICS)
-    assert all(tc.find("skipped") is not None for tc in skipped)
+    assert len(skipped) == len(ANALYSIS_METRICS) + 1  # its metrics, and the log's error
+    assert sum(tc.find("skipped") is not None for tc in skipped) == len(ANALYSIS_METRICS)
 
-    # Without the stale entry the new log alone does not fail the run.
+    # Without the stale entry the new log fails alone, and passes with --allow-new.
     del doc["logs"]["sim/gone.csv"]
     _save_baseline(logs, doc)
-    assert regress([logs], jobs=1).exit_code == 0
+    assert regress([logs], jobs=1).exit_code == 1
+    allowed = regress([logs], jobs=1, allow_new=True)
+    assert allowed.exit_code == 0
+    assert "new log new/c.csv: no baseline entry (accepted: --allow-new)" in allowed.render_text()
+
+
+def test_a_baseline_of_other_logs_compares_nothing_and_fails(
+    logs: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """issue 21: a baseline none of whose logs is among the logs run must not pass."""
+    other = tmp_path / "other"
+    write_csv_log(other, "x", SynthTruck(), seed=7)
+    baseline = str(logs / "baseline.json")
+    code, out, _ = _cli(["regress", str(other), "--baseline", baseline, "-j", "1"], capsys)
+    assert code == 1
+    assert "ERROR compared no metric: none of the 2 log(s)" in out
+    assert "ERROR baseline log sim/a.csv missing" in out and out.rstrip().endswith("FAIL")
+    # --allow-new: a first run of new logs against that baseline is accepted.
+    code, out, _ = _cli(
+        ["regress", str(other), "--baseline", baseline, "-j", "1", "--allow-new"], capsys
+    )
+    assert code == 0 and "compared no metric" not in out
+    # ... and so is a first run without any baseline file.
+    code, _, _ = _cli(["regress", str(other), "-j", "1", "--allow-new"], capsys)
+    assert code == 0 and not (other / "baseline.json").exists()
 
 
 def test_update_baseline_keeps_tolerances_and_refuses_on_failed_logs(logs: Path) -> None:
@@ -532,71 +563,57 @@ def test_update_baseline_keeps_tolerances_and_refuses_on_failed_logs(logs: Path)
     assert (logs / "baseline.json").read_bytes() == before
 
 
-def test_own_vehicle_metrics_come_from_validate_when_installed(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """A log with own-vehicle truth columns is validated through ``validate_log``."""
-    import vahead_cli.apps.regress as regress_module
-
-    log = write_csv_log(tmp_path, "own", SynthTruck(), seed=6)
-    data = pd.read_csv(log, dtype={"target_id": "string"})
-    data["ego_mass_kg"] = 40_000.0
-    data["ego_engine_torque_nm"] = 1500.0
-    data["ego_engine_speed_rpm"] = 1200.0
-    data["ego_brake_active"] = 0
-    data.to_csv(log, index=False)
-    calls: list[tuple[list[Path], Path, dict[str, Any]]] = []
-
-    def validate_log(paths: list[Path], out_dir: Path, *, settings: Any = None) -> None:
-        calls.append((paths, out_dir, {"settings": settings}))
-        out_dir.mkdir(parents=True)
-        (out_dir / "validation.json").write_text(
-            json.dumps(
-                {
-                    "schema": "vahead.validation/1",
-                    "mass_kg": {"estimated": 41_000.0, "true": 40_000.0},
-                    "max_power_w": {"estimated": None, "true": 300_000.0},
-                }
-            )
-        )
-
-    # Without the validation module the own metrics are skipped with a note.
-    monkeypatch.setattr(regress_module, "_validate_function", lambda: None)
-    report = regress([tmp_path], jobs=1, update_baseline=True)
-    assert report.baseline_written
-    assert not any(r.metric.startswith("own_") for r in report.rows)
-    assert any("validation is not installed" in n for n in report.notes)
-
-    monkeypatch.setattr(regress_module, "_validate_function", lambda: validate_log)
-    report = regress([tmp_path], jobs=1, settings=perturbed_cd())
-    ((paths, _, kwargs),) = calls
-    assert paths == [log.resolve()]
-    assert kwargs["settings"] == perturbed_cd()
-    (run,) = report.runs
-    assert run.validated
-    assert run.metrics["own_mass_error_pct"] == pytest.approx(2.5)
-    assert run.metrics["own_max_power_error_pct"] is None
-    assert {r.verdict for r in report.rows if r.metric.startswith("own_")} == {"new"}
-
-
-def test_simulated_drive_with_own_truth_is_validated(tmp_path: Path) -> None:
-    """A simulator log carries the own vehicle's CAN truth: validate adds the own_* metrics."""
-    validation = pytest.importorskip("vahead_cli.apps.validation")
-    if not hasattr(validation, "validate_log"):
-        pytest.skip("vahead_cli.apps.validation has no validate_log yet")
+@pytest.fixture(scope="module")
+def own_truth_drive(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A simulator log: it carries the own vehicle's CAN truth, so regress validates it."""
     from vahead_cli.simulate import load_scenario, simulate, write_drive
 
-    write_drive(simulate(load_scenario("short"), seed=1), tmp_path / "sim" / "short.mcap")
+    root = tmp_path_factory.mktemp("own")
+    write_drive(simulate(load_scenario("short"), seed=1), root / "sim" / "short.mcap")
+    return root
+
+
+@pytest.mark.parametrize("method", ["robust", "thesis"])
+def test_the_own_vehicle_is_scored_by_the_method_given(own_truth_drive: Path, method: str) -> None:
+    """regress validates the own vehicle with its --method: the method validation.json
+    records, and the numbers of ``validate --method`` itself."""
+    (run,) = run_cases(
+        [
+            LogCase(
+                path=own_truth_drive / "sim" / "short.mcap",
+                truth=own_truth_drive / "sim" / "short.truth.json",
+                key="sim/short.mcap",
+            )
+        ],
+        RunSpec(method=method),
+        jobs=1,
+    )
+    assert run.error is None and run.validated_method == method
+    direct = validate_log(
+        [own_truth_drive / "sim" / "short.mcap"],
+        own_truth_drive / f"validate-{method}",
+        JobOptions(method=method, report=False),
+    )
+    own = validation_metrics(direct.out_dirs[0] / "validation.json")
+    assert {k: v for k, v in run.metrics.items() if k.startswith("own_")} == own
+
+
+def test_simulated_drive_with_own_truth_is_validated(own_truth_drive: Path, tmp_path: Path) -> None:
+    """validate adds the own_* metrics, and the settings reach it too."""
+    shutil.copytree(own_truth_drive / "sim", tmp_path / "sim")
     assert regress([tmp_path], jobs=1, update_baseline=True).baseline_written
     entry = _baseline(tmp_path)["logs"]["sim/short.mcap"]
     assert {m for m in METRIC_BY_NAME if m.startswith("own_")} <= set(entry)
     assert entry["own_mass_error_pct"]["value"] is not None
     assert regress([tmp_path], jobs=1).exit_code == 0
-    # The settings reach validate too: the own mass estimate scales with the nominal C_d,
-    # m = −ρC_dA/(2κ), so its error moves beyond the tolerance (which way depends on the drive).
+    # The own mass estimate scales with the nominal C_d, m = −ρC_dA/(2κ), so its error moves
+    # beyond the tolerance (which way depends on the drive).
     report = regress([tmp_path], jobs=1, settings=perturbed_cd())
     row = next(r for r in report.rows if r.metric == "own_mass_error_pct")
     assert row.verdict in ("regressed", "improved")
+    # A baseline made with another method is said.
+    other = regress([tmp_path], jobs=1, method="thesis")
+    assert any("made with method 'robust'; this run used 'thesis'" in n for n in other.notes)
 
 
 # --------------------------------------------------------------------------- CLI
@@ -758,7 +775,7 @@ def test_regress_needs_a_folder() -> None:
 def test_load_baseline_round_trip(logs: Path) -> None:
     loaded = load_baseline(logs / "baseline.json")
     doc = _baseline(logs)
-    assert loaded.method == doc["method"] == "vahead"  # the default method
+    assert loaded.method == doc["method"] == "robust"  # the default method
     for key, entry in doc["logs"].items():
         for name, stored in entry.items():
             got = loaded.logs[key][name]

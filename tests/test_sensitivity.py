@@ -11,7 +11,12 @@ import pandas as pd
 import pytest
 
 from vahead_cli.apps.jobs import render_report
-from vahead_cli.apps.sensitivity import SensitivityResult, run_sensitivity, variants
+from vahead_cli.apps.sensitivity import (
+    SensitivityResult,
+    SensitivityStudy,
+    run_sensitivity,
+    variants,
+)
 from vahead_cli.cli.main import main
 from vahead_cli.frame import DriveFrame
 from vahead_cli.physics import VehicleParams
@@ -59,18 +64,18 @@ def truck_b(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, DriveFrame]
 @pytest.fixture(scope="module")
 def own_runs(truck_b: tuple[Path, DriveFrame]) -> dict[str, SensitivityResult]:
     return {
-        det: run_sensitivity(truck_b[1], own=True, grid=False, detector=det)
-        for det in ("thesis", "slettengren", "vahead")
+        method: run_sensitivity(truck_b[1], SensitivityStudy(own=True, grid=False), method=method)
+        for method in ("thesis", "slettengren", "robust")
     }
 
 
-@pytest.mark.parametrize("detector", ["thesis", "slettengren"])
+@pytest.mark.parametrize("method", ["thesis", "slettengren"])
 def test_mass_scales_with_cda_while_the_critical_grade_stays(
-    detector: str, own_runs: dict[str, SensitivityResult]
+    method: str, own_runs: dict[str, SensitivityResult]
 ) -> None:
     # κ and F_w,max/m do not depend on the assumed C_dA, so m = ½ρC_dA/(−κ) scales with it and
     # the critical grade (5.9) stays — as long as the 31 t c_r switch does not change κ.
-    result = own_runs[detector]
+    result = own_runs[method]
     nominal = result.nominal
     assert np.isfinite(nominal.mass_kg) and np.isfinite(nominal.critical_grade_pct)
     heavy_kg = nominal.variant.vehicle.heavy_mass_kg
@@ -85,11 +90,11 @@ def test_mass_scales_with_cda_while_the_critical_grade_stays(
     assert checked == 4  # cd_min, A_min, A_max, cd_max: truck B stays below 31 t
 
 
-@pytest.mark.parametrize("detector", ["thesis", "slettengren"])
+@pytest.mark.parametrize("method", ["thesis", "slettengren"])
 def test_critical_grade_moves_far_less_than_the_mass(
-    detector: str, own_runs: dict[str, SensitivityResult]
+    method: str, own_runs: dict[str, SensitivityResult]
 ) -> None:
-    doc = own_runs[detector].document
+    doc = own_runs[method].document
     mass, grade = doc["spread"]["mass_kg"], doc["spread"]["critical_grade_pct"]
     assert mass["rel_spread"] > 0.5  # C_d 0.64–1.1 alone moves the mass by two thirds
     assert grade["rel_spread"] < 0.5 * mass["rel_spread"]
@@ -103,7 +108,7 @@ def test_robust_method_mass_is_exactly_proportional_to_cda_and_grade_ignores_it(
     """The robust method fits C_air and c_r without any C_dA: m = ρC_dA/(2 C_air) scales
     exactly with the assumed C_dA and the critical grade, from the lumped values alone, does
     not change at all; a c_r variant is a known c_r (prior centre, σ of a measured tyre)."""
-    result = own_runs["vahead"]
+    result = own_runs["robust"]
     nominal = result.nominal
     assert np.isfinite(nominal.mass_kg) and np.isfinite(nominal.critical_grade_pct)
     by = {r.variant.label: r for r in result.runs}
@@ -126,12 +131,13 @@ def test_sensitivity_cli_files_and_report(
     truck_b: tuple[Path, DriveFrame], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "sens"
-    args = ["sensitivity", str(truck_b[0]), "--own", "--one-at-a-time", "--detector"]
+    args = ["sensitivity", str(truck_b[0]), "--own", "--one-at-a-time", "--method"]
     main([*args, "slettengren", "--no-report", "--out", str(out)])
     text = capsys.readouterr().out
     assert "cd_max" in text and "moves" in text and "sensitivity of the own vehicle" in text
     doc: dict[str, Any] = json.loads((out / "sensitivity.json").read_text())
     assert doc["schema"] == "vahead.sensitivity/1" and len(doc["runs"]) == 7
+    assert doc["method"] == "slettengren" == doc["detector"]
     assert doc["nominal"] == {
         "cd": 0.7,
         "front_area_m2": 10.0,
@@ -153,7 +159,7 @@ def test_sensitivity_cli_files_and_report(
 def test_target_mode_picks_a_target_and_bad_input_exits_2(
     truck_b: tuple[Path, DriveFrame], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    result = run_sensitivity(truck_b[1], grid=False, detector="slettengren")
+    result = run_sensitivity(truck_b[1], SensitivityStudy(grid=False), method="slettengren")
     chosen = [r.track for r in result.runs]
     assert len({(t.track.target_id, t.track.start) for t in chosen}) == 1
     assert result.document["subject"] == "targets" and result.target_id == chosen[0].track.target_id
@@ -169,3 +175,18 @@ def test_target_mode_picks_a_target_and_bad_input_exits_2(
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and fragment in err and "Traceback" not in err
         assert not out.exists()
+
+
+def test_sensitivity_takes_the_nominal_parameters_from_a_vehicle_file(
+    truck_b: tuple[Path, DriveFrame], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--vehicle`` (the same option as analyze's and validate's) sets the nominal set."""
+    vehicle = tmp_path / "vehicle.toml"
+    vehicle.write_text("cd = 0.8\nfront_area_m2 = 9.5\n")
+    out = tmp_path / "sens"
+    main(["sensitivity", str(truck_b[0]), "--own", "--one-at-a-time", "--vehicle",
+          str(vehicle), "--no-report", "--out", str(out)])  # fmt: skip
+    capsys.readouterr()
+    doc = json.loads((out / "sensitivity.json").read_text())
+    assert (doc["nominal"]["cd"], doc["nominal"]["front_area_m2"]) == (0.8, 9.5)
+    assert json.loads((out / "results.json").read_text())["vehicle_file"] == str(vehicle)

@@ -11,20 +11,18 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from vahead_cli.apps.options import JobOptions
 from vahead_cli.apps.validation import (
     TRUTH_COLUMNS,
-    FullLoadCurve,
-    OwnVehicle,
     TruthSettings,
     cumulative_confusion,
     derive_truth,
     full_load_from_drive,
-    known_road_load,
-    load_vehicle_file,
     upper_concave_hull,
     validate_frame,
     validate_log,
 )
+from vahead_cli.apps.vehicle import FullLoadCurve, OwnVehicle, known_road_load, load_vehicle_file
 from vahead_cli.cli.main import main
 from vahead_cli.errors import InputFileError
 from vahead_cli.estimation.estimators import RobustSettings
@@ -315,8 +313,8 @@ def validated(
     for name, (log, ego) in sim_logs.items():
         folder = tmp_path_factory.mktemp(name)
         veh = _vehicle_toml(folder / "vehicle.toml", ego, body=True)
-        run = validate_log([log], folder / "out", vehicle_file=veh).runs[0]
-        out[(name, True)] = {**run.document, "_ego": ego}
+        run = validate_log([log], folder / "out", JobOptions(vehicle_file=veh, report=False))
+        out[(name, True)] = {**run.documents[0], "_ego": ego}
     return out
 
 
@@ -379,7 +377,7 @@ def test_coasting_precision_at_least_0_9(
     assert validated[(name, True)]["detectors"]["coasting"]["precision"] >= 0.9
 
 
-def test_validate_cli_both_detectors(
+def test_validate_cli_both_methods(
     sim_logs: dict[str, tuple[Path, dict[str, Any]]],
     tmp_path: Path,
     capsys: pytest.CaptureFixture[str],
@@ -387,7 +385,7 @@ def test_validate_cli_both_detectors(
     log, ego = sim_logs["truck-c"]
     veh = _vehicle_toml(tmp_path / "c.toml", ego, body=False)
     out = tmp_path / "out"
-    main(["validate", str(log), "--vehicle", str(veh), "--detector", "both", "--no-report",
+    main(["validate", str(log), "--vehicle", str(veh), "--method", "both", "--no-report",
           "--out", str(out)])  # fmt: skip
     text = capsys.readouterr().out
     assert "thesis est." in text and "slettengren est." in text and "coasting detector" in text
@@ -407,24 +405,25 @@ def test_validate_cli_both_detectors(
         assert run.validation is not None and run.has_own_truth
         assert run.validation.mass_kg_true == ego["mass_kg"]
     top = json.loads((out / "validation.json").read_text())
-    assert top["detector"] == "thesis" and "slettengren" in top["compare"]
+    assert top["method"] == "thesis" and "slettengren" in top["compare"]
     base = json.loads((out / "slettengren" / "results.json").read_text())
     assert base["detector"] == "slettengren" and base["targets"][0]["method"] == "slettengren"
 
 
-def test_validate_all_detectors_default_first(
+def test_validate_all_methods_default_first(
     sim_logs: dict[str, tuple[Path, dict[str, Any]]], tmp_path: Path
 ) -> None:
     log, ego = sim_logs["truck-a"]
     veh = _vehicle_toml(tmp_path / "a.toml", ego, body=True)
-    out = validate_log([log], tmp_path / "out", vehicle_file=veh, detector="all")
-    assert [run.detector for run in out.runs] == ["vahead", "thesis", "slettengren"]
+    options = JobOptions(vehicle_file=veh, method="all", report=False)
+    out = validate_log([log], tmp_path / "out", options)
+    assert out.methods == ("robust", "thesis", "slettengren")
     assert out.out_dirs == (tmp_path / "out", tmp_path / "out" / "thesis",
                             tmp_path / "out" / "slettengren")  # fmt: skip
     top = json.loads((tmp_path / "out" / "validation.json").read_text())
-    assert top["detector"] == "vahead" and set(top["compare"]) == {"thesis", "slettengren"}
+    assert top["method"] == "robust" and set(top["compare"]) == {"thesis", "slettengren"}
     results = json.loads((tmp_path / "out" / "results.json").read_text())
-    assert results["method"] == "vahead" and results["targets"][0]["c_air"] is not None
+    assert results["method"] == "robust" and results["targets"][0]["c_air"] is not None
     thesis = json.loads((tmp_path / "out" / "thesis" / "results.json").read_text())
     assert thesis["method"] == "thesis"
 
@@ -435,7 +434,7 @@ def test_validate_frame_scores_what_estimates_csv_holds(
     from vahead_cli.readers import read_drive
 
     frame = read_drive([sim_logs["truck-a"][0]], need_truth=True)
-    run = validate_frame(frame, detector="slettengren")
+    run = validate_frame(frame, method="slettengren")
     table = run.estimates
     for det in ("coasting", "full_power"):
         conf = detector_confusion(table[det], table[f"true_{det}"])
