@@ -168,7 +168,8 @@ def perturbed_cd() -> AnalysisSettings:
 
 def test_metrics_are_the_errors_of_the_run_folder(tmp_path: Path) -> None:
     log = write_csv_log(tmp_path, "drive", SynthTruck(mass_kg=MASS_A_KG), seed=4)
-    job = analyze_log([log], tmp_path / "run", truth=tmp_path / "drive.truth.json", report=False)
+    truth = tmp_path / "drive.truth.json"
+    job = analyze_log([log], tmp_path / "run", JobOptions(report=False), truth=truth)
     metrics = analysis_metrics(tmp_path / "run")
     assert set(metrics) == set(ANALYSIS_METRICS)
     (target,) = job.document["targets"]

@@ -107,7 +107,11 @@ class Job(Protocol):
     def compute(
         self, frame: DriveFrame, settings: AnalysisSettings, vehicle: OwnVehicle | None
     ) -> Sequence[RunFolder]:
-        """The run folders of one drive; ``vehicle``: the ``--vehicle`` file, if any."""
+        """The run folders of one drive.
+
+        ``settings`` estimate the vehicle of the ``--vehicle`` file when one is given
+        (:func:`~vahead_cli.apps.vehicle.with_vehicle`); ``vehicle`` is that file, or None.
+        """
 
 
 def run_job(
@@ -135,6 +139,7 @@ def run_job(
     vehicle = None
     if options.vehicle_file is not None:
         vehicle = load_vehicle_file(options.vehicle_file, settings.vehicle)
+        settings = with_vehicle(settings, vehicle)
     frame = read_drive(
         list(paths),
         signal_map=options.signal_map,
@@ -201,8 +206,6 @@ class AnalyzeJob:
     def compute(
         self, frame: DriveFrame, settings: AnalysisSettings, vehicle: OwnVehicle | None
     ) -> Sequence[RunFolder]:
-        if vehicle is not None:
-            settings = with_vehicle(settings, vehicle)
         result = analyze_frame(frame, settings, estimator=estimator_of(self.method))
         return [
             RunFolder(

@@ -54,6 +54,7 @@ from vahead_cli.apps.executor import DEFAULT_EXECUTOR, ExecutorSettings, execute
 from vahead_cli.apps.jobs import analyze_log
 from vahead_cli.apps.logs import truth_beside, walk_logs, walk_truths
 from vahead_cli.apps.options import METHOD_ALIASES, JobOptions, detector_of, method_name
+from vahead_cli.apps.text import text_table
 from vahead_cli.apps.validation import validate_log
 from vahead_cli.errors import InputFileError, ResultsError, VaheadError
 from vahead_cli.estimation.pipeline import AnalysisSettings
@@ -1044,16 +1045,7 @@ def _table(rows: Sequence[MetricRow]) -> str:
         )
         for r in rows
     ]
-    widths = [max(len(row[i]) for row in [headers, *cells]) for i in range(len(headers))]
-
-    def line(row: Sequence[str]) -> str:
-        out = [
-            c.ljust(w) if i in (0, 1, 6) else c.rjust(w)
-            for i, (c, w) in enumerate(zip(row, widths, strict=True))
-        ]
-        return "  ".join(out).rstrip()
-
-    return "\n".join([line(headers), "  ".join("-" * w for w in widths), *map(line, cells)])
+    return text_table(headers, cells, left=frozenset({0, 1, 6}))
 
 
 # --------------------------------------------------------------------------- JUnit

@@ -36,7 +36,8 @@ import pandas as pd
 
 from vahead_cli.apps.jobs import JobOutput, RunFolder, estimator_of, run_job
 from vahead_cli.apps.options import DEFAULT_OPTIONS, JobOptions, detector_of, method_name
-from vahead_cli.apps.vehicle import OwnVehicle, with_vehicle
+from vahead_cli.apps.text import text_table
+from vahead_cli.apps.vehicle import OwnVehicle
 from vahead_cli.errors import MissingSignalError, VaheadError
 from vahead_cli.estimation.estimators import known_priors
 from vahead_cli.estimation.pipeline import (
@@ -389,8 +390,6 @@ class SensitivityJob:
     def compute(
         self, frame: DriveFrame, settings: AnalysisSettings, vehicle: OwnVehicle | None
     ) -> Sequence[RunFolder]:
-        if vehicle is not None:
-            settings = with_vehicle(settings, vehicle)
         try:
             result = run_sensitivity(frame, self.study, method=self.method, settings=settings)
         except MissingSignalError as err:
@@ -444,12 +443,4 @@ def sensitivity_table(document: Mapping[str, Any]) -> str:
                 "—" if r["critical_grade_pct"] is None else f"{r['critical_grade_pct']:.2f}",
             ]
         )
-    widths = [max(len(x[i]) for x in [heads, *rows]) for i in range(len(heads))]
-
-    def line(cells: Sequence[str]) -> str:
-        return "  ".join(
-            c.ljust(w) if i == 0 else c.rjust(w)
-            for i, (c, w) in enumerate(zip(cells, widths, strict=True))
-        ).rstrip()
-
-    return "\n".join([line(heads), "  ".join("-" * w for w in widths), *map(line, rows)])
+    return text_table(heads, rows)

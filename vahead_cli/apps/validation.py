@@ -40,6 +40,7 @@ import pandas as pd
 
 from vahead_cli.apps.jobs import JobOutput, RunFolder, estimator_of, run_job
 from vahead_cli.apps.options import DEFAULT_OPTIONS, METHODS, JobOptions, detector_of, method_name
+from vahead_cli.apps.text import text_table
 from vahead_cli.apps.vehicle import FullLoadCurve, OwnVehicle, with_vehicle
 from vahead_cli.estimation.pipeline import AnalysisSettings, DriveResult, analyze_own
 from vahead_cli.evaluate import Confusion, detector_confusion, error_pct
@@ -651,12 +652,4 @@ def validation_table(documents: Sequence[Mapping[str, Any]]) -> str:
                 f"tp {score.get('tp', '—')} fp {score.get('fp', '—')} fn {score.get('fn', '—')}",
             ]
         rows.append(row)
-    widths = [max(len(r[i]) for r in [heads, *rows]) for i in range(len(heads))]
-
-    def line(cells: Sequence[str]) -> str:
-        return "  ".join(
-            c.ljust(w) if i == 0 else c.rjust(w)
-            for i, (c, w) in enumerate(zip(cells, widths, strict=True))
-        ).rstrip()
-
-    return "\n".join([line(heads), "  ".join("-" * w for w in widths), *map(line, rows)])
+    return text_table(heads, rows)

@@ -16,6 +16,7 @@ from typing import Any
 import click
 
 from vahead_cli import __version__
+from vahead_cli.apps.executor import one_line
 from vahead_cli.errors import VaheadError
 
 #: command name -> (module, one-line help)
@@ -85,16 +86,16 @@ def main(argv: list[str] | None = None) -> Any:
     except click.UsageError as err:
         # One line, as every other error: the command, the problem and where help is.
         command = err.ctx.command_path if err.ctx is not None else "vahead"
-        message = _one_line(err.format_message())
+        message = one_line(err.format_message())
         click.echo(f"{command}: error: {message} (see '{command} --help')", err=True)
         sys.exit(2)
     except click.ClickException as err:
-        click.echo(f"vahead: error: {_one_line(err.format_message())}", err=True)
+        click.echo(f"vahead: error: {one_line(err.format_message())}", err=True)
         sys.exit(2)
     except VaheadError as err:
         if debug:
             raise
-        click.echo(f"vahead: error: {_one_line(str(err))}", err=True)
+        click.echo(f"vahead: error: {one_line(str(err))}", err=True)
         sys.exit(2)
     except KeyboardInterrupt:
         click.echo("vahead: interrupted", err=True)
@@ -111,10 +112,6 @@ def _debug_requested(args: list[str]) -> bool:
         if not arg.startswith("-"):
             return False
     return False
-
-
-def _one_line(text: str) -> str:
-    return " ".join(text.split())
 
 
 if __name__ == "__main__":
