@@ -23,7 +23,6 @@ from vahead_cli.apps.batch import (
     FAILURE_COLUMNS,
     TARGET_COLUMNS,
     BatchOptions,
-    BatchProgress,
     BatchResult,
     BatchSettings,
     LogTask,
@@ -38,6 +37,7 @@ from vahead_cli.apps.batch import (
 from vahead_cli.apps.executor import ExecutorSettings
 from vahead_cli.apps.jobs import analyze_log
 from vahead_cli.apps.options import JobOptions
+from vahead_cli.cli.batch import BatchProgress
 from vahead_cli.cli.main import main
 from vahead_cli.errors import InputFileError, MissingExtraError, ResultsError, VaheadError
 from vahead_cli.report.fleet import (
@@ -574,10 +574,10 @@ class _Terminal(io.StringIO):
 
 def test_progress_counts_and_rate_on_a_terminal_only() -> None:
     tty = _Terminal()
-    bar = BatchProgress(3, enabled=True, stream=tty, interval_s=0.0)
-    bar.update({"status": "ok"})
-    bar.update({"status": "failed"})
-    bar.update({"status": "ok", "skipped": True})
+    bar = BatchProgress(enabled=True, stream=tty, interval_s=0.0)
+    bar.update(3, {"status": "ok"})
+    bar.update(3, {"status": "failed"})
+    bar.update(3, {"status": "ok", "skipped": True})
     assert bar.counts == {"ok": 1, "failed": 1, "skipped": 1}
     assert "3/3 logs (1 ok, 1 failed, 1 skipped)" in tty.getvalue()
     assert "logs/s" in tty.getvalue()
@@ -586,8 +586,8 @@ def test_progress_counts_and_rate_on_a_terminal_only() -> None:
     assert tty.getvalue().endswith("\r")
 
     pipe = io.StringIO()
-    quiet = BatchProgress(1, enabled=True, stream=pipe, interval_s=0.0)
-    quiet.update({"status": "ok"})
+    quiet = BatchProgress(enabled=True, stream=pipe, interval_s=0.0)
+    quiet.update(1, {"status": "ok"})
     quiet.close()
     assert pipe.getvalue() == ""
 

@@ -600,21 +600,22 @@ def test_the_own_vehicle_is_scored_by_the_method_given(own_truth_drive: Path, me
 
 
 def test_simulated_drive_with_own_truth_is_validated(own_truth_drive: Path, tmp_path: Path) -> None:
-    """validate adds the own_* metrics, and the settings reach it too."""
+    """validate adds the own_* metrics, and the settings reach it too (thesis method: on this
+    short drive the robust method gives no own mass)."""
     shutil.copytree(own_truth_drive / "sim", tmp_path / "sim")
-    assert regress([tmp_path], jobs=1, update_baseline=True).baseline_written
+    assert regress([tmp_path], jobs=1, update_baseline=True, method="thesis").baseline_written
     entry = _baseline(tmp_path)["logs"]["sim/short.mcap"]
     assert {m for m in METRIC_BY_NAME if m.startswith("own_")} <= set(entry)
     assert entry["own_mass_error_pct"]["value"] is not None
-    assert regress([tmp_path], jobs=1).exit_code == 0
+    assert regress([tmp_path], jobs=1, method="thesis").exit_code == 0
     # The own mass estimate scales with the nominal C_d, m = −ρC_dA/(2κ), so its error moves
     # beyond the tolerance (which way depends on the drive).
-    report = regress([tmp_path], jobs=1, settings=perturbed_cd())
+    report = regress([tmp_path], jobs=1, settings=perturbed_cd(), method="thesis")
     row = next(r for r in report.rows if r.metric == "own_mass_error_pct")
     assert row.verdict in ("regressed", "improved")
     # A baseline made with another method is said.
-    other = regress([tmp_path], jobs=1, method="thesis")
-    assert any("made with method 'robust'; this run used 'thesis'" in n for n in other.notes)
+    other = regress([tmp_path], jobs=1, method="robust")
+    assert any("made with method 'thesis'; this run used 'robust'" in n for n in other.notes)
 
 
 # --------------------------------------------------------------------------- CLI

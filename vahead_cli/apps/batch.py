@@ -35,14 +35,13 @@ import json
 import os
 import re
 import shutil
-import sys
 import tempfile
 import time
 import uuid
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Final, Literal, TextIO
+from typing import Any, Final, Literal
 
 import pandas as pd
 
@@ -62,6 +61,8 @@ from vahead_cli.runfolder.results import check_run_dir, write_bytes_atomic
 Status = Literal["ok", "failed", "error"]
 Record = dict[str, Any]
 TaskFunction = Callable[["LogTask"], Record]
+#: ``progress(total, record)``: called once per log of the batch, skipped ones included.
+ProgressFn = Callable[[int, Record], None]
 
 MANIFEST_SCHEMA: Final = "vahead.batch-manifest/1"
 #: The files a batch folder holds besides runs/ and figures/.
@@ -128,8 +129,6 @@ class BatchSettings:
     #: rewritten whole, so writing it after every log would cost O(n²); one write a second
     #: loses at most a second of work to an interrupt (and that work is redone on resume).
     manifest_interval_s: float = 1.0
-    #: Least time between two progress redraws [s]: five a second reads as live.
-    progress_interval_s: float = 0.2
     #: Longest run-folder name [characters] before the hash suffix: well under the 255-byte
     #: limit of common file systems, with room for the temporary-folder prefix.
     max_name_chars: int = 96
@@ -725,92 +724,6 @@ def table_parquet(frame: pd.DataFrame) -> bytes:
     return buffer.getvalue()
 
 
-# --------------------------------------------------------------------------- progress
-
-
-class BatchProgress:
-    """One status line on stderr: done/total, ok/failed/skipped, logs/s, time left.
-
-    Silent unless ``enabled`` and the stream is a terminal; redrawn at most every
-    ``interval_s``.
-    """
-
-    def __init__(
-        self,
-        total: int,
-        *,
-        enabled: bool,
-        stream: TextIO | None = None,
-        interval_s: float = BatchSettings().progress_interval_s,
-    ) -> None:
-        self.stream = stream if stream is not None else sys.stderr
-        self.enabled = enabled and _is_terminal(self.stream)
-        self.total = total
-        self.interval_s = interval_s
-        self.counts = {"ok": 0, "failed": 0, "skipped": 0}
-        self._start = time.perf_counter()
-        self._last = 0.0
-        self._width = 0
-
-    def update(self, record: Record) -> None:
-        """Count one finished or skipped log."""
-        if record.get("skipped"):
-            self.counts["skipped"] += 1
-        elif record["status"] == "ok":
-            self.counts["ok"] += 1
-        else:
-            self.counts["failed"] += 1
-        now = time.perf_counter()
-        if self.enabled and (now - self._last >= self.interval_s or self.done == self.total):
-            self._last = now
-            self._draw(self.line(now - self._start))
-
-    @property
-    def done(self) -> int:
-        """Logs finished or skipped."""
-        return sum(self.counts.values())
-
-    def line(self, elapsed_s: float) -> str:
-        """The status text after ``elapsed_s`` [s]."""
-        c = self.counts
-        ran = c["ok"] + c["failed"]
-        text = (
-            f"vahead batch: {self.done}/{self.total} logs ({c['ok']} ok, {c['failed']} failed, "
-            f"{c['skipped']} skipped)"
-        )
-        if ran and elapsed_s > 0:
-            rate = ran / elapsed_s
-            left = (self.total - self.done) / rate
-            text += f", {rate:.2f} logs/s, {_duration(left)} left"
-        return text
-
-    def _draw(self, text: str) -> None:
-        pad = max(0, self._width - len(text))
-        self.stream.write("\r" + text + " " * pad)
-        self.stream.flush()
-        self._width = len(text)
-
-    def close(self) -> None:
-        """Clear the status line."""
-        if self.enabled and self._width:
-            self.stream.write("\r" + " " * self._width + "\r")
-            self.stream.flush()
-            self._width = 0
-
-
-def _duration(seconds: float) -> str:
-    s = round(seconds)
-    return f"{s // 3600:d}:{s // 60 % 60:02d}:{s % 60:02d}"
-
-
-def _is_terminal(stream: TextIO) -> bool:
-    isatty = getattr(stream, "isatty", None)
-    try:
-        return bool(isatty()) if isatty is not None else False
-    except ValueError:
-        return False
-
-
 # --------------------------------------------------------------------------- the batch
 
 
@@ -822,7 +735,7 @@ def run_batch(
     jobs: int | None = None,
     scheduler: str | Any | None = None,
     resume: bool = False,
-    progress: bool = False,
+    progress: ProgressFn | None = None,
     task_fn: TaskFunction = run_log,
     settings: BatchSettings = BatchSettings(),
 ) -> BatchResult:
@@ -844,7 +757,7 @@ def run_batch(
     resume
         Skip logs whose outputs are complete in the manifest (see :func:`_resumed_record`).
     progress
-        Show the status line on stderr when it is a terminal.
+        Called as ``progress(total, record)`` for every log (skipped ones first).
     task_fn
         The task function (default :func:`run_log`); must be importable by the workers.
     settings
@@ -938,7 +851,7 @@ class _Plan:
     jobs: int | None
     client: Any
     resume: bool
-    progress: bool
+    progress: ProgressFn | None
     task_fn: TaskFunction
     settings: BatchSettings
 
@@ -969,11 +882,13 @@ def _run(logs: Sequence[LogFile], out: Path, plan: _Plan) -> BatchResult:
             else:
                 todo.append(_task(log, runs_dir, plan.options))
         settings = plan.settings
-        bar = BatchProgress(
-            len(logs), enabled=plan.progress, interval_s=settings.progress_interval_s
-        )
+
+        def report(record: Record) -> None:
+            if plan.progress is not None:
+                plan.progress(len(logs), record)
+
         for record in records:
-            bar.update(record)
+            report(record)
         run = execute(
             todo,
             plan.task_fn,
@@ -991,14 +906,13 @@ def _run(logs: Sequence[LogFile], out: Path, plan: _Plan) -> BatchResult:
                 log = by_log[record["log"]]
                 manifest[str(log.path)] = _manifest_entry(log, record, plan.options_key)
                 dirty = True
-                bar.update(record)
+                report(record)
                 now = time.perf_counter()
                 if now - last_write >= settings.manifest_interval_s:
                     write_manifest(manifest_path, manifest)
                     last_write, dirty = now, False
         finally:
             run.finished.close()
-            bar.close()
             if dirty:
                 write_manifest(manifest_path, manifest)
         elapsed = time.perf_counter() - started

@@ -2,11 +2,18 @@
 
 from __future__ import annotations
 
+import sys
+import time
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any, Final, TextIO
 
 import click
 
 from vahead_cli.cli.common import JobArgs, job_options, jobs_option
+
+#: Least time between two progress redraws [s]: five a second reads as live.
+REDRAW_S: Final = 0.2
 
 
 @click.command("batch")
@@ -42,15 +49,19 @@ def command(
     if jobs is not None and scheduler is not None:
         raise click.UsageError("give either --jobs (local processes) or --scheduler (Dask)")
     options = BatchOptions(job=replace(job.options, progress=False))
-    result = run_batch(
-        list(logs),
-        job.out_dir,
-        options=options,
-        jobs=jobs,
-        scheduler=scheduler,
-        resume=resume,
-        progress=job.options.progress,
-    )
+    bar = BatchProgress(enabled=job.options.progress)
+    try:
+        result = run_batch(
+            list(logs),
+            job.out_dir,
+            options=options,
+            jobs=jobs,
+            scheduler=scheduler,
+            resume=resume,
+            progress=bar.update,
+        )
+    finally:
+        bar.close()
     for note in result.notes:
         click.echo(f"vahead batch: warning: {note}", err=True)
     n = len(result.records)
@@ -72,3 +83,82 @@ def command(
     click.echo(f"fleet table: {out / 'targets.parquet'} and targets.csv; summary: fleet.html")
     if result.failed:
         click.echo(f"failures: {result.failed} logs, reasons in {out / 'failures.csv'}")
+
+
+class BatchProgress:
+    """One status line on stderr: done/total, ok/failed/skipped, logs/s, time left.
+
+    Silent unless ``enabled`` and the stream is a terminal; redrawn at most every
+    ``interval_s``.
+    """
+
+    def __init__(
+        self, *, enabled: bool, stream: TextIO | None = None, interval_s: float = REDRAW_S
+    ) -> None:
+        self.stream = stream if stream is not None else sys.stderr
+        self.enabled = enabled and _is_terminal(self.stream)
+        self.total = 0
+        self.interval_s = interval_s
+        self.counts = {"ok": 0, "failed": 0, "skipped": 0}
+        self._start = time.perf_counter()
+        self._last = 0.0
+        self._width = 0
+
+    def update(self, total: int, record: Mapping[str, Any]) -> None:
+        """Count one finished or skipped log of ``total``."""
+        self.total = total
+        if record.get("skipped"):
+            self.counts["skipped"] += 1
+        elif record["status"] == "ok":
+            self.counts["ok"] += 1
+        else:
+            self.counts["failed"] += 1
+        now = time.perf_counter()
+        if self.enabled and (now - self._last >= self.interval_s or self.done == self.total):
+            self._last = now
+            self._draw(self.line(now - self._start))
+
+    @property
+    def done(self) -> int:
+        """Logs finished or skipped."""
+        return sum(self.counts.values())
+
+    def line(self, elapsed_s: float) -> str:
+        """The status text after ``elapsed_s`` [s]."""
+        c = self.counts
+        ran = c["ok"] + c["failed"]
+        text = (
+            f"vahead batch: {self.done}/{self.total} logs ({c['ok']} ok, {c['failed']} failed, "
+            f"{c['skipped']} skipped)"
+        )
+        if ran and elapsed_s > 0:
+            rate = ran / elapsed_s
+            left = (self.total - self.done) / rate
+            text += f", {rate:.2f} logs/s, {_duration(left)} left"
+        return text
+
+    def _draw(self, text: str) -> None:
+        pad = max(0, self._width - len(text))
+        self.stream.write("\r" + text + " " * pad)
+        self.stream.flush()
+        self._width = len(text)
+
+    def close(self) -> None:
+        """Clear the status line."""
+        if self.enabled and self._width:
+            self.stream.write("\r" + " " * self._width + "\r")
+            self.stream.flush()
+            self._width = 0
+
+
+def _duration(seconds: float) -> str:
+    s = round(seconds)
+    return f"{s // 3600:d}:{s // 60 % 60:02d}:{s % 60:02d}"
+
+
+def _is_terminal(stream: TextIO) -> bool:
+    isatty = getattr(stream, "isatty", None)
+    try:
+        return bool(isatty()) if isatty is not None else False
+    except ValueError:
+        return False

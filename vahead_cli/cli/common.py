@@ -32,39 +32,35 @@ class NonEmptyPath(click.Path):
         return super().convert(value, param, ctx)
 
 
-def map_option(func: F) -> F:
-    """``--map FILE``: the signal map (TOML)."""
+def file_option(
+    flag: str, dest: str, help_text: str, *, multiple: bool = False
+) -> Callable[[F], F]:
+    """An option naming an existing-or-not file (``pathlib.Path``; checked by its reader)."""
     return click.option(
-        "--map",
-        "signal_map",
+        flag,
+        dest,
         type=click.Path(path_type=Path, dir_okay=False),
-        default=None,
-        help="Signal map (TOML) saying which topic/field or column is which signal. "
-        "Default: the built-in map of the reference topics / canonical columns.",
-    )(func)
-
-
-def dbc_option(func: F) -> F:
-    """``--dbc FILE`` (repeatable): CAN databases for CAN logs."""
-    return click.option(
-        "--dbc",
-        "dbc",
-        type=click.Path(path_type=Path, dir_okay=False),
-        multiple=True,
-        help="CAN database (DBC) for CAN logs (MDF 4, BLF, ASC, candump); repeatable, "
-        "consulted in the order given, then vahead's J1939 DBC.",
-    )(func)
-
-
-def vehicle_option(help_text: str) -> Callable[[F], F]:
-    """``--vehicle FILE``: a vehicle file (TOML, docs/validation.md); ``help_text`` says whose."""
-    return click.option(
-        "--vehicle",
-        "vehicle_file",
-        type=click.Path(path_type=Path, dir_okay=False),
-        default=None,
+        multiple=multiple,
+        default=() if multiple else None,
         help=help_text,
     )
+
+
+#: ``--map FILE``: the signal map (TOML).
+map_option = file_option(
+    "--map",
+    "signal_map",
+    "Signal map (TOML) saying which topic/field or column is which signal. "
+    "Default: the built-in map of the reference topics / canonical columns.",
+)
+#: ``--dbc FILE`` (repeatable): CAN databases for CAN logs.
+dbc_option = file_option(
+    "--dbc",
+    "dbc",
+    "CAN database (DBC) for CAN logs (MDF 4, BLF, ASC, candump); repeatable, consulted in "
+    "the order given, then vahead's J1939 DBC.",
+    multiple=True,
+)
 
 
 def sample_drive() -> Path:
@@ -250,7 +246,8 @@ def job_options(
             (
                 map_option,
                 dbc_option,
-                vehicle_option(vehicle_help),
+                # ``--vehicle FILE``: a vehicle file (TOML, docs/validation.md).
+                file_option("--vehicle", "vehicle_file", vehicle_help),
                 method_option(
                     default=method_default,
                     extra=method_extra,
