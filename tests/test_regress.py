@@ -756,7 +756,7 @@ def test_cli_bad_input_exits_2(
         (["regress", str(tmp_path / "empty")], "no log with a truth file"),
         (["regress", str(tmp_path / "nowhere")], "no such folder"),
         (["regress", str(logs), "--baseline", str(tmp_path / "none.json")], "--update-baseline"),
-        (["regress", str(logs), "--method", "astrology"], "unknown method 'astrology'"),
+        (["regress", str(logs), "--method", "astrology"], "Invalid value for '--method'"),
         (["regress", str(logs), "--detector", "astrology"], "Invalid value for '--detector'"),
         (  # refused before the logs run, not after
             ["regress", str(logs), "--junit", str(logs / "baseline.json" / "j.xml")],
@@ -769,9 +769,11 @@ def test_cli_bad_input_exits_2(
         assert len(err.strip().splitlines()) == 1 and expected in err, err
 
 
-def test_regress_needs_a_folder() -> None:
+def test_regress_needs_a_folder_and_a_method(logs: Path) -> None:
     with pytest.raises(VaheadError, match="no folder given"):
         regress([])
+    with pytest.raises(VaheadError, match="unknown method 'astrology'"):
+        regress([logs], method="astrology")
 
 
 def test_load_baseline_round_trip(logs: Path) -> None:
