@@ -115,4 +115,6 @@ def _debug_requested(args: list[str]) -> bool:
 
 
 if __name__ == "__main__":
-    main()
+    # The console script exits with main()'s value; so does ``python -m vahead_cli.cli.main``
+    # (regress returns its exit status 1 instead of raising).
+    sys.exit(main())
