@@ -36,11 +36,9 @@ from __future__ import annotations
 
 import json
 import os
-import platform
 import tempfile
 import time
 import traceback
-import xml.etree.ElementTree as ET
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
@@ -54,7 +52,8 @@ from vahead_cli.apps.executor import DEFAULT_EXECUTOR, ExecutorSettings, execute
 from vahead_cli.apps.jobs import analyze_log
 from vahead_cli.apps.logs import truth_beside, walk_logs, walk_truths
 from vahead_cli.apps.options import METHOD_ALIASES, JobOptions, detector_of, method_name
-from vahead_cli.apps.text import text_table
+from vahead_cli.apps.regress_junit import junit_bytes
+from vahead_cli.apps.text import metric_text, text_table
 from vahead_cli.apps.validation import validate_log
 from vahead_cli.errors import InputFileError, ResultsError, VaheadError
 from vahead_cli.estimation.pipeline import AnalysisSettings
@@ -1015,12 +1014,6 @@ class RegressReport:
         return f"regress: {', '.join(parts)}: {outcome}"
 
 
-def _fmt(value: float | None, *, signed: bool = False) -> str:
-    if value is None:
-        return "null"
-    return f"{value:+.3f}" if signed else f"{value:.3f}"
-
-
 _LABELS: Final[dict[str, str]] = {
     "ok": "ok",
     "regressed": "REGRESSED",
@@ -1037,118 +1030,15 @@ def _table(rows: Sequence[MetricRow]) -> str:
         (
             r.log,
             r.metric,
-            "—" if r.verdict == "new" else _fmt(r.baseline),
-            _fmt(r.now),
-            _fmt(r.delta, signed=True) if r.delta is not None else "—",
+            "—" if r.verdict == "new" else metric_text(r.baseline),
+            metric_text(r.now),
+            metric_text(r.delta, signed=True) if r.delta is not None else "—",
             "—" if r.tolerance is None else f"±{r.tolerance:.3f}",
             _LABELS[r.verdict],
         )
         for r in rows
     ]
     return text_table(headers, cells, left=frozenset({0, 1, 6}))
-
-
-# --------------------------------------------------------------------------- JUnit
-
-
-def _failure_message(row: MetricRow) -> str:
-    better = "lower" if row.direction == "lower_is_better" else "higher"
-    if row.verdict == "vanished":
-        return f"{row.metric} is null now, was {_fmt(row.baseline)} ({better} is better)"
-    return (
-        f"{row.metric} regressed: baseline {_fmt(row.baseline)}, now {_fmt(row.now)}, "
-        f"Δ {_fmt(row.delta, signed=True)} beyond ±{row.tolerance or 0.0:.3f} "
-        f"({better} is better)"
-    )
-
-
-def junit_element(report: RegressReport) -> ET.Element:
-    """The JUnit XML of a report: one testsuite, one testcase per log and metric.
-
-    ``classname`` is the log's baseline key, ``name`` the metric. A regression is a
-    ``<failure>``; a log that could not be run, or is in the baseline but gone, is one testcase
-    named ``log`` with an ``<error>``; a metric without baseline is ``<skipped>``; an
-    improvement passes with a ``<system-out>`` note.
-    """
-    cases: list[ET.Element] = []
-    counts = {"tests": 0, "failures": 0, "errors": 0, "skipped": 0}
-
-    def case(classname: str, name: str, seconds: float) -> ET.Element:
-        element = ET.Element("testcase", classname=classname, name=name, time=f"{seconds:.3f}")
-        cases.append(element)
-        counts["tests"] += 1
-        return element
-
-    def error(tc: ET.Element, message: str, kind: str, detail: str) -> None:
-        ET.SubElement(tc, "error", message=message, type=kind).text = detail
-        counts["errors"] += 1
-
-    per_log: dict[str, list[MetricRow]] = {}
-    for row in report.rows:
-        per_log.setdefault(row.log, []).append(row)
-    for run in report.runs:
-        if run.error is not None:
-            tc = case(run.key, "log", run.duration_s)
-            error(tc, run.error, run.error_type or "error", run.error_detail or run.error)
-            continue
-        rows = per_log.get(run.key, [])
-        seconds = run.duration_s / max(len(rows), 1)
-        for row in rows:
-            tc = case(run.key, row.metric, seconds)
-            if row.failed:
-                message = _failure_message(row)
-                ET.SubElement(tc, "failure", message=message, type=row.verdict).text = message
-                counts["failures"] += 1
-            elif row.verdict == "new":
-                ET.SubElement(tc, "skipped", message="no baseline entry for this metric")
-                counts["skipped"] += 1
-            elif row.verdict in ("improved", "appeared"):
-                ET.SubElement(tc, "system-out").text = (
-                    f"{row.metric} improved: baseline {_fmt(row.baseline)}, now {_fmt(row.now)}; "
-                    "consider --update-baseline"
-                )
-    for key in report.missing:
-        why = "in the baseline but not found on disk"
-        error(case(key, "log", 0.0), why, "missing", why)
-    for key in report.untruthed:
-        why = "in the baseline but no truth file beside it any more"
-        error(case(key, "log", 0.0), why, "missing", why)
-    for key in report.rejected_new:
-        why = "new log without baseline entry (--allow-new accepts it)"
-        error(case(key, "baseline", 0.0), why, "new", why)
-    if report.compared_nothing:
-        why = f"compared no metric: no log of {report.baseline_path} among the logs run"
-        error(case("regress", "baseline", 0.0), why, "nothing-compared", why)
-    totals = {k: str(v) for k, v in counts.items()}
-    totals["time"] = f"{report.duration_s:.3f}"
-    suite = ET.Element(
-        "testsuite",
-        {
-            "name": "vahead regress",
-            **totals,
-            "timestamp": report.timestamp,
-            "hostname": platform.node() or "localhost",
-        },
-    )
-    props = ET.SubElement(suite, "properties")
-    for name, value in (
-        ("baseline", str(report.baseline_path)),
-        ("method", report.method),
-        ("detector", detector_of(report.method)),
-        ("vahead_version", __version__),
-    ):
-        ET.SubElement(props, "property", name=name, value=value)
-    suite.extend(cases)
-    root = ET.Element("testsuites", {"name": "vahead regress", **totals})
-    root.append(suite)
-    ET.indent(root)
-    return root
-
-
-def junit_bytes(report: RegressReport) -> bytes:
-    """The JUnit XML document (:func:`junit_element`) as UTF-8 with an XML declaration."""
-    data: bytes = ET.tostring(junit_element(report), encoding="utf-8", xml_declaration=True)
-    return data
 
 
 # --------------------------------------------------------------------------- the runner
@@ -1339,8 +1229,6 @@ __all__ = [
     "baseline_document",
     "compare_run",
     "discover_logs",
-    "junit_bytes",
-    "junit_element",
     "load_baseline",
     "log_key",
     "regress",

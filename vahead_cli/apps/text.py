@@ -1,4 +1,4 @@
-"""Plain-text tables for the terminal (validate, sensitivity, regress)."""
+"""Plain text for the terminal and reports: tables (validate, sensitivity, regress), metrics."""
 
 from __future__ import annotations
 
@@ -22,3 +22,10 @@ def text_table(
         ).rstrip()
 
     return "\n".join([line(heads), "  ".join("-" * w for w in widths), *map(line, rows)])
+
+
+def metric_text(value: float | None, *, signed: bool = False) -> str:
+    """A metric value to three decimals (``+`` sign with ``signed``), ``null`` when unknown."""
+    if value is None:
+        return "null"
+    return f"{value:+.3f}" if signed else f"{value:.3f}"
