@@ -66,7 +66,7 @@ def main() -> None:
                 ego = json.loads(Path(written.truth_json).read_text())["ego"]
                 vehicle = load_vehicle_file(_vehicle_file(folder / f"{name}.toml", ego))
                 frame = read_drive([Path(written.path)], need_truth=True)
-                run = validate_frame(frame, vehicle=vehicle, detector="vahead")
+                run = validate_frame(frame, vehicle=vehicle, method="robust")
                 result = run.result.tracks[0]
                 track, t = result.track, result.track.t_s
                 coasting = run.estimates["true_coasting"].to_numpy()

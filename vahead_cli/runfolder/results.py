@@ -9,9 +9,10 @@ never a number made up to fill the gap.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Required, TypedDict, Unpack
+from typing import Any, Final, Required, TypedDict, Unpack
 
 import pandas as pd
 
@@ -36,7 +37,9 @@ from vahead_cli.runfolder.files import (
     write_json_atomic,
 )
 from vahead_cli.runfolder.parse import finite_or_none
+from vahead_cli.runfolder.sensitivity import write_sensitivity
 from vahead_cli.runfolder.truth import ANY_TARGET, TruthDocument
+from vahead_cli.runfolder.validation import write_validation
 
 
 def target_record(res: TrackResult) -> TargetRecord:
@@ -128,6 +131,8 @@ class RunLabels(TypedDict, total=False):
     truth: TruthDocument | None
     #: The vehicle file whose parameters ``params`` holds (null without one).
     vehicle_file: Path | None
+    #: The path of the truth file as given (recorded as ``truth_file``; absent without one).
+    truth_file: Path | None
 
 
 def results_document(result: DriveResult, **labels: Unpack[RunLabels]) -> ResultsDocument:
@@ -143,6 +148,7 @@ def results_document(result: DriveResult, **labels: Unpack[RunLabels]) -> Result
         subject=result.subject,
         params=result.settings.flat(),
         vehicle_file=str(vehicle_file) if vehicle_file is not None else None,
+        truth_file=str(labels["truth_file"]) if labels.get("truth_file") is not None else None,
         drive={
             "duration_s": float(t[-1] - t[0]) if t.size else 0.0,
             "source": list(meta.source),
@@ -193,8 +199,18 @@ def write_estimates(path: Path, table: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(columns, copy=False)
 
 
-def write_run(out_dir: Path, result: DriveResult, **labels: Unpack[RunLabels]) -> WrittenRun:
+def write_run(
+    out_dir: Path,
+    result: DriveResult,
+    *,
+    extra_columns: Mapping[str, Any] | None = None,
+    extra_warnings: Sequence[str] = (),
+    **labels: Unpack[RunLabels],
+) -> WrittenRun:
     """Write results.json and estimates.csv into ``out_dir`` (``labels``: :class:`RunLabels`).
+
+    ``extra_columns``: per-sample columns appended to estimates.csv (``vahead validate``'s
+    truth columns); ``extra_warnings``: appended to the document's warnings.
 
     Returns
     -------
@@ -202,7 +218,37 @@ def write_run(out_dir: Path, result: DriveResult, **labels: Unpack[RunLabels]) -
         The document and the table as written (floats as they read back from the file).
     """
     doc = results_document(result, **labels)
+    if extra_warnings:
+        doc = replace(doc, warnings=(*doc.warnings, *extra_warnings))
+    table = result.estimates_table()
+    for name, values in (extra_columns or {}).items():
+        table[name] = values
     make_run_dir(out_dir)
-    estimates = write_estimates(out_dir / "estimates.csv", result.estimates_table())
+    estimates = write_estimates(out_dir / "estimates.csv", table)
     write_results_json(out_dir / "results.json", doc)
     return WrittenRun(document=doc, estimates=estimates)
+
+
+#: A job's own documents and the table each is written with, by their modules' writers.
+SIDE_FILES: Final = {
+    "validation.json": (write_validation, "confusion.csv"),
+    "sensitivity.json": (write_sensitivity, "sensitivity.csv"),
+}
+
+
+def write_side_files(
+    out_dir: Path, documents: Mapping[str, Mapping[str, Any]], tables: Mapping[str, pd.DataFrame]
+) -> None:
+    """Write a job's own files beside results.json: validation.json with confusion.csv
+    (``vahead validate``), sensitivity.json with sensitivity.csv (``vahead sensitivity``).
+
+    Raises
+    ------
+    ValueError
+        A document name that is not in :data:`SIDE_FILES`, or its table missing (a bug).
+    """
+    for name, document in documents.items():
+        if name not in SIDE_FILES or SIDE_FILES[name][1] not in tables:
+            raise ValueError(f"{name}: not a run file written with its table")
+        writer, table = SIDE_FILES[name]
+        writer(out_dir, document, tables[table])
