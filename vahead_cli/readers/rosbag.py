@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import contextlib
 import heapq
+import importlib
+import struct
 from collections.abc import Iterator, Sequence
 from pathlib import Path, PurePath
 from typing import Any, Final
@@ -37,7 +39,10 @@ from rosbags.typesys.store import Typestore
 
 from vahead_cli.errors import CorruptLogError, InputFileError
 from vahead_cli.readers.collect import FileCollector, FileInventory
+from vahead_cli.readers.detect import MCAP_MAGIC, ROS1_MAGIC
+from vahead_cli.readers.lengths import check_mcap_framing, check_ros1_framing
 from vahead_cli.readers.progress import Progress
+from vahead_cli.readers.quiet import quiet_libraries
 
 #: Typestore for ROS 2 bags without embedded definitions: the newest distribution's types
 #: (standard message types are stable across distributions).
@@ -45,18 +50,45 @@ ROS2_DEFAULT_STORE: Final = Stores.LATEST
 #: ROS 1 bags embed every definition; Noetic is the fallback should one lack it.
 ROS1_DEFAULT_STORE: Final = Stores.ROS1_NOETIC
 _IDL_SEPARATOR: Final = "=" * 80 + "\n"
-#: rosbags raises these (or plain library errors from sqlite/zstd/lz4) on damaged bags.
-_BAG_ERRORS: Final = (
-    AnyReaderError,
-    Reader1Error,
-    Reader2Error,
-    OSError,
-    ValueError,
-    KeyError,
-    IndexError,
-    RuntimeError,
-    AssertionError,
+#: Errors of the storage libraries under rosbags on damaged data (sqlite3 through apsw or
+#: the standard module, zstd chunks of MCAP storage), by module and name: present or not.
+_STORAGE_ERRORS: Final = (
+    ("apsw", "Error"),
+    ("sqlite3", "Error"),
+    ("backports.zstd", "ZstdError"),
+    ("compression.zstd", "ZstdError"),
+    ("zstandard", "ZstdError"),
 )
+
+
+def _bag_errors() -> tuple[type[BaseException], ...]:
+    """What rosbags and its storage raise on damaged bags (MemoryError, OverflowError: a
+    length the framing walk of :mod:`.lengths` does not see, e.g. inside a chunk)."""
+    found: list[type[BaseException]] = [
+        AnyReaderError,
+        Reader1Error,
+        Reader2Error,
+        OSError,
+        ValueError,
+        KeyError,
+        IndexError,
+        RuntimeError,
+        AssertionError,
+        TypeError,
+        struct.error,
+        OverflowError,
+        MemoryError,
+        EOFError,
+    ]
+    for module, name in _STORAGE_ERRORS:
+        try:
+            found.append(getattr(importlib.import_module(module), name))
+        except (ImportError, AttributeError):
+            continue
+    return tuple(found)
+
+
+_BAG_ERRORS: Final = _bag_errors()
 
 
 class _Bag:
@@ -193,6 +225,32 @@ def read_bag(
         The bag cannot be opened (not indexed, unsupported serialization or storage) or is
         damaged while reading.
     """
+    warnings = _check_framing(path, given)
+    with quiet_libraries():
+        inventory = _read_bag(path, given, collector, progress=progress, scan_all=scan_all)
+    inventory.warnings.extend(warnings)
+    return inventory
+
+
+def _check_framing(path: Path, given: str) -> list[str]:
+    """Walk the record framing of the bag's files (:mod:`.lengths`) before rosbags reads
+    them; the warnings it has (bytes appended)."""
+    files = sorted(path.iterdir()) if path.is_dir() else [path]
+    warnings: list[str] = []
+    for file in files:
+        with file.open("rb") as f:
+            head = f.read(16)
+        where = given if file == path else f"{given}: {file.name}"
+        if head.startswith(ROS1_MAGIC):
+            warnings += check_ros1_framing(file, where).warnings
+        elif head.startswith(MCAP_MAGIC):
+            warnings += check_mcap_framing(file, where).warnings
+    return warnings
+
+
+def _read_bag(
+    path: Path, given: str, collector: FileCollector, *, progress: bool, scan_all: bool
+) -> FileInventory:
     is2 = path.is_dir() or path.suffix != ".bag"
     inventory, complete = _read_once(
         [path], given, collector, is2=is2, progress=progress, scan_all=scan_all

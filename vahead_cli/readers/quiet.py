@@ -1,0 +1,43 @@
+"""Keep third-party libraries' own log lines and unraisable tracebacks off stderr.
+
+vahead promises one line on stderr for bad input. asammdf attaches its own stream handler
+and logs ``ERROR`` lines with tracebacks when a data block is damaged; python-can and
+rosbags log warnings that Python's last-resort handler prints; asammdf's ``MDF4.__del__``
+fails on an object whose ``__init__`` raised and Python prints "Exception ignored in ...".
+While vahead reads a file these are silenced; the reader turns the library's exception into
+vahead's own error or warning instead.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any, Final
+
+#: Loggers of the libraries the readers call.
+LIBRARY_LOGGERS: Final = ("asammdf", "can", "canmatrix", "cantools", "rosbags", "mcap")
+
+
+@contextmanager
+def quiet_libraries() -> Iterator[None]:
+    """Disable the libraries' loggers and drop their unraisable errors, then restore both."""
+    loggers = [logging.getLogger(name) for name in LIBRARY_LOGGERS]
+    disabled = [logger.disabled for logger in loggers]
+    previous = sys.unraisablehook
+
+    def hook(unraisable: Any) -> None:
+        module = str(getattr(unraisable.object, "__module__", "") or "")
+        if module.split(".")[0] not in LIBRARY_LOGGERS:
+            previous(unraisable)
+
+    for logger in loggers:
+        logger.disabled = True
+    sys.unraisablehook = hook
+    try:
+        yield
+    finally:
+        sys.unraisablehook = previous
+        for logger, was in zip(loggers, disabled, strict=True):
+            logger.disabled = was
