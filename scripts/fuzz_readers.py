@@ -46,7 +46,9 @@ from pathlib import Path
 from typing import Any, Final
 
 ROOT: Final = Path(__file__).resolve().parents[1]
-EXTERNAL: Final = ROOT.parent / "shared" / "external"
+#: Third-party logs: ../shared/external beside the checkout, or $VAHEAD_EXTERNAL (a git
+#: worktree elsewhere).
+EXTERNAL: Final = Path(os.environ.get("VAHEAD_EXTERNAL", ROOT.parent / "shared" / "external"))
 #: Outcomes that are bugs.
 BAD: Final = ("traceback", "noise", "leftover", "hang", "memory")
 OUTCOMES: Final = ("exit 0", "exit 2", *BAD)

@@ -31,6 +31,7 @@ from vahead_cli.readers.can.frames import FrameChunk, SourceInfo
 from vahead_cli.readers.can.plan import CanPlan, plan_signals
 from vahead_cli.readers.collect import FileInventory
 from vahead_cli.readers.progress import Progress
+from vahead_cli.readers.quiet import quiet_libraries
 
 #: The CAN log formats (``detect_format`` names).
 CAN_FORMATS: Final = ("mdf", "blf", "asc", "candump")
@@ -84,7 +85,7 @@ def read_can_file(
     info = SourceInfo(format=fmt)
     collector = CanCollector(plan, where)
     frames = _frames(path, fmt, where, info, recover=recover)
-    with Progress(where, total=None, enabled=progress, unit="frame") as bar:
+    with quiet_libraries(), Progress(where, total=None, enabled=progress, unit="frame") as bar:
         for chunk in frames:
             collector.add(chunk)
             bar.update(len(chunk))

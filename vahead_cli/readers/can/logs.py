@@ -30,6 +30,7 @@ read and a warning says so. A text line python-can cannot parse raises
 
 from __future__ import annotations
 
+import math
 import re
 import struct
 import zlib
@@ -39,6 +40,7 @@ from pathlib import Path
 from typing import Any, Final
 
 from vahead_cli.errors import CorruptLogError
+from vahead_cli.readers.lengths import BoundedReader
 from vahead_cli.readers.can.frames import (
     CHUNK_FRAMES,
     EARLIEST_CLOCK_NS,
@@ -64,6 +66,11 @@ _MONTHS: Final = {
     "sep": 9, "oct": 10, "nov": 11, "dec": 12, "mär": 3, "mrz": 3, "mai": 5, "okt": 10,
     "dez": 12,
 }  # fmt: skip
+#: Largest frame time a reader accepts [s]: int64 nanoseconds hold 9.2e9 s (year 2262).
+_MAX_STAMP_S: Final = 9.2e9
+#: A frame stamped this much before an earlier one [ns] counts as out of time order (1 s:
+#: loggers buffer per channel, but not for seconds).
+_BACKWARDS_NS: Final = 1_000_000_000
 _ASC_FORMATS: Final = (
     "%m %d %I:%M:%S.%f %p %Y",
     "%m %d %I:%M:%S %p %Y",
@@ -82,7 +89,8 @@ def read_blf_frames(
     info.library = f"python-can {can.__version__} BLFReader"
     info.profile = "BLF"
     try:
-        reader = can.BLFReader(str(path))
+        # a damaged object size then reads short instead of allocating gigabytes
+        reader = can.BLFReader(BoundedReader(path))
     except (BLFParseError, struct.error, OSError) as err:
         raise CorruptLogError(f"{where}: not a readable BLF file: {_first_line(err)}") from err
     try:
@@ -109,7 +117,11 @@ def read_blf_frames(
         damage = (BLFParseError, struct.error, zlib.error, ValueError)
         seen = [0]
         yield from _chunks(
-            _guarded(reader, where, damage, info, recover or cut, seen), stamp, info, one_based=True
+            _guarded(reader, where, damage, info, recover or cut, seen),
+            stamp,
+            info,
+            one_based=True,
+            where=where,
         )
         if seen[0] == 0 and info.declared_frames and not recover:
             raise CorruptLogError(
@@ -146,6 +158,7 @@ def read_asc_frames(
             stamp,
             info,
             one_based=True,
+            where=where,
         )
     finally:
         reader.stop()
@@ -174,6 +187,7 @@ def read_candump_frames(
             stamp,
             info,
             one_based=False,
+            where=where,
         )
     finally:
         reader.stop()
@@ -213,7 +227,7 @@ def _guarded(
 
 
 def _chunks(
-    messages: Iterable[Any], stamp: Any, info: SourceInfo, *, one_based: bool
+    messages: Iterable[Any], stamp: Any, info: SourceInfo, *, one_based: bool, where: str
 ) -> Iterator[FrameChunk]:
     t_ns: list[int] = []
     bus: list[int] = []
@@ -221,6 +235,8 @@ def _chunks(
     ext: list[bool] = []
     payloads: list[bytes] = []
     names: dict[str, int] = {}
+    count = backwards = 0
+    latest = -(2**63)
     for message in messages:
         if message.is_error_frame:
             info.error_frames += 1
@@ -228,7 +244,11 @@ def _chunks(
         if message.is_remote_frame:
             info.remote_frames += 1
             continue
-        t_ns.append(stamp(message))
+        ns = _checked_stamp(stamp, message, where, count)
+        count += 1
+        backwards += ns < latest - _BACKWARDS_NS
+        latest = max(latest, ns)
+        t_ns.append(ns)
         bus.append(_bus_number(message.channel, one_based, names, info))
         ids.append(int(message.arbitration_id) & 0x1FFFFFFF)
         ext.append(bool(message.is_extended_id))
@@ -238,6 +258,22 @@ def _chunks(
             t_ns, bus, ids, ext, payloads = [], [], [], [], []
     if t_ns:
         yield chunk_from_lists(t_ns, bus, ids, ext, payloads)
+    if backwards:
+        info.warnings.append(
+            f"{where}: {backwards} frames stamped more than 1 s before an earlier one "
+            "(damaged time stamps?)"
+        )
+
+
+def _checked_stamp(stamp: Any, message: Any, where: str, count: int) -> int:
+    """The frame's time [ns]; CorruptLogError for a time no clock can hold (int64 ns)."""
+    seconds = float(message.timestamp)
+    if not math.isfinite(seconds) or abs(seconds) > _MAX_STAMP_S:
+        raise CorruptLogError(
+            f"{where}: damaged time stamp {message.timestamp!r} s after {count} frames "
+            f"(expected seconds below {_MAX_STAMP_S:.0e})"
+        )
+    return int(stamp(message))
 
 
 def _bus_number(channel: Any, one_based: bool, names: dict[str, int], info: SourceInfo) -> int:

@@ -28,10 +28,8 @@ channel group declares (a truncated recording), raises :class:`CorruptLogError`;
 from __future__ import annotations
 
 import gc
-import sys
 import traceback
 from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Final
 
@@ -46,6 +44,7 @@ from vahead_cli.readers.can.frames import (
     SourceInfo,
     import_asammdf,
 )
+from vahead_cli.readers.quiet import quiet_libraries
 
 _FRAME: Final = "CAN_DataFrame"
 #: asammdf's header flag: ``abs_time`` is local wall-clock time without a zone.
@@ -239,7 +238,7 @@ def _first_line(err: BaseException) -> str:
 
 
 def _open(asammdf: Any, path: Path, where: str) -> Any:
-    with _quiet_asammdf_destructor():
+    with quiet_libraries():  # its failing MDF4.__del__ is dropped while gc runs
         try:
             return asammdf.MDF(str(path))
         except Exception as err:  # asammdf raises MdfException, ValueError, struct.error, ...
@@ -249,24 +248,3 @@ def _open(asammdf: Any, path: Path, where: str) -> Any:
             raise CorruptLogError(
                 f"{where}: asammdf cannot open the MDF file: {_first_line(err)}"
             ) from err
-
-
-@contextmanager
-def _quiet_asammdf_destructor() -> Iterator[None]:
-    """Silence asammdf's ``MDF4.__del__`` failing on an object whose ``__init__`` raised.
-
-    It would otherwise print "Exception ignored in ... Traceback" on stderr, where vahead
-    promises one line and no traceback. Other unraisable errors still reach the old hook.
-    """
-    previous = sys.unraisablehook
-
-    def hook(unraisable: Any) -> None:
-        where = getattr(unraisable.object, "__qualname__", "")
-        if not str(where).endswith("__del__") or "MDF" not in str(where):
-            previous(unraisable)
-
-    sys.unraisablehook = hook
-    try:
-        yield
-    finally:
-        sys.unraisablehook = previous
