@@ -238,7 +238,11 @@ def external_seeds() -> list[Seed]:
             key=lambda f: sum(x.stat().st_size for x in f.iterdir()),
         )
         for bag in folders:
-            files = [x for x in bag.iterdir() if x.suffix == (".db3" if storage == "sqlite3" else ".mcap")]
+            files = [
+                x
+                for x in bag.iterdir()
+                if x.suffix == (".db3" if storage == "sqlite3" else ".mcap")
+            ]
             if len(files) == 1 and files[0].stat().st_size > 0:
                 seeds.append(
                     Seed(format=f"ros2-{storage}", path=bag, target=files[0], origin="external")
@@ -450,7 +454,7 @@ def _child(args: list[str], cwd: Path, out_path: Path, err_path: Path, limit: in
             code = 0
         except SystemExit as err:
             code = err.code if isinstance(err.code, int) else 1
-    except BaseException:  # noqa: BLE001 - every escape is a finding
+    except BaseException:  # every escape is a finding
         import traceback
 
         traceback.print_exc()

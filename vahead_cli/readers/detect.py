@@ -13,11 +13,15 @@ compressed CSV            gzip/bzip2/xz/zstd magic, CSV inside    ``csv``
 ASAM MDF (CAN)            ``MDF     `` or ``UnFinMF `` (unfinished)   ``mdf``
 Vector BLF                ``LOGG``                                ``blf``
 Vector ASC                text: ``date ...`` / ``base hex|dec``   ``asc``
-candump ``-l`` log        text: ``(1436509052.249713) can0 ...``  ``candump``
+candump log or screen     text: ``(1436509052.249713) can0 ...``  ``candump``
 ========================  ======================================  ===========
 
 The four CAN log formats are read by :mod:`vahead_cli.readers.can`; text is tried as ASC
-and candump before CSV.
+and candump before CSV. candump is recognised by its lines, whatever the file's name:
+``-l``/``-L`` logs (``(1436509052.249713) can0 0CF00400#...``, also without interface, and
+``##`` CAN FD) and the screen formats (``candump -t a|d|z|A``, e.g.
+`` (000.000000)  can0  0CF00400   [8]  FF FF FF 7D 00 00 F0 FF``, also without time or
+interface).
 
 A folder without ``metadata.yaml`` that holds log files (e.g. the parts of a split bag whose
 metadata was lost) stands for those files, sorted by name (``*.truth.*`` files, which
@@ -55,8 +59,20 @@ _OTHER_MAGICS: Final[tuple[tuple[bytes, str], ...]] = (
     (b"#ROSBAG V1.", "a ROS bag of format 1.x (only 2.0 is read); migrate it with rosbag"),
     (b"PK\x03\x04", "a zip archive; extract it first"),
 )
-#: A candump -l line: ``(seconds.fraction) interface id#data``.
-_CANDUMP_LINE: Final = re.compile(rb"^\(\d+\.\d+\)\s+\S+\s+[0-9A-Fa-f]{1,8}##?[0-9A-Fa-fR]*")
+#: One candump line, every form (``-l``/``-L`` logs, with or without interface, classic
+#: ``#`` and FD ``##``; the screen formats of ``candump [-t a|d|z|A]`` with ``[len]``, also
+#: without interface); :mod:`vahead_cli.readers.can.candump` parses with it.
+CANDUMP_PATTERN: Final = (
+    r"^\s*(?:\((?P<time>\d{4}-\d\d-\d\d \d\d:\d\d:\d\d(?:\.\d+)?|\d+\.\d+)\)\s+)?"
+    r"(?:(?P<iface>[A-Za-z][\w.\-]*)\s+)?"
+    r"(?:[RT]X\s+[-B]\s+[-E]\s+)?"
+    r"(?P<id>[0-9A-Fa-f]{1,8})"
+    r"(?:##(?P<flags>[0-9A-Fa-f])(?P<fdhex>[0-9A-Fa-f]*)"
+    r"|#(?P<hex>[0-9A-Fa-f]*|[Rr]\d*)"
+    r"|\s+\[(?P<len>\d{1,2})\](?P<bytes>(?:\s+[0-9A-Fa-f]{2})*)(?P<rest>(?:\s.*)?))"
+    r"(?:\s+[RT])?\s*$"
+)
+_CANDUMP_LINE: Final = re.compile(CANDUMP_PATTERN.encode())
 #: Lines that open a Vector ASC file.
 _ASC_LINE: Final = re.compile(rb"^(date\s+\S+|base\s+(hex|dec)\b|begin\s+triggerblock\b)", re.I)
 #: Compressions a CSV may come in (pandas reads them), by magic bytes.

@@ -20,7 +20,8 @@ ASC
     previous event; they are summed. An ASC file without a date is relative.
 candump ``-l``
     The epoch seconds in parentheses, to the microsecond. Stamps before 2001 (``candump
-    -t z``/``-t d`` style, or a clock never set) are relative.
+    -t z``/``-t d`` style, or a clock never set) are relative. The screen formats of
+    ``candump -t a|d|z|A`` and logs without interface: :mod:`.candump`.
 
 Damage: a BLF file shorter than its header declares (a cut-off recording) or with a broken
 object raises :class:`CorruptLogError`; with ``recover`` the frames before the damage are
@@ -40,7 +41,8 @@ from pathlib import Path
 from typing import Any, Final
 
 from vahead_cli.errors import CorruptLogError
-from vahead_cli.readers.lengths import BoundedReader
+from vahead_cli.readers.can import candump
+from vahead_cli.readers.can.candump import is_candump_log
 from vahead_cli.readers.can.frames import (
     CHUNK_FRAMES,
     EARLIEST_CLOCK_NS,
@@ -49,6 +51,7 @@ from vahead_cli.readers.can.frames import (
     chunk_from_lists,
     import_python_can,
 )
+from vahead_cli.readers.lengths import BoundedReader
 
 #: Lines of an ASC header searched for its date, base and trigger block.
 _ASC_HEADER_LINES: Final = 64
@@ -167,7 +170,22 @@ def read_asc_frames(
 def read_candump_frames(
     path: Path, where: str, info: SourceInfo, *, recover: bool
 ) -> Iterator[FrameChunk]:
-    """Yield the data frames of a candump ``-l`` log in chunks (clock: module docstring)."""
+    """Yield the data frames of a candump log in chunks (clock: module docstring).
+
+    ``-l``/``-L`` logs with interface are read by python-can, the screen formats and logs
+    without interface by :mod:`.candump`.
+    """
+    if not is_candump_log(path):
+        info.library = "vahead candump reader"
+        frames = candump.read_candump_lines(path, info)
+        yield from _chunks(
+            _guarded(frames, where, (ValueError,), info, recover),
+            lambda frame: frame.t_ns,
+            info,
+            one_based=False,
+            where=where,
+        )
+        return
     can = import_python_can()
     info.library = f"python-can {can.__version__} CanutilsLogReader"
     info.profile = "candump -l"
