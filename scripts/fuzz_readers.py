@@ -9,8 +9,9 @@ duplicated chunks, appended bytes) and every mutant is run through ``vahead insp
 ``vahead analyze --no-report`` in a forked child of a warmed-up parent, with a time limit
 and an address-space limit. The outcome of each run is one of
 
-``exit 0``      exit status 0, something on stdout and nothing on stderr
-``exit 2``      exit status 2, ONE line on stderr naming the file, nothing written
+``exit 0``      exit status 0, something on stdout and on stderr only vahead's warnings
+``exit 2``      exit status 2, ONE error line on stderr (after vahead's warnings, if any),
+                nothing written
 ``traceback``   any other status, a signal, or "Traceback" anywhere in the output
 ``noise``       exit 0 or 2, but other lines on stderr (a library's own log lines)
 ``leftover``    a failed ``analyze`` left files behind
@@ -497,9 +498,8 @@ def _address_space() -> int:
 
 
 def classify(
-    command: str, code: int, memory_b: int, size_b: int, stdout: str, stderr: str, left: bool,
-    factor: float,
-) -> str:  # fmt: skip
+    code: int, memory_b: int, size_b: int, stdout: str, stderr: str, left: bool, factor: float
+) -> str:
     """The outcome of one run (see the module docstring)."""
     text = stdout + stderr
     if code == 124:
@@ -508,7 +508,8 @@ def classify(
         return "memory"
     if code not in (0, 2) or "Traceback" in text:
         return "traceback"
-    lines = [line for line in stderr.splitlines() if line.strip()]
+    # vahead's own warnings may precede the outcome; anything else is a library talking
+    lines = [line for line in stderr.splitlines() if line.strip() and not _warning(line)]
     if code == 2:
         if left:
             return "leftover"
@@ -516,6 +517,10 @@ def classify(
     if lines or not stdout.strip():
         return "noise"
     return "exit 0"
+
+
+def _warning(line: str) -> bool:
+    return line.startswith(("warning: ", "vahead: warning: "))
 
 
 def fuzz(settings: Settings, work: Path, log: Callable[[str], None] = print) -> Session:
@@ -565,9 +570,7 @@ def _run_mutant(
         )
         left = command == "analyze" and code != 0 and out.exists()
         left = left or sorted(p.name for p in path.parent.iterdir()) != before
-        outcome = classify(
-            command, code, memory, len(data), stdout, stderr, left, settings.memory_factor
-        )
+        outcome = classify(code, memory, len(data), stdout, stderr, left, settings.memory_factor)
         bad = bad or outcome in BAD
         yield Run(
             format=seed.format,
@@ -594,15 +597,18 @@ def _last_line(text: str) -> str:
 
 
 def table(session: Session) -> str:
-    """Inputs and outcomes per format, as a Markdown table."""
+    """Inputs and outcomes per format, as a Markdown table ("0 silent": exit 0 with no
+    warning although the input was damaged — often harmless, e.g. a flipped bit in a value)."""
     counts: dict[str, Counter[str]] = defaultdict(Counter)
+    silent: Counter[str] = Counter()
     slowest: dict[str, float] = defaultdict(float)
     biggest: dict[str, float] = defaultdict(float)
     for run in session.runs:
         counts[run.format][run.outcome] += 1
+        silent[run.format] += run.outcome == "exit 0" and "warning" not in run.stdout + run.stderr
         slowest[run.format] = max(slowest[run.format], run.seconds)
         biggest[run.format] = max(biggest[run.format], run.memory_b / 2**20)
-    head = ["format", "inputs", "runs", *OUTCOMES, "max s", "max MB"]
+    head = ["format", "inputs", "runs", *OUTCOMES, "0 silent", "max s", "max MB"]
     rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     total: Counter[str] = Counter()
     for fmt in sorted(counts):
@@ -610,10 +616,10 @@ def table(session: Session) -> str:
         total.update(c)
         cells = [fmt, str(session.inputs[fmt]), str(sum(c.values()))]
         cells += [str(c[o]) for o in OUTCOMES]
-        cells += [f"{slowest[fmt]:.1f}", f"{biggest[fmt]:.0f}"]
+        cells += [str(silent[fmt]), f"{slowest[fmt]:.1f}", f"{biggest[fmt]:.0f}"]
         rows.append("| " + " | ".join(cells) + " |")
     cells = ["all", str(sum(session.inputs.values())), str(sum(total.values()))]
-    cells += [str(total[o]) for o in OUTCOMES]
+    cells += [*(str(total[o]) for o in OUTCOMES), str(sum(silent.values()))]
     cells += [f"{max(slowest.values(), default=0):.1f}", f"{max(biggest.values(), default=0):.0f}"]
     rows.append("| " + " | ".join(cells) + " |")
     return "\n".join(rows)

@@ -3,17 +3,20 @@
 vahead promises one line on stderr for bad input. asammdf attaches its own stream handler
 and logs ``ERROR`` lines with tracebacks when a data block is damaged; python-can and
 rosbags log warnings that Python's last-resort handler prints; asammdf's ``MDF4.__del__``
-fails on an object whose ``__init__`` raised and Python prints "Exception ignored in ...".
+fails on an object whose ``__init__`` raised and Python prints "Exception ignored in ...";
+asammdf also prints tracebacks of damaged blocks on stdout (``print(format_exc())``), where
+they would break ``inspect --json``.
 While vahead reads a file these are silenced; the reader turns the library's exception into
 vahead's own error or warning instead.
 """
 
 from __future__ import annotations
 
+import io
 import logging
 import sys
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, redirect_stdout
 from typing import Any, Final
 
 #: Loggers of the libraries the readers call.
@@ -21,8 +24,15 @@ LIBRARY_LOGGERS: Final = ("asammdf", "can", "canmatrix", "cantools", "rosbags", 
 
 
 @contextmanager
-def quiet_libraries() -> Iterator[None]:
-    """Disable the libraries' loggers and drop their unraisable errors, then restore both."""
+def quiet_libraries(*, stdout: bool = False) -> Iterator[None]:
+    """Disable the libraries' loggers and drop their unraisable errors, then restore both.
+
+    Parameters
+    ----------
+    stdout
+        Also discard what is printed on stdout meanwhile (only around a library's own
+        calls, never around vahead's output).
+    """
     loggers = [logging.getLogger(name) for name in LIBRARY_LOGGERS]
     disabled = [logger.disabled for logger in loggers]
     previous = sys.unraisablehook
@@ -36,7 +46,11 @@ def quiet_libraries() -> Iterator[None]:
         logger.disabled = True
     sys.unraisablehook = hook
     try:
-        yield
+        if stdout:
+            with redirect_stdout(io.StringIO()):
+                yield
+        else:
+            yield
     finally:
         sys.unraisablehook = previous
         for logger, was in zip(loggers, disabled, strict=True):

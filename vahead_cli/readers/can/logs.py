@@ -130,6 +130,11 @@ def read_blf_frames(
             raise CorruptLogError(
                 f"{where}: BLF header declares {info.declared_frames} objects but none is readable"
             )
+        if 0 < seen[0] < (info.declared_frames or 0) and not cut:
+            info.warnings.append(
+                f"{where}: read {seen[0]} of the {info.declared_frames} objects the BLF header "
+                "declares (objects that are not CAN messages, or a damaged object size)"
+            )
     finally:
         reader.stop()
 

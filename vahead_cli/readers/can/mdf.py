@@ -75,6 +75,7 @@ def read_mdf_frames(
         The file has no CAN bus-logging groups.
     """
     asammdf = import_asammdf()
+    _guard_vlsd_extract()
     with path.open("rb") as f:
         if f.read(8) == b"UnFinMF ":
             info.warnings.append(
@@ -132,6 +133,42 @@ def read_mdf_frames(
         mdf.close()
 
 
+def _guard_vlsd_extract() -> None:
+    """Check the offsets asammdf hands its C ``extract`` before it reads VLSD samples.
+
+    ``asammdf.blocks.cutils.extract`` reads each variable-length sample (CSS Electronics
+    loggers store ``CAN_DataFrame.DataBytes`` so) at an offset taken from the records,
+    without bounds checks: one flipped bit in a record crashed the process with SIGSEGV.
+    The offsets and the sizes they point at are checked against the signal data first.
+    """
+    from asammdf.blocks import mdf_v4
+
+    original = mdf_v4.extract
+    if getattr(original, "vahead_checked", False):
+        return
+
+    def extract(signal_data: bytes, is_byte_array: bool, *offsets: Any) -> Any:
+        if offsets and offsets[0] is not None:
+            _check_vlsd_offsets(signal_data, offsets[0])
+        return original(signal_data, is_byte_array, *offsets)
+
+    extract.vahead_checked = True  # type: ignore[attr-defined]
+    mdf_v4.extract = extract
+
+
+def _check_vlsd_offsets(signal_data: bytes, offsets: Any) -> None:
+    """ValueError unless every ``u32 size, bytes`` sample at ``offsets`` lies in the data."""
+    where = np.asarray(offsets).astype(np.int64, casting="unsafe")
+    if where.size == 0:
+        return
+    buf = np.frombuffer(signal_data, dtype=np.uint8)
+    if int(where.min()) < 0 or int(where.max()) + 4 > len(buf):
+        raise ValueError(f"VLSD sample offset outside the {len(buf)} bytes of signal data")
+    sizes = sum(buf[where + k].astype(np.int64) << (8 * k) for k in range(4))
+    if int((where + 4 + sizes).max()) > len(buf):
+        raise ValueError(f"VLSD sample longer than the {len(buf)} bytes of signal data")
+
+
 def _frame_groups(mdf: Any) -> list[int]:
     out = []
     for i, group in enumerate(mdf.groups):
@@ -157,45 +194,56 @@ def _group_chunks(mdf: Any, index: int, base_ns: int, where: str) -> Iterator[Fr
     while offset < declared:
         count = min(CHUNK_FRAMES, declared - offset)
         try:
-            ident = mdf.get(f"{_FRAME}.ID", group=index, record_offset=offset, record_count=count)
-            raw_ids = np.asarray(ident.samples).astype(np.uint64)
-            n = len(raw_ids)
-            if n == 0:
-                return
-            t_s = np.asarray(ident.timestamps, dtype=np.float64)
-            data = _payloads(
-                mdf.get(
-                    f"{_FRAME}.DataBytes", group=index, record_offset=offset, record_count=count
-                ).samples,
-                n,
-            )
-            if f"{_FRAME}.IDE" in names:
-                ide = _channel(mdf, f"{_FRAME}.IDE", index, offset, count).astype(np.bool_)
-            else:
-                ide = (raw_ids & np.uint64(0x80000000)) != 0
-            bus = (
-                _channel(mdf, f"{_FRAME}.BusChannel", index, offset, count).astype(np.int64)
-                if f"{_FRAME}.BusChannel" in names
-                else np.ones(n, dtype=np.int64)
-            )
-            lengths = _lengths(mdf, names, index, offset, count, data.shape[1])
+            with quiet_libraries(stdout=True):
+                chunk = _chunk(mdf, names, index, offset, count, base_ns)
         except CorruptLogError:
             raise
         except Exception as err:  # asammdf has no error base class for damaged data blocks
             raise CorruptLogError(
                 f"{where}: cannot read CAN group {index}: {_first_line(err)}"
             ) from err
-        yield FrameChunk(
-            t_ns=base_ns + np.round(t_s * 1e9).astype(np.int64),
-            bus=bus[:n],
-            can_id=(raw_ids & np.uint64(0x1FFFFFFF)).astype(np.uint32),
-            extended=ide[:n],
-            lengths=np.minimum(lengths[:n], data.shape[1]),
-            data=data[:n],
-        )
-        offset += n
-        if n < count:
+        if chunk is None:
             return
+        yield chunk
+        offset += len(chunk)
+        if len(chunk) < count:
+            return
+
+
+def _chunk(
+    mdf: Any, names: set[str], index: int, offset: int, count: int, base_ns: int
+) -> FrameChunk | None:
+    """Records ``offset`` to ``offset + count`` of CAN group ``index`` (None: no more)."""
+    ident = mdf.get(f"{_FRAME}.ID", group=index, record_offset=offset, record_count=count)
+    raw_ids = np.asarray(ident.samples).astype(np.uint64)
+    n = len(raw_ids)
+    if n == 0:
+        return None
+    t_s = np.asarray(ident.timestamps, dtype=np.float64)
+    data = _payloads(
+        mdf.get(
+            f"{_FRAME}.DataBytes", group=index, record_offset=offset, record_count=count
+        ).samples,
+        n,
+    )
+    if f"{_FRAME}.IDE" in names:
+        ide = _channel(mdf, f"{_FRAME}.IDE", index, offset, count).astype(np.bool_)
+    else:
+        ide = (raw_ids & np.uint64(0x80000000)) != 0
+    bus = (
+        _channel(mdf, f"{_FRAME}.BusChannel", index, offset, count).astype(np.int64)
+        if f"{_FRAME}.BusChannel" in names
+        else np.ones(n, dtype=np.int64)
+    )
+    lengths = _lengths(mdf, names, index, offset, count, data.shape[1])
+    return FrameChunk(
+        t_ns=base_ns + np.round(t_s * 1e9).astype(np.int64),
+        bus=bus[:n],
+        can_id=(raw_ids & np.uint64(0x1FFFFFFF)).astype(np.uint32),
+        extended=ide[:n],
+        lengths=np.minimum(lengths[:n], data.shape[1]),
+        data=data[:n],
+    )
 
 
 def _channel(mdf: Any, name: str, index: int, offset: int, count: int) -> np.ndarray[Any, Any]:
@@ -238,7 +286,7 @@ def _first_line(err: BaseException) -> str:
 
 
 def _open(asammdf: Any, path: Path, where: str) -> Any:
-    with quiet_libraries():  # its failing MDF4.__del__ is dropped while gc runs
+    with quiet_libraries(stdout=True):  # also its failing MDF4.__del__ while gc runs
         try:
             return asammdf.MDF(str(path))
         except Exception as err:  # asammdf raises MdfException, ValueError, struct.error, ...
