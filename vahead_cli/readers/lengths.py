@@ -58,13 +58,16 @@ class BoundedReader(io.RawIOBase):
     """A read-only file whose ``read(n)`` never asks for more than the bytes that remain.
 
     A library reading a record by a damaged length then gets a short read (and reports it)
-    instead of allocating the declared size.
+    instead of allocating the declared size. ``owns``: closing it closes ``file``.
     """
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, file: IO[bytes], *, owns: bool = True) -> None:
         super().__init__()
-        self._file = path.open("rb")
-        self._size = os.fstat(self._file.fileno()).st_size
+        self._file = file
+        self._owns = owns
+        at = file.tell()
+        self._size = file.seek(0, os.SEEK_END)
+        file.seek(at)
 
     def readable(self) -> bool:
         return True
@@ -90,7 +93,8 @@ class BoundedReader(io.RawIOBase):
         return len(data)
 
     def close(self) -> None:
-        self._file.close()
+        if self._owns:
+            self._file.close()
         super().close()
 
 

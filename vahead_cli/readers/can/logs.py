@@ -93,7 +93,7 @@ def read_blf_frames(
     info.profile = "BLF"
     try:
         # a damaged object size then reads short instead of allocating gigabytes
-        reader = can.BLFReader(BoundedReader(path))
+        reader = can.BLFReader(BoundedReader(path.open("rb")))
     except (BLFParseError, struct.error, OSError) as err:
         raise CorruptLogError(f"{where}: not a readable BLF file: {_first_line(err)}") from err
     try:
