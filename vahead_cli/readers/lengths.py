@@ -93,9 +93,11 @@ class BoundedReader(io.RawIOBase):
         return len(data)
 
     def close(self) -> None:
+        # not owning: stay open too (a library's buffered wrapper closes its raw file when
+        # it is collected, while the caller still reads through another)
         if self._owns:
             self._file.close()
-        super().close()
+            super().close()
 
 
 def check_ros1_framing(path: Path, where: str) -> Framing:
