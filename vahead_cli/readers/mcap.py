@@ -57,6 +57,7 @@ from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 from vahead_cli.errors import CorruptLogError, InputFileError
 from vahead_cli.readers.collect import FileCollector, FileInventory
 from vahead_cli.readers.fastcdr import CdrPlan, compile_plan
+from vahead_cli.readers.lengths import BoundedReader
 from vahead_cli.readers.progress import Progress
 
 #: What the mcap library raises on a damaged or truncated file (it has no single base class:
@@ -72,6 +73,7 @@ _DAMAGE: Final = (
     IndexError,
     RuntimeError,
     MemoryError,
+    OverflowError,
 )
 try:  # the codecs and their error classes, when installed (they ship with mcap's extras)
     import zstandard
@@ -235,7 +237,8 @@ def read_mcap(
 def _open(stream: IO[bytes], path: str) -> tuple[Header | None, Summary | None, str | None]:
     """Header, summary (None when unindexed) and a problem reading the summary, if any."""
     try:
-        reader = SeekingReader(stream, validate_crcs=True)
+        # bounded: a damaged summary length reads short instead of allocating gigabytes
+        reader = SeekingReader(BoundedReader(stream, owns=False), validate_crcs=True)
     except _ALL_DAMAGE as err:
         raise InputFileError(f"{path}: not a readable MCAP file: {err}") from err
     header: Header | None
