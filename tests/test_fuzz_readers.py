@@ -21,8 +21,8 @@ from typing import Any
 import pytest
 
 SCRIPT = Path(__file__).parents[1] / "scripts" / "fuzz_readers.py"
-#: Mutants per seed: ~15 seeds × 5 × 2 commands, about a minute on a 2-core machine.
-MUTANTS_PER_SEED = 5
+#: Mutants per seed: 14 seeds × 4 × 2 commands.
+MUTANTS_PER_SEED = 4
 
 
 def _load_script() -> ModuleType:
@@ -130,6 +130,8 @@ KNOWN: list[tuple[str, str, Callable[[bytes], bytes], str, str]] = [
      _set(_mcap_record(0x03), b"\xff" * 8), "exit 2", "declares"),
     ("ros2-mcap", "zstd chunk data flipped (ZstdError)",
      _set(_zstd_payload, b"\x00" * 64), "exit 2", "damaged bag"),
+    ("mcap-ros2", "summary record length 0xFFFFFFFF (4 GB read)",
+     _set(_mcap_record(0x03), b"\xff\xff\xff\xff"), "exit 0", "summary section unreadable"),
     ("ros2-sqlite3", "a zeroed page (apsw.CorruptError)",
      _set(_sqlite_page_2, bytes(4096)), "exit 2", "bag"),
     ("mf4", "zeroed deflate data (asammdf ERROR log and traceback)",

@@ -28,7 +28,7 @@ import os
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any, Final
+from typing import IO, Any, Final, cast
 
 from vahead_cli.errors import CorruptLogError
 from vahead_cli.readers.detect import MCAP_MAGIC, ROS1_MAGIC
@@ -54,11 +54,13 @@ class Framing:
     warnings: list[str] = field(default_factory=list)
 
 
-class BoundedReader(io.RawIOBase):
+class BoundedReader(io.BufferedIOBase):
     """A read-only file whose ``read(n)`` never asks for more than the bytes that remain.
 
     A library reading a record by a damaged length then gets a short read (and reports it)
-    instead of allocating the declared size. ``owns``: closing it closes ``file``.
+    instead of allocating the declared size. It is a buffered stream, not a raw one: the mcap
+    library wraps raw streams in ``io.BufferedReader``, whose ``read(n)`` allocates ``n``.
+    ``owns``: closing it closes ``file``.
     """
 
     def __init__(self, file: IO[bytes], *, owns: bool = True) -> None:
@@ -87,6 +89,9 @@ class BoundedReader(io.RawIOBase):
             size = remaining
         return self._file.read(size)
 
+    def read1(self, size: int | None = -1) -> bytes:
+        return self.read(size)
+
     def readinto(self, buffer: Any) -> int:
         data = self.read(len(buffer))
         buffer[: len(data)] = data
@@ -98,6 +103,11 @@ class BoundedReader(io.RawIOBase):
         if self._owns:
             self._file.close()
             super().close()
+
+
+def bounded_stream(file: IO[bytes], *, owns: bool = True) -> IO[bytes]:
+    """``file`` as a :class:`BoundedReader`, typed as the binary file libraries expect."""
+    return cast(IO[bytes], BoundedReader(file, owns=owns))
 
 
 def check_ros1_framing(path: Path, where: str) -> Framing:

@@ -51,7 +51,7 @@ from vahead_cli.readers.can.frames import (
     chunk_from_lists,
     import_python_can,
 )
-from vahead_cli.readers.lengths import BoundedReader
+from vahead_cli.readers.lengths import bounded_stream
 
 #: Lines of an ASC header searched for its date, base and trigger block.
 _ASC_HEADER_LINES: Final = 64
@@ -93,7 +93,7 @@ def read_blf_frames(
     info.profile = "BLF"
     try:
         # a damaged object size then reads short instead of allocating gigabytes
-        reader = can.BLFReader(BoundedReader(path.open("rb")))
+        reader = can.BLFReader(bounded_stream(path.open("rb")))
     except (BLFParseError, struct.error, OSError) as err:
         raise CorruptLogError(f"{where}: not a readable BLF file: {_first_line(err)}") from err
     try:

@@ -28,6 +28,7 @@ channel group declares (a truncated recording), raises :class:`CorruptLogError`;
 from __future__ import annotations
 
 import gc
+import importlib
 import traceback
 from collections.abc import Iterator
 from pathlib import Path
@@ -141,8 +142,7 @@ def _guard_vlsd_extract() -> None:
     without bounds checks: one flipped bit in a record crashed the process with SIGSEGV.
     The offsets and the sizes they point at are checked against the signal data first.
     """
-    from asammdf.blocks import mdf_v4
-
+    mdf_v4: Any = importlib.import_module("asammdf.blocks.mdf_v4")
     original = mdf_v4.extract
     if getattr(original, "vahead_checked", False):
         return
@@ -152,7 +152,7 @@ def _guard_vlsd_extract() -> None:
             _check_vlsd_offsets(signal_data, offsets[0])
         return original(signal_data, is_byte_array, *offsets)
 
-    extract.vahead_checked = True  # type: ignore[attr-defined]
+    extract.vahead_checked = True  # type: ignore[attr-defined]  # marks the wrapper
     mdf_v4.extract = extract
 
 
