@@ -57,7 +57,7 @@ from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 from vahead_cli.errors import CorruptLogError, InputFileError
 from vahead_cli.readers.collect import FileCollector, FileInventory
 from vahead_cli.readers.fastcdr import CdrPlan, compile_plan
-from vahead_cli.readers.lengths import BoundedReader
+from vahead_cli.readers.lengths import bounded_stream
 from vahead_cli.readers.progress import Progress
 
 #: What the mcap library raises on a damaged or truncated file (it has no single base class:
@@ -238,7 +238,7 @@ def _open(stream: IO[bytes], path: str) -> tuple[Header | None, Summary | None, 
     """Header, summary (None when unindexed) and a problem reading the summary, if any."""
     try:
         # bounded: a damaged summary length reads short instead of allocating gigabytes
-        reader = SeekingReader(BoundedReader(stream, owns=False), validate_crcs=True)
+        reader = SeekingReader(bounded_stream(stream, owns=False), validate_crcs=True)
     except _ALL_DAMAGE as err:
         raise InputFileError(f"{path}: not a readable MCAP file: {err}") from err
     header: Header | None
