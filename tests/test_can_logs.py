@@ -412,3 +412,19 @@ def test_can_fd_and_11_bit_frames(tmp_path: Path) -> None:
     merged = read_signals([path], smap, dbc=[dbc])
     assert merged.signals["target_range_m"].values.tolist() == [43.21] * 10
     assert merged.signals["target_id"].values.tolist() == ["17"] * 10
+
+
+def test_asc_line_cut_short_is_warned(
+    tmp_path: Path, drive: SimulatedDrive, frames: CanFrames
+) -> None:
+    """python-can reads an ASC line cut inside its data bytes as a frame with fewer bytes
+    than its DLC, without a word; the reader says so."""
+    path = _write_python_can(tmp_path / "bus.asc", _messages(frames, drive.start_time_ns / 1e9))
+    lines = path.read_text().splitlines(keepends=True)
+    at = next(i for i, line in enumerate(lines) if " d 8 " in line) + 10
+    lines[at] = lines[at][: lines[at].index(" d 8 ") + 9] + "\n"
+    path.write_text("".join(lines))
+    got = _builtin(path)
+    assert any("1 frames list fewer data bytes than their DLC" in w for w in got.inventory.warnings)
+    clean = _builtin(_write_python_can(tmp_path / "ok.asc", _messages(frames, 1.7e9)))
+    assert not any("DLC" in w for w in clean.inventory.warnings)

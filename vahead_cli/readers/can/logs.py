@@ -258,7 +258,7 @@ def _chunks(
     ext: list[bool] = []
     payloads: list[bytes] = []
     names: dict[str, int] = {}
-    count = backwards = 0
+    count = backwards = short = 0
     latest = -(2**63)
     for message in messages:
         if message.is_error_frame:
@@ -267,6 +267,8 @@ def _chunks(
         if message.is_remote_frame:
             info.remote_frames += 1
             continue
+        dlc = getattr(message, "dlc", None)
+        short += dlc is not None and not message.is_fd and len(message.data) < min(dlc, 8)
         ns = _checked_stamp(stamp, message, where, count)
         count += 1
         backwards += ns < latest - _BACKWARDS_NS
@@ -281,6 +283,10 @@ def _chunks(
             t_ns, bus, ids, ext, payloads = [], [], [], [], []
     if t_ns:
         yield chunk_from_lists(t_ns, bus, ids, ext, payloads)
+    if short:
+        info.warnings.append(
+            f"{where}: {short} frames list fewer data bytes than their DLC (lines cut short?)"
+        )
     if backwards:
         info.warnings.append(
             f"{where}: {backwards} frames stamped more than 1 s before an earlier one "
