@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib
 import io
 import os
 import random
@@ -171,13 +172,18 @@ def _zstd_copy(csv: Path) -> Path:
     return out
 
 
-def _test_writer_seeds(folder: Path) -> list[Seed]:
-    """MCAP with ROS 1 and protobuf messages (no simulator writer has these encodings)."""
+def _test_module(name: str) -> Any:
+    """A module of the tests folder (their writers)."""
     sys.path.insert(0, str(ROOT / "tests"))
     try:
-        import test_readers_logs as writers
+        return importlib.import_module(name)
     finally:
         sys.path.pop(0)
+
+
+def _test_writer_seeds(folder: Path) -> list[Seed]:
+    """MCAP with ROS 1 and protobuf messages (no simulator writer has these encodings)."""
+    writers = _test_module("test_readers_logs")
     samples = writers.drive_samples(duration_s=10.0)
     return [
         _seed(fmt, writers.write_drive_as(fmt, folder, samples), "simulator")
@@ -186,32 +192,20 @@ def _test_writer_seeds(folder: Path) -> list[Seed]:
 
 
 def _python_can_seeds(drive: Any, folder: Path) -> list[Seed]:
-    """The simulated bus as Vector ASC and candump ``-l`` (python-can's writers)."""
-    import can
-
+    """The simulated bus's first 2 000 frames as Vector ASC and candump ``-l`` (python-can's
+    writers, as tests/test_can_logs.py uses them)."""
     from vahead_cli.simulate.can import own_can_frames
 
+    logs = _test_module("test_can_logs")
     frames = own_can_frames(drive)
-    start_s = drive.start_time_ns / 1e9
-    seeds = []
-    for label, name in (("asc", "bus.asc"), ("candump", "bus.log")):
-        path = folder / name
-        writer = can.Logger(str(path))
-        for t_ns, can_id, payload in zip(
-            frames.t_ns.tolist()[:2000], frames.can_id.tolist(), frames.data, strict=False
-        ):
-            writer.on_message_received(
-                can.Message(
-                    timestamp=start_s + t_ns / 1e9,
-                    arbitration_id=int(can_id),
-                    is_extended_id=True,
-                    data=bytes(payload),
-                    channel=0,
-                )
-            )
-        writer.stop()
-        seeds.append(_seed(label, path, "simulator"))
-    return seeds
+    first = dataclasses.replace(
+        frames, t_ns=frames.t_ns[:2000], can_id=frames.can_id[:2000], data=frames.data[:2000]
+    )
+    messages = logs._messages(first, drive.start_time_ns / 1e9)
+    return [
+        _seed(label, logs._write_python_can(folder / name, messages), "simulator")
+        for label, name in (("asc", "bus.asc"), ("candump", "bus.log"))
+    ]
 
 
 def external_seeds() -> list[Seed]:
