@@ -21,8 +21,8 @@ from typing import Any
 import pytest
 
 SCRIPT = Path(__file__).parents[1] / "scripts" / "fuzz_readers.py"
-#: Mutants per seed: 14 seeds × 4 × 2 commands.
-MUTANTS_PER_SEED = 4
+#: Mutants per seed: 14 simulated seeds × 8 × 2 commands (the whole file: 46 s here alone).
+MUTANTS_PER_SEED = 8
 
 
 def _load_script() -> ModuleType:
