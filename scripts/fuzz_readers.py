@@ -193,7 +193,7 @@ def _test_writer_seeds(folder: Path) -> list[Seed]:
 
 def _python_can_seeds(drive: Any, folder: Path) -> list[Seed]:
     """The simulated bus's first 2 000 frames as Vector ASC and candump ``-l`` (python-can's
-    writers, as tests/test_can_logs.py uses them)."""
+    writers, as tests/test_can_logs.py uses them) and as ``candump -t a`` prints them."""
     from vahead_cli.simulate.can import own_can_frames
 
     logs = _test_module("test_can_logs")
@@ -202,10 +202,17 @@ def _python_can_seeds(drive: Any, folder: Path) -> list[Seed]:
         frames, t_ns=frames.t_ns[:2000], can_id=frames.can_id[:2000], data=frames.data[:2000]
     )
     messages = logs._messages(first, drive.start_time_ns / 1e9)
-    return [
+    seeds = [
         _seed(label, logs._write_python_can(folder / name, messages), "simulator")
         for label, name in (("asc", "bus.asc"), ("candump", "bus.log"))
     ]
+    screen = _test_module("test_can_candump")  # candump -t a, as tests/test_can_candump.py
+    line = screen._screen(lambda _k, t: screen._seconds(t))
+    start_ns = drive.start_time_ns // 1000 * 1000
+    seeds.append(
+        _seed("candump", screen._write(folder / "bus-t-a.txt", first, start_ns, line), "simulator")
+    )
+    return seeds
 
 
 def external_seeds() -> list[Seed]:

@@ -174,3 +174,7 @@ def test_damaged_screen_line_names_the_line_or_recovers(
         _read(path)
     got = _read(path, recover=True)
     assert any("line 101" in w for w in got.inventory.warnings)
+    lines[100] = "(" + "9" * 400 + ".0)  can0  0CF00400   [1]  FF\n"  # beyond any float
+    path.write_text("".join(lines))
+    with pytest.raises(CorruptLogError, match=r"line 101: time '9999.* is beyond any clock"):
+        _read(path)

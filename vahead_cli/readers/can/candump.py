@@ -44,6 +44,8 @@ _LINE: Final = re.compile(CANDUMP_PATTERN)
 _CLOCK_LINES: Final = 1000
 #: Frame spacing of a log without times [ns] (a made-up clock: 1 ms).
 _UNTIMED_STEP_NS: Final = 1_000_000
+#: Digits of whole seconds a time may have (epoch seconds have 10 until the year 2286).
+_MAX_SECONDS_DIGITS: Final = 11
 #: Extended identifiers have 29 bits; bit 29 marks a SocketCAN error frame.
 _ERROR_FLAG: Final = 0x20000000
 
@@ -152,6 +154,8 @@ def _time_ns(text: str | None, number: int) -> int:
         whole = int(when.replace(microsecond=0).timestamp())  # local time, as candump -t A
         return whole * 1_000_000_000 + when.microsecond * 1000
     seconds, _, fraction = text.partition(".")
+    if len(seconds) > _MAX_SECONDS_DIGITS:
+        raise _LineError(f"line {number}: time {text[:40]!r} s is beyond any clock")
     return int(seconds) * 1_000_000_000 + int((fraction + "000000000")[:9])
 
 
