@@ -71,6 +71,7 @@ from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 from vahead_cli.errors import CorruptLogError, InputFileError
 from vahead_cli.readers.collect import FileCollector, FileInventory
 from vahead_cli.readers.fastcdr import CdrPlan, compile_plan
+from vahead_cli.readers.lengths import bounded_stream
 from vahead_cli.readers.mcapcheck import (
     CODEC_ERRORS,
     McapIntegrity,
@@ -301,7 +302,8 @@ def _with_integrity(inventory: FileInventory, integrity: McapIntegrity | None) -
 def _open(stream: IO[bytes], path: str) -> tuple[Header | None, Summary | None, str | None]:
     """Header, summary (None when unindexed) and a problem reading the summary, if any."""
     try:
-        reader = SeekingReader(stream, validate_crcs=True)
+        # bounded: a damaged summary length reads short instead of allocating gigabytes
+        reader = SeekingReader(bounded_stream(stream, owns=False), validate_crcs=True)
     except _ALL_DAMAGE as err:
         raise InputFileError(f"{path}: not a readable MCAP file: {err}") from err
     header: Header | None

@@ -20,7 +20,8 @@ ASC
     previous event; they are summed. An ASC file without a date is relative.
 candump ``-l``
     The epoch seconds in parentheses, to the microsecond. Stamps before 2001 (``candump
-    -t z``/``-t d`` style, or a clock never set) are relative.
+    -t z``/``-t d`` style, or a clock never set) are relative. The screen formats of
+    ``candump -t a|d|z|A`` and logs without interface: :mod:`.candump`.
 
 Damage: a BLF file shorter than its header declares (a cut-off recording) or with a broken
 object raises :class:`CorruptLogError`; with ``recover`` the frames before the damage are
@@ -30,6 +31,7 @@ read and a warning says so. A text line python-can cannot parse raises
 
 from __future__ import annotations
 
+import math
 import re
 import struct
 import zlib
@@ -39,6 +41,8 @@ from pathlib import Path
 from typing import Any, Final
 
 from vahead_cli.errors import CorruptLogError
+from vahead_cli.readers.can import candump
+from vahead_cli.readers.can.candump import is_candump_log
 from vahead_cli.readers.can.frames import (
     CHUNK_FRAMES,
     EARLIEST_CLOCK_NS,
@@ -47,6 +51,7 @@ from vahead_cli.readers.can.frames import (
     chunk_from_lists,
     import_python_can,
 )
+from vahead_cli.readers.lengths import bounded_stream
 
 #: Lines of an ASC header searched for its date, base and trigger block.
 _ASC_HEADER_LINES: Final = 64
@@ -64,6 +69,11 @@ _MONTHS: Final = {
     "sep": 9, "oct": 10, "nov": 11, "dec": 12, "mär": 3, "mrz": 3, "mai": 5, "okt": 10,
     "dez": 12,
 }  # fmt: skip
+#: Largest frame time a reader accepts [s]: int64 nanoseconds hold 9.2e9 s (year 2262).
+_MAX_STAMP_S: Final = 9.2e9
+#: A frame stamped this much before an earlier one [ns] counts as out of time order (1 s:
+#: loggers buffer per channel, but not for seconds).
+_BACKWARDS_NS: Final = 1_000_000_000
 _ASC_FORMATS: Final = (
     "%m %d %I:%M:%S.%f %p %Y",
     "%m %d %I:%M:%S %p %Y",
@@ -82,7 +92,8 @@ def read_blf_frames(
     info.library = f"python-can {can.__version__} BLFReader"
     info.profile = "BLF"
     try:
-        reader = can.BLFReader(str(path))
+        # a damaged object size then reads short instead of allocating gigabytes
+        reader = can.BLFReader(bounded_stream(path.open("rb")))
     except (BLFParseError, struct.error, OSError) as err:
         raise CorruptLogError(f"{where}: not a readable BLF file: {_first_line(err)}") from err
     try:
@@ -109,11 +120,20 @@ def read_blf_frames(
         damage = (BLFParseError, struct.error, zlib.error, ValueError)
         seen = [0]
         yield from _chunks(
-            _guarded(reader, where, damage, info, recover or cut, seen), stamp, info, one_based=True
+            _guarded(reader, where, damage, info, recover or cut, seen),
+            stamp,
+            info,
+            one_based=True,
+            where=where,
         )
         if seen[0] == 0 and info.declared_frames and not recover:
             raise CorruptLogError(
                 f"{where}: BLF header declares {info.declared_frames} objects but none is readable"
+            )
+        if 0 < seen[0] < (info.declared_frames or 0) and not cut:
+            info.warnings.append(
+                f"{where}: read {seen[0]} of the {info.declared_frames} objects the BLF header "
+                "declares (objects that are not CAN messages, or a damaged object size)"
             )
     finally:
         reader.stop()
@@ -146,6 +166,7 @@ def read_asc_frames(
             stamp,
             info,
             one_based=True,
+            where=where,
         )
     finally:
         reader.stop()
@@ -154,7 +175,22 @@ def read_asc_frames(
 def read_candump_frames(
     path: Path, where: str, info: SourceInfo, *, recover: bool
 ) -> Iterator[FrameChunk]:
-    """Yield the data frames of a candump ``-l`` log in chunks (clock: module docstring)."""
+    """Yield the data frames of a candump log in chunks (clock: module docstring).
+
+    ``-l``/``-L`` logs with interface are read by python-can, the screen formats and logs
+    without interface by :mod:`.candump`.
+    """
+    if not is_candump_log(path):
+        info.library = "vahead candump reader"
+        frames = candump.read_candump_lines(path, info)
+        yield from _chunks(
+            _guarded(frames, where, (ValueError,), info, recover),
+            lambda frame: frame.t_ns,
+            info,
+            one_based=False,
+            where=where,
+        )
+        return
     can = import_python_can()
     info.library = f"python-can {can.__version__} CanutilsLogReader"
     info.profile = "candump -l"
@@ -174,6 +210,7 @@ def read_candump_frames(
             stamp,
             info,
             one_based=False,
+            where=where,
         )
     finally:
         reader.stop()
@@ -213,7 +250,7 @@ def _guarded(
 
 
 def _chunks(
-    messages: Iterable[Any], stamp: Any, info: SourceInfo, *, one_based: bool
+    messages: Iterable[Any], stamp: Any, info: SourceInfo, *, one_based: bool, where: str
 ) -> Iterator[FrameChunk]:
     t_ns: list[int] = []
     bus: list[int] = []
@@ -221,6 +258,8 @@ def _chunks(
     ext: list[bool] = []
     payloads: list[bytes] = []
     names: dict[str, int] = {}
+    count = backwards = short = 0
+    latest = -(2**63)
     for message in messages:
         if message.is_error_frame:
             info.error_frames += 1
@@ -228,7 +267,13 @@ def _chunks(
         if message.is_remote_frame:
             info.remote_frames += 1
             continue
-        t_ns.append(stamp(message))
+        dlc = getattr(message, "dlc", None)
+        short += dlc is not None and not message.is_fd and len(message.data) < min(dlc, 8)
+        ns = _checked_stamp(stamp, message, where, count)
+        count += 1
+        backwards += ns < latest - _BACKWARDS_NS
+        latest = max(latest, ns)
+        t_ns.append(ns)
         bus.append(_bus_number(message.channel, one_based, names, info))
         ids.append(int(message.arbitration_id) & 0x1FFFFFFF)
         ext.append(bool(message.is_extended_id))
@@ -238,6 +283,26 @@ def _chunks(
             t_ns, bus, ids, ext, payloads = [], [], [], [], []
     if t_ns:
         yield chunk_from_lists(t_ns, bus, ids, ext, payloads)
+    if short:
+        info.warnings.append(
+            f"{where}: {short} frames list fewer data bytes than their DLC (lines cut short?)"
+        )
+    if backwards:
+        info.warnings.append(
+            f"{where}: {backwards} frames stamped more than 1 s before an earlier one "
+            "(damaged time stamps?)"
+        )
+
+
+def _checked_stamp(stamp: Any, message: Any, where: str, count: int) -> int:
+    """The frame's time [ns]; CorruptLogError for a time no clock can hold (int64 ns)."""
+    seconds = float(message.timestamp)
+    if not math.isfinite(seconds) or abs(seconds) > _MAX_STAMP_S:
+        raise CorruptLogError(
+            f"{where}: damaged time stamp {message.timestamp!r} s after {count} frames "
+            f"(expected seconds below {_MAX_STAMP_S:.0e})"
+        )
+    return int(stamp(message))
 
 
 def _bus_number(channel: Any, one_based: bool, names: dict[str, int], info: SourceInfo) -> int:
