@@ -28,7 +28,8 @@ from typing import Any
 import numpy as np
 
 from vahead_cli.estimation.methods import get_estimator
-from vahead_cli.estimation.pipeline import AnalysisSettings, analyze_frame
+from vahead_cli.estimation.pipeline import analyze_frame
+from vahead_cli.estimation.types import AnalysisSettings
 from vahead_cli.frame import DriveFrame
 from vahead_cli.readers import read_drive
 from vahead_cli.runfolder.results import results_document

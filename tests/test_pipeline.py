@@ -9,12 +9,9 @@ import pandas as pd
 import pytest
 
 from synth import SynthTruck, make_frame
-from vahead_cli.estimation.pipeline import (
-    AnalysisSettings,
-    analyze_frame,
-    analyze_own,
-    estimate_track,
-)
+from vahead_cli.estimation.pipeline import analyze_frame, analyze_own
+from vahead_cli.estimation.thesis import estimate_track
+from vahead_cli.estimation.types import AnalysisSettings
 from vahead_cli.frame import DriveFrame
 from vahead_cli.frame.normalise import target_tracks
 

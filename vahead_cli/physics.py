@@ -1,20 +1,60 @@
-"""Longitudinal vehicle physics of the thesis (chapter 3) and the nominal parameters.
+"""Longitudinal vehicle physics of the thesis (chapter 3), the nominal parameters and the switch
+that compiles the scalar kernels.
 
-Pure functions of arrays. Grades enter in percent (the DriveFrame unit) and are converted to
-radians here, the only place radians exist: ``alpha_rad = arctan(grade_pct / 100)``.
+Each relation is written once, as a function of plain scalars (pvlib ``temperature.py`` style)
+that the compiled thesis kernel calls per sample; written with arithmetic and numpy ufuncs only,
+the same functions take arrays too (the robust method and the Slettengren baseline call them
+so). Grades enter in percent (the DriveFrame unit); the road angle α = atan(grade/100) exists
+only here, through sin α = u/√(1 + u²) and cos α = 1/√(1 + u²) with u = grade/100.
 
 Model (3.7): F_w − ½ρC_dA v² − m g c_r cos α − m g sin α = m a.
+
+:func:`jit` compiles a kernel with numba when numba is installed and ``VAHEAD_JIT`` is not
+``0``; that choice is made once, when this module is imported, and kept in :data:`JIT`.
+Without it the same source runs as plain Python (the per-sample reference of the tests).
 """
 
 from __future__ import annotations
 
+import importlib.util
+import math
+import os
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any, Final, TypeVar, cast
 
 import numpy as np
 import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
-ArrayLike = FloatArray | float
+#: A scalar or an array of one quantity: every relation here takes either.
+Num = TypeVar("Num", float, FloatArray)
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+#: The environment variable that turns compilation off (``VAHEAD_JIT=0``), read once at import.
+JIT_ENV: Final = "VAHEAD_JIT"
+
+
+def _jit_wanted() -> bool:
+    """Numba installed and ``VAHEAD_JIT`` not ``0``."""
+    if os.environ.get(JIT_ENV, "1").strip() == "0":
+        return False
+    return importlib.util.find_spec("numba") is not None
+
+
+#: Whether :func:`jit` compiles (decided once, at import; see the module docstring).
+JIT: Final = _jit_wanted()
+
+
+def jit(fn: _F) -> _F:
+    """``numba.njit`` (on-disk cache, IEEE division: x/0 → ±inf or NaN) when :data:`JIT`, else
+    ``fn`` itself: the same source runs compiled or as plain Python."""
+    if not JIT:
+        return fn
+    import numba
+
+    return cast(_F, numba.njit(cache=True, error_model="numpy", nogil=True)(fn))
+
 
 #: Speed at which the thesis evaluates power and the critical grade [m/s] (section 5.2).
 HIGHWAY_SPEED_MPS = 80.0 / 3.6
@@ -67,97 +107,119 @@ class VehicleParams:
         """½ρC_dA [kg/m], the air-drag force per squared speed."""
         return 0.5 * self.rho_kg_m3 * self.cd * self.front_area_m2
 
-    def cr_for_mass(self, mass_kg: float | None) -> float:
+    def cr_for_mass(self, mass_kg: float) -> float:
         """Rolling resistance coefficient [-] chosen from the last mass estimate (section 4.2).
 
-        Before any estimate exists the light value applies.
+        Before any estimate exists (NaN) the light value applies.
         """
-        if mass_kg is not None and np.isfinite(mass_kg) and mass_kg > self.heavy_mass_kg:
-            return self.cr_heavy
-        return self.cr_light
+        return rolling_resistance(mass_kg, self.cr_light, self.cr_heavy, self.heavy_mass_kg)
 
 
-def grade_to_rad(grade_pct: ArrayLike) -> FloatArray:
-    """Road grade [%] (positive uphill) to the road angle α [rad]."""
-    return np.arctan(np.asarray(grade_pct, dtype=np.float64) / 100.0)
+@jit
+def rolling_resistance(
+    mass_kg: float, cr_light: float, cr_heavy: float, heavy_mass_kg: float
+) -> float:
+    """c_r [-] of the 31 t switch (section 4.2): ``cr_heavy`` above ``heavy_mass_kg`` [kg],
+    ``cr_light`` at most that or while the mass is unknown (NaN)."""
+    return cr_heavy if math.isfinite(mass_kg) and mass_kg > heavy_mass_kg else cr_light
 
 
-def specific_road_load_mps2(
-    accel_mps2: ArrayLike, grade_pct: ArrayLike, cr: ArrayLike, g_mps2: float
-) -> FloatArray:
+@jit
+def sin_cos_grade(grade_pct: Num) -> tuple[Num, Num]:
+    """sin α and cos α of the road angle α = atan(grade/100), grade [%] positive uphill.
+
+    sin(atan u) = u/√(1 + u²), cos(atan u) = 1/√(1 + u²): the same values as three library
+    calls, without them.
+    """
+    u = grade_pct / 100.0
+    cos_a = 1.0 / np.sqrt(1.0 + u * u)
+    return u * cos_a, cos_a
+
+
+@jit
+def specific_road_load_mps2(accel_mps2: Num, grade_pct: Num, cr: float | Num, g_mps2: float) -> Num:
     """a + g sin α + g c_r cos α [m/s²]: the known part of (3.7) divided by mass."""
-    alpha = grade_to_rad(grade_pct)
-    return np.asarray(accel_mps2, dtype=np.float64) + g_mps2 * (
-        np.sin(alpha) + np.asarray(cr, dtype=np.float64) * np.cos(alpha)
-    )
+    sin_a, cos_a = sin_cos_grade(grade_pct)
+    return accel_mps2 + g_mps2 * (sin_a + cr * cos_a)
 
 
-def kappa_per_m(
-    speed_mps: ArrayLike, accel_mps2: ArrayLike, grade_pct: ArrayLike, cr: ArrayLike, g_mps2: float
-) -> FloatArray:
-    """κ = (a + g sin α + g c_r cos α) / v² [1/m], eq. (4.1).
+@jit
+def kappa_per_m(road_load_mps2: Num, speed_mps: Num) -> Num:
+    """κ = (a + g sin α + g c_r cos α) / v² [1/m], eq. (4.1), from the specific road load.
 
-    Equals −ρC_dA/(2m) whenever the wheel force F_w is zero. NaN where v = 0.
+    Equals −ρC_dA/(2m) whenever the wheel force F_w is zero. Defined for v ≠ 0 only: the
+    caller keeps v = 0 out.
     """
-    v = np.asarray(speed_mps, dtype=np.float64)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        out = specific_road_load_mps2(accel_mps2, grade_pct, cr, g_mps2) / (v * v)
-    return np.where(v > 0, out, np.nan)
+    return road_load_mps2 / (speed_mps * speed_mps)
 
 
+@jit
 def wheel_force_n(
-    mass_kg: ArrayLike,
-    speed_mps: ArrayLike,
-    accel_mps2: ArrayLike,
-    grade_pct: ArrayLike,
-    cr: ArrayLike,
-    params: VehicleParams,
-) -> FloatArray:
-    """F_w = m(a + g sin α + g c_r cos α) + ½ρC_dA v² [N], eq. (5.1); with m_nom it is (5.2)."""
-    v = np.asarray(speed_mps, dtype=np.float64)
-    return (
-        np.asarray(mass_kg, dtype=np.float64)
-        * specific_road_load_mps2(accel_mps2, grade_pct, cr, params.g_mps2)
-        + params.half_rho_cda_kg_m * v * v
-    )
+    mass_kg: float | Num, road_load_mps2: Num, speed_mps: Num, half_rho_cda_kg_m: float
+) -> Num:
+    """F_w = m(a + g sin α + g c_r cos α) + ½ρC_dA v² [N], eq. (5.1).
 
-
-def mass_from_kappa_kg(kappa: float, params: VehicleParams) -> float:
-    """Mass [kg] implied by a coasting κ [1/m]: m = −ρC_dA / (2κ), from (4.1) with F_w = 0."""
-    if not np.isfinite(kappa) or kappa >= 0:
-        return float("nan")
-    return -params.half_rho_cda_kg_m / kappa
-
-
-def critical_grade_pct(
-    max_force_n: ArrayLike,
-    mass_kg: ArrayLike,
-    cr: ArrayLike,
-    params: VehicleParams,
-    speed_mps: float = HIGHWAY_SPEED_MPS,
-) -> FloatArray:
-    """Critical uphill grade [%] at ``speed_mps``, eq. (5.9), small-angle form.
-
-    α_c = F_w,max/(m g) − ρC_dA v²/(2 m g) − c_r: the steepest grade on which the vehicle can
-    still hold a non-negative acceleration at full power. NaN where an input is unknown.
+    With m_nom it is F_nom (5.2), with the estimated mass the max-force observation (5.8).
     """
-    f = np.asarray(max_force_n, dtype=np.float64)
-    m = np.asarray(mass_kg, dtype=np.float64)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        mg = np.where(m > 0, m, np.nan) * params.g_mps2
-        alpha = f / mg - params.half_rho_cda_kg_m * speed_mps**2 / mg - np.asarray(cr)
-    return np.asarray(100.0 * alpha, dtype=np.float64)
+    return mass_kg * road_load_mps2 + half_rho_cda_kg_m * (speed_mps * speed_mps)
 
 
-def max_power_w(max_force_n: ArrayLike, speed_mps: float = HIGHWAY_SPEED_MPS) -> FloatArray:
-    """P_max = F_w,max · v [W] at the highway speed 80 km/h (section 5.2)."""
-    return np.asarray(max_force_n, dtype=np.float64) * speed_mps
+@jit
+def mass_from_kappa_kg(kappa_per_m: float, half_rho_cda_kg_m: float) -> float:
+    """Mass [kg] implied by a coasting κ [1/m]: m = −ρC_dA / (2κ), from (4.1) with F_w = 0.
+
+    NaN unless κ is finite and negative.
+    """
+    if math.isfinite(kappa_per_m) and kappa_per_m < 0:
+        return -half_rho_cda_kg_m / kappa_per_m
+    return math.nan
+
+
+@jit
+def critical_grade_pct(
+    max_force_n: Num, mass_kg: float | Num, cr: float | Num, g_mps2: float, drag_n: float | Num
+) -> Num:
+    """Critical uphill grade [%], eq. (5.9), small-angle form.
+
+    α_c = F_w,max/(m g) − ½ρC_dA v²/(m g) − c_r: the steepest grade on which the vehicle can
+    still hold a non-negative acceleration at full power; ``drag_n`` is the air drag ½ρC_dA v²
+    [N] at the speed of interest (80 km/h). Per unit mass (``mass_kg`` = 1) it is the lumped
+    form of the robust method and the Slettengren baseline. Defined for m > 0 only: the caller
+    keeps other masses out; NaN where an input is NaN.
+    """
+    mg = mass_kg * g_mps2
+    return 100.0 * (max_force_n / mg - drag_n / mg - cr)
+
+
+@jit
+def max_power_w(max_force_n: Num, speed_mps: float) -> Num:
+    """P_max = F_w,max · v [W]; the thesis states it at 80 km/h (section 5.2)."""
+    return max_force_n * speed_mps
+
+
+@jit
+def hold_last_finite(values: FloatArray, initial: float) -> None:
+    """Replace, in place, each non-finite value by the last finite one before it (``initial``
+    before the first)."""
+    held = initial
+    for i in range(values.size):
+        if math.isfinite(values[i]):
+            held = values[i]
+        else:
+            values[i] = held
+
+
+def with_last_finite_held(values: FloatArray) -> FloatArray:
+    """A copy of ``values`` with the last finite value carried forward (NaN before the first)."""
+    out = np.array(values, dtype=np.float64)
+    hold_last_finite(out, math.nan)
+    return out
 
 
 def own_net_wheel_power_w(
-    engine_torque_nm: ArrayLike,
-    friction_torque_nm: ArrayLike,
-    engine_speed_rpm: ArrayLike,
+    engine_torque_nm: FloatArray,
+    friction_torque_nm: FloatArray,
+    engine_speed_rpm: FloatArray,
     driveline_efficiency: float,
 ) -> FloatArray:
     """Own vehicle's net wheel power P = (M_engine − M_friction)·ω_engine·η [W], eq. (3.6).

@@ -20,7 +20,8 @@ import pandas as pd
 from vahead_cli.apps.validation import load_vehicle_file, with_vehicle
 from vahead_cli.errors import InputFileError, OutputError, VaheadError
 from vahead_cli.estimation.methods import get_estimator
-from vahead_cli.estimation.pipeline import AnalysisSettings, DriveResult, analyze_frame
+from vahead_cli.estimation.pipeline import analyze_frame
+from vahead_cli.estimation.types import AnalysisSettings, DriveResult
 from vahead_cli.readers import read_drive
 from vahead_cli.runfolder.results import check_run_dir, write_run
 from vahead_cli.runfolder.truth import load_truth

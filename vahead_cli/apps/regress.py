@@ -57,7 +57,7 @@ from vahead_cli import __version__
 from vahead_cli.apps.jobs import analyze_log, estimator_name, truth_beside
 from vahead_cli.errors import InputFileError, ResultsError, VaheadError
 from vahead_cli.estimation.methods import get_estimator
-from vahead_cli.estimation.pipeline import AnalysisSettings
+from vahead_cli.estimation.types import AnalysisSettings
 from vahead_cli.evaluate import (
     Confusion,
     detector_confusions,
@@ -357,7 +357,7 @@ class RunSpec:
 
     method: str = "vahead"
     detector: str = "thesis"
-    #: None = the defaults of :class:`~vahead_cli.estimation.pipeline.AnalysisSettings`.
+    #: None = the defaults of :class:`~vahead_cli.estimation.types.AnalysisSettings`.
     settings: AnalysisSettings | None = None
 
 

@@ -17,7 +17,7 @@ determine (κ and F_w,max/m): it should move far less. :func:`finding` states wh
 
 With the robust method (``detector="vahead"``) a c_r variant is a *known* c_r: the centre of
 its c_r prior with the σ of a measured tyre
-(:func:`vahead_cli.estimation.estimators.known_priors`, as a
+(:func:`vahead_cli.estimation.types.known_priors`, as a
 vehicle file's ``cr``); its nominal level is its own prior (0.0075 ± 0.0015). C_d and A enter
 only the conversion of C_air into mass.
 """
@@ -35,15 +35,9 @@ import numpy.typing as npt
 import pandas as pd
 
 from vahead_cli.errors import InputFileError, MissingSignalError, VaheadError
-from vahead_cli.estimation.estimators import known_priors
 from vahead_cli.estimation.methods import get_estimator
-from vahead_cli.estimation.pipeline import (
-    AnalysisSettings,
-    DriveResult,
-    TrackResult,
-    analyze_frame,
-    analyze_own,
-)
+from vahead_cli.estimation.pipeline import analyze_frame, analyze_own
+from vahead_cli.estimation.types import AnalysisSettings, DriveResult, TrackResult, known_priors
 from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.physics import VehicleParams
 from vahead_cli.readers import read_drive

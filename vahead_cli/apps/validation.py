@@ -41,9 +41,9 @@ import numpy.typing as npt
 import pandas as pd
 
 from vahead_cli.errors import InputFileError, VaheadError
-from vahead_cli.estimation.estimators import RobustSettings, known_priors
 from vahead_cli.estimation.methods import get_estimator
-from vahead_cli.estimation.pipeline import AnalysisSettings, DriveResult, analyze_own
+from vahead_cli.estimation.pipeline import analyze_own
+from vahead_cli.estimation.types import AnalysisSettings, DriveResult, RobustSettings, known_priors
 from vahead_cli.evaluate import Confusion, detector_confusion, error_pct
 from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.physics import VehicleParams, own_net_wheel_power_w
@@ -558,7 +558,7 @@ class ValidationRun:
 
 def known_road_load(vehicle: OwnVehicle, robust: RobustSettings) -> RobustSettings:
     """The robust method's priors where the vehicle file knows the own truck
-    (:func:`~vahead_cli.estimation.estimators.known_priors` of the keys the file set)."""
+    (:func:`~vahead_cli.estimation.types.known_priors` of the keys the file set)."""
     return known_priors(robust, vehicle.params, vehicle.given)
 
 

@@ -1,7 +1,8 @@
-"""Kalman filter and recursive least squares (thesis section 3.2): pure numerics.
+"""The Kalman filter of the thesis (section 3.2, eqs. 3.9a–d): pure numerics.
 
-Each algorithm is a pure update function, a small class with ``reset()``/``step()`` for
-step-by-step use, and a batch function for the pipeline that the tests prove equal to stepping.
+The Kalman filter is a pure update function, a small class with ``reset()``/``step()`` for
+step-by-step use, and a batch function (the robust method's) that the tests prove equal to
+stepping; the thesis kernel steps it per sample with the gains of :func:`gain_table`.
 
 The Kalman filter of chapters 4–5 is block diagonal — [κ, κ̇] and [F_nom, Ḟ_nom] are two
 independent constant-velocity models with their own scalar measurement — so the batch pass
@@ -16,7 +17,7 @@ state and covariance are held (a radar dropout under the same track id).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
@@ -61,6 +62,15 @@ class KalmanSettings:
             p0=(self.p0[i], self.p0[i + 1]),
             x0=(self.x0[i], self.x0[i + 1]),
         )
+
+
+def kalman_with_step(kalman: KalmanSettings, sample_time_s: float) -> KalmanSettings:
+    """The Kalman settings with T = ``sample_time_s`` [s] (a track's clock step) when that is a
+    valid step other than theirs."""
+    dt = sample_time_s
+    if np.isfinite(dt) and dt > 0 and abs(dt - kalman.sample_time_s) > 1e-9:
+        return replace(kalman, sample_time_s=dt)
+    return kalman
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -138,15 +148,14 @@ class KalmanFilter:
 class CvState:
     """Predicted state and covariance of one block before its next measurement.
 
-    ``count`` is the number of measurements filtered since the block's P0 when the state
-    descends from it (None when unknown): the covariance recursion does not depend on the
-    data, so ``p_pred`` is then the count-th entry of the block's gain table and the batch
-    filter takes its gains from there instead of recomputing them.
+    ``count`` is the number of measurements filtered since the block's P0: the covariance
+    recursion does not depend on the data, so ``p_pred`` is the count-th entry of the block's
+    gain table and the batch filter takes its gains from there instead of recomputing them.
     """
 
     x_pred: FloatArray
     p_pred: FloatArray
-    count: int | None = None
+    count: int = 0
 
     def copy(self) -> CvState:
         """An independent copy."""
@@ -160,47 +169,19 @@ def cv_initial_state(block: CvBlock) -> CvState:
     )
 
 
-def _gain_sequence(
-    block: CvBlock, p_pred: FloatArray, n: int, rtol: float = 1e-14
-) -> tuple[FloatArray, FloatArray, bool]:
-    """Gains for up to ``n`` measurements from ``p_pred``; stops early once steady.
-
-    Returns the gains (m, 2) with m ≤ n (the last one holds from then on), the predicted
-    covariance after m measurements, and whether the sequence became steady (the covariance
-    is then exact for any later count too, up to the rounding of the steady state).
-    """
-    a = block.a
-    q = np.diag(block.q)
-    p = p_pred.copy()
-    gains = np.empty((max(n, 1), 2))
-    m = 0
-    steady = False
-    for k in range(n):
-        s = p[0, 0] + block.r
-        g = p[:, 0] / s
-        gains[k] = g
-        p = p - np.outer(g, p[0, :])
-        p = a @ p @ a.T + q
-        m = k + 1
-        if k > 0 and np.all(np.abs(gains[k] - gains[k - 1]) <= rtol * np.abs(gains[k])):
-            steady = True
-            break
-    return gains[:m], p, steady
-
-
 #: Upper bound on the transient of the gain table [measurements]; the default tuning
 #: reaches its steady gain (to 1e-14) after about a thousand.
 _MAX_TRANSIENT = 200_000
 
 
 @lru_cache(maxsize=32)
-def _gain_table(block: CvBlock) -> tuple[FloatArray, FloatArray]:
+def gain_table(block: CvBlock) -> tuple[FloatArray, FloatArray]:
     """The data-independent gains of a block from P0 until steady, and the covariances.
 
     Returns gains (m, 2) — gain k is used for the (k+1)-th measurement, the last one from
     then on — and the predicted covariances (m + 1, 2, 2): entry k after k measurements,
-    the last one the steady state (the Riccati fixed point). The recursion is the one of
-    :func:`_gain_sequence`, so the entries are those a filter started at P0 goes through.
+    the last one the steady state (the Riccati fixed point). The recursion is the
+    Kalman filter's (3.9), so the entries are those a filter started at P0 goes through.
     """
     a = block.a
     q = np.diag(block.q)
@@ -221,35 +202,6 @@ def _gain_table(block: CvBlock) -> tuple[FloatArray, FloatArray]:
     return table, cov_table
 
 
-def cv_filter_batch(
-    block: CvBlock, y: FloatArray, state: CvState | None = None
-) -> tuple[FloatArray, CvState]:
-    """Filter a measurement sequence through one constant-velocity block.
-
-    Parameters
-    ----------
-    block
-        The block's settings.
-    y
-        Measurements (n,); NaN pauses the filter for that sample.
-    state
-        Predicted state to start from (default: the block's x0, P0).
-
-    Returns
-    -------
-    x
-        Filtered states x̂_k|k, shape (n, 2); NaN rows where paused.
-    state
-        Predicted state after the last measurement, to continue filtering later.
-    """
-    y = np.asarray(y, dtype=np.float64)
-    out = np.full((y.size, 2), np.nan)
-    valid = np.isfinite(y)
-    xs, new_state = _filter_valid(block, y[valid], state or cv_initial_state(block))
-    out[valid] = xs
-    return out, new_state
-
-
 def _filter_valid(
     block: CvBlock, yv: FloatArray, state: CvState, out: FloatArray | None = None
 ) -> tuple[FloatArray, CvState]:
@@ -262,30 +214,20 @@ def _filter_valid(
     if n == 0:
         return rows.T, state.copy()
     count = state.count
-    if count is not None:
-        table, covs = _gain_table(block)
-        m_transient = max(min(table.shape[0] - count, n), 0)
-        steady_gain = table[-1]
-        p_end = covs[min(count + n, covs.shape[0] - 1)].copy()
-    else:
-        gains, p_end, steady = _gain_sequence(block, state.p_pred, n)
-        m_transient = gains.shape[0]
-        steady_gain = gains[-1]
-        if m_transient < n or steady:
-            p_end = _riccati_fixed_point(block).copy()
+    table, covs = gain_table(block)
+    m_transient = max(min(table.shape[0] - count, n), 0)
+    steady_gain = table[-1]
+    p_end = covs[min(count + n, covs.shape[0] - 1)].copy()
     # x_prev with A x_prev = x_pred: both parts continue the recursion x_k = M_k x_{k-1} + g_k y_k.
     t = block.sample_time_s
     x_prev = np.array([state.x_pred[0] - t * state.x_pred[1], state.x_pred[1]])
     if m_transient:
-        if count is not None:
-            plan = _transient_plan(block, count, m_transient)
-        else:
-            plan = _scan_plan(block.sample_time_s, gains[:m_transient])
+        plan = _transient_plan(block, count, m_transient)
         rows[:, :m_transient] = _transient_filter(plan, x_prev, yv[:m_transient])
         x_prev = rows[:, m_transient - 1].copy()
     if m_transient < n:
         _steady_filter(block, steady_gain, x_prev, yv[m_transient:], rows[:, m_transient:])
-    new_count = None if count is None else count + n
+    new_count = count + n
     x_last = rows[:, -1]
     x_pred = np.array([x_last[0] + t * x_last[1], x_last[1]])
     return rows.T, CvState(x_pred, p_end, new_count)
@@ -342,7 +284,7 @@ def _scan_plan(sample_time_s: float, gains: FloatArray) -> _ScanPlan:
 @lru_cache(maxsize=64)
 def _transient_plan(block: CvBlock, start: int, length: int) -> _ScanPlan:
     """The scan plan of gains start … start + length − 1 of the block's gain table."""
-    table, _ = _gain_table(block)
+    table, _ = gain_table(block)
     return _scan_plan(block.sample_time_s, table[start : start + length])
 
 
@@ -456,71 +398,3 @@ def kalman_filter_pair(
 def initial_states(settings: KalmanSettings) -> tuple[CvState, CvState]:
     """Both blocks at x0, P0."""
     return cv_initial_state(settings.block(0)), cv_initial_state(settings.block(1))
-
-
-# --------------------------------------------------------------------------- RLS
-
-
-def rls_update(
-    theta: FloatArray, p: FloatArray, phi: FloatArray, y: float, forgetting: float = 1.0
-) -> tuple[FloatArray, FloatArray]:
-    """One recursive least-squares step, eq. (3.13). Returns (θ_k, P_k)."""
-    p_phi = p @ phi
-    denom = forgetting + phi @ p_phi
-    gain = p_phi / denom
-    theta = theta + gain * (y - phi @ theta)
-    p = (p - np.outer(p_phi, p_phi) / denom) / forgetting
-    return theta, p
-
-
-@dataclass
-class RecursiveLeastSquares:
-    """Step-by-step RLS (3.13) with snapshot/restore to discard a rejected interval."""
-
-    theta0: FloatArray
-    p0: FloatArray
-    forgetting: float = 1.0
-    theta: FloatArray = field(init=False)
-    p: FloatArray = field(init=False)
-    n: int = field(init=False)
-
-    def __post_init__(self) -> None:
-        self.theta0 = np.atleast_1d(np.asarray(self.theta0, dtype=np.float64))
-        self.p0 = np.atleast_2d(np.asarray(self.p0, dtype=np.float64))
-        self.reset()
-
-    def reset(self) -> None:
-        """Back to θ0, P0."""
-        self.theta = self.theta0.copy()
-        self.p = self.p0.copy()
-        self.n = 0
-
-    def step(self, phi: FloatArray | float, y: float) -> FloatArray:
-        """Add one observation y = φᵀθ + e; returns θ_k."""
-        phi_arr = np.atleast_1d(np.asarray(phi, dtype=np.float64))
-        self.theta, self.p = rls_update(self.theta, self.p, phi_arr, float(y), self.forgetting)
-        self.n += 1
-        return self.theta
-
-    def snapshot(self) -> tuple[FloatArray, FloatArray, int]:
-        """The current state, to restore after a rejected interval."""
-        return self.theta.copy(), self.p.copy(), self.n
-
-    def restore(self, snap: tuple[FloatArray, FloatArray, int]) -> None:
-        """Return to a snapshot."""
-        self.theta, self.p, self.n = snap[0].copy(), snap[1].copy(), snap[2]
-
-
-def rls_scalar_batch(
-    theta0: float, p0: float, phi: FloatArray, y: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """Closed form of scalar RLS with λ = 1: the trajectory θ_k, P_k for every sample.
-
-    θ_k = (θ0/P0 + Σ φ_i y_i) / (1/P0 + Σ φ_i²), P_k = 1 / (1/P0 + Σ φ_i²): the recursion
-    (3.13) with λ = 1 is exactly the regularised least-squares solution over the data so far.
-    """
-    phi = np.asarray(phi, dtype=np.float64)
-    y = np.asarray(y, dtype=np.float64)
-    info = 1.0 / p0 + np.cumsum(phi * phi)
-    theta = (theta0 / p0 + np.cumsum(phi * y)) / info
-    return theta, 1.0 / info

@@ -1,41 +1,41 @@
-"""Estimation methods beside the thesis pass of :mod:`vahead_cli.estimation.pipeline`.
+"""The estimation methods by name (rosbags' ``STORAGE_PLUGINS`` style): name → estimator.
 
-``get_estimator(name)`` returns the track estimator of a method/detector name:
-``"thesis"`` (the thesis method, detector of section 4.1), ``"slettengren"`` (the fixed-limit
-baseline of Slettengren 2006, section 6.2.1) and ``"vahead"`` (the robust method). Modules are
-imported on demand so a method that is not used costs nothing.
+``"thesis"`` is the thesis method (:mod:`~vahead_cli.estimation.thesis`, detector of section
+4.1), ``"robust"`` the robust method (:mod:`~vahead_cli.estimation.robust`; ``"vahead"``, its
+former name, is accepted as an alias) and ``"slettengren"`` the fixed-limit baseline of
+Slettengren 2006 (:mod:`~vahead_cli.estimation.slettengren`, thesis section 6.2.1).
 """
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
+from typing import Final
 
 from vahead_cli.errors import VaheadError
-from vahead_cli.estimation.pipeline import TrackEstimator, estimate_track
+from vahead_cli.estimation.robust import estimate_track_robust
+from vahead_cli.estimation.slettengren import estimate_track_slettengren
+from vahead_cli.estimation.thesis import estimate_track
+from vahead_cli.estimation.types import TrackEstimator
 
-#: name -> (module, attribute) of each track estimator besides the thesis one.
-_METHODS: dict[str, tuple[str, str]] = {
-    "slettengren": ("vahead_cli.estimation.slettengren", "estimate_track_slettengren"),
-    "vahead": ("vahead_cli.estimation.robust", "estimate_track_robust"),
+#: Every method by its name.
+METHODS: Final[dict[str, TrackEstimator]] = {
+    "thesis": estimate_track,
+    "robust": estimate_track_robust,
+    "slettengren": estimate_track_slettengren,
 }
+#: Former names and the method each means now.
+ALIASES: Final[dict[str, str]] = {"vahead": "robust"}
 
 
-def available() -> list[str]:
-    """Names of the methods installed in this version."""
-    names = ["thesis"]
-    for name, (module, _) in _METHODS.items():
-        if importlib.util.find_spec(module) is not None:
-            names.append(name)
-    return names
+def method_name(name: str) -> str:
+    """The registry name of ``name`` (an alias resolved); VaheadError listing the valid names
+    otherwise."""
+    resolved = ALIASES.get(name, name)
+    if resolved not in METHODS:
+        valid = ", ".join([*METHODS, *ALIASES])
+        raise VaheadError(f"unknown method {name!r}; available: {valid}")
+    return resolved
 
 
 def get_estimator(name: str) -> TrackEstimator:
-    """The track estimator called ``name``; VaheadError listing the valid names otherwise."""
-    if name == "thesis":
-        return estimate_track
-    entry = _METHODS.get(name)
-    if entry is None or importlib.util.find_spec(entry[0]) is None:
-        raise VaheadError(f"unknown method {name!r}; available: {', '.join(available())}")
-    estimator: TrackEstimator = getattr(importlib.import_module(entry[0]), entry[1])
-    return estimator
+    """The track estimator called ``name`` (or an alias of it)."""
+    return METHODS[method_name(name)]

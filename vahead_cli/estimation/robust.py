@@ -1,4 +1,4 @@
-"""The robust method (``--method vahead``): physics-tested coasts and identifiable lumped values.
+"""The robust method (``--method robust``, formerly ``vahead``): physics-tested coasts and identifiable lumped values.
 
 What the physics identifies when the target's force is unknown (docs/accuracy.md):
 
@@ -10,8 +10,8 @@ What the physics identifies when the target's force is unknown (docs/accuracy.md
 
 The pass, per target:
 
-1. coasting candidates from the thesis gates (detect.coasting_candidates on the thesis
-   Kalman filter) without the thesis's downhill gate (a coast on a flat road or a climb
+1. coasting candidates from the thesis gates (the detect gates on the thesis Kalman
+   filter) without the thesis's downhill gate (a coast on a flat road or a climb
    decelerates: the speed range that separates C_air from c_r), with c_r fixed at its light
    value — no 31 t switch, no trap;
 2. per interval, physics tests: the implied mass must be plausible, and the speed must not be
@@ -30,31 +30,105 @@ Every estimate at time t uses only data up to t.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 from scipy.ndimage import minimum_filter1d
 
-from vahead_cli.estimation.detect import coasting_candidates, intervals
-from vahead_cli.estimation.estimators import RoadLoadFit, RobustSettings, fit_road_load
-from vahead_cli.estimation.filters import initial_states, kalman_filter_batch
-from vahead_cli.estimation.pipeline import (
+from vahead_cli.estimation.detect import (
+    coasting_kappa_gate,
+    coasting_situation,
+    full_power_enabled,
+    intervals,
+    measured_critical_grade_pct,
+)
+from vahead_cli.estimation.filters import initial_states, kalman_filter_batch, kalman_with_step
+from vahead_cli.estimation.types import (
     AnalysisSettings,
     CoastingInterval,
     FullPowerInterval,
+    RobustSettings,
     TrackResult,
-    _empty_samples,
-    _kalman_for,
+    empty_samples,
 )
 from vahead_cli.frame.normalise import Track
-from vahead_cli.physics import HIGHWAY_SPEED_MPS, kappa_per_m, wheel_force_n
+from vahead_cli.physics import (
+    HIGHWAY_SPEED_MPS,
+    critical_grade_pct,
+    kappa_per_m,
+    mass_from_kappa_kg,
+    sin_cos_grade,
+    specific_road_load_mps2,
+    wheel_force_n,
+    with_last_finite_held,
+)
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 
 #: Half-width of a two-sided 95 % normal interval, in standard deviations.
 Z95 = 1.96
+
+
+@dataclass(frozen=True, kw_only=True)
+class RoadLoadFit:
+    """Joint fit of the lumped road load over accepted coasts.
+
+    y = a + g sin α = −C_air v² − g c_r cos α − δ a, θ = [C_air, c_r, δ] with a Gaussian prior.
+    """
+
+    c_air_per_m: float
+    cr: float
+    inertia: float
+    covariance: FloatArray
+    n_samples: int
+
+    @property
+    def c_air_sd_per_m(self) -> float:
+        """Standard deviation of C_air [1/m]."""
+        return float(np.sqrt(self.covariance[0, 0]))
+
+
+def fit_road_load(
+    speed_mps: FloatArray,
+    accel_mps2: FloatArray,
+    grade_pct: FloatArray,
+    g_mps2: float,
+    settings: RobustSettings,
+    sample_time_s: float,
+) -> RoadLoadFit | None:
+    """Bayesian least squares of (C_air, c_r, δ) on coasting samples; None without data.
+
+    The prior on C_air is flat; c_r and δ have the priors of ``settings``. The noise variance
+    comes from the residuals, and samples within ``noise_correlation_s`` count as one.
+    """
+    v = np.asarray(speed_mps, dtype=np.float64)
+    a = np.asarray(accel_mps2, dtype=np.float64)
+    sin_a, cos_a = sin_cos_grade(np.asarray(grade_pct, dtype=np.float64))
+    ok = np.isfinite(v) & np.isfinite(a) & np.isfinite(sin_a)
+    if ok.sum() < 10:
+        return None
+    v, a, sin_a, cos_a = v[ok], a[ok], sin_a[ok], cos_a[ok]
+    y = a + g_mps2 * sin_a
+    x = np.column_stack([-(v**2), -g_mps2 * cos_a, -a])
+    prior_mean = np.array([0.0, settings.cr_prior, settings.inertia_prior])
+    prior_prec = np.diag([0.0, 1 / settings.cr_prior_sd**2, 1 / settings.inertia_prior_sd**2])
+    n_corr = max(settings.noise_correlation_s / sample_time_s, 1.0)
+    # Two passes: the noise variance from an unweighted fit, then the posterior.
+    theta = np.linalg.lstsq(x, y, rcond=None)[0]
+    sigma2 = max(float(np.mean((y - x @ theta) ** 2)), 1e-8)
+    info = x.T @ x / (sigma2 * n_corr) + prior_prec
+    rhs = x.T @ y / (sigma2 * n_corr) + prior_prec @ prior_mean
+    cov = np.linalg.inv(info)
+    theta = cov @ rhs
+    return RoadLoadFit(
+        c_air_per_m=float(theta[0]),
+        cr=float(theta[1]),
+        inertia=float(theta[2]),
+        covariance=np.asarray(cov, dtype=np.float64),
+        n_samples=int(ok.sum()),
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -72,12 +146,7 @@ class _Candidate:
 def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResult:
     """The robust method on one track; same per-sample columns as the thesis pass."""
     n = track.n
-    out = _empty_samples(n)
-    out["target_speed_mps"] = track.speed_mps.copy()
-    out["target_accel_mps2"] = track.accel_mps2.copy()
-    out["target_grade_pct"] = track.grade_pct.copy()
-    out["coasting"] = np.zeros(n)
-    out["full_power"] = np.zeros(n)
+    out = empty_samples(track)
     summary: dict[str, object] = {"method": "vahead"}
     if not track.estimated or n < 2:
         return TrackResult(
@@ -89,39 +158,29 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
         )
 
     veh, rs = settings.vehicle, settings.robust
-    kalman = _kalman_for(track, settings.kalman)
+    kalman = kalman_with_step(settings.kalman, track.sample_time_s)
     dt = kalman.sample_time_s
     v, a, g, valid, t = track.speed_mps, track.accel_mps2, track.grade_pct, track.valid, track.t_s
-    cr0 = veh.cr_light
-    kappa = np.where(valid, kappa_per_m(v, a, g, cr0, veh.g_mps2), np.nan)
-    fnom = np.where(
-        valid, wheel_force_n(settings.estimator.nominal_mass_kg, v, a, g, cr0, veh), np.nan
-    )
+    load = specific_road_load_mps2(a, g, veh.cr_light, veh.g_mps2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        kappa = np.where(valid & (v > 0), kappa_per_m(load, v), np.nan)
+    m_nom = settings.estimator.nominal_mass_kg
+    fnom = np.where(valid, wheel_force_n(m_nom, load, v, veh.half_rho_cda_kg_m), np.nan)
     x, _ = kalman_filter_batch(kalman, np.column_stack([kappa, fnom]), initial_states(kalman))
     out["kappa"], out["kappa_filtered"], out["kappa_rate"] = kappa, x[:, 0], x[:, 1]
     out["f_nominal_n"] = x[:, 2]
-    coast_gates = replace(settings.coasting, max_grade_pct=rs.coast_max_grade_pct)
-    mask = coasting_candidates(
-        speed_mps=v,
-        accel_mps2=a,
-        grade_pct=g,
-        kappa_filtered_per_m=x[:, 0],
-        kappa_rate_per_m_s=x[:, 1],
-        valid=valid,
-        settings=coast_gates,
-    )
-    min_len = int(np.ceil(settings.coasting.min_duration_s / dt))
-    half_rho_cda = 0.5 * rs.rho_kg_m3 * veh.drag_area_m2
-    lo_k, hi_k = -half_rho_cda / rs.plausible_mass_kg[0], -half_rho_cda / rs.plausible_mass_kg[1]
+    cs = settings.coasting
     # Where the gates other than κ̂'s hold: an interval that ends inside them ended because κ̂
     # moved, about one filter time constant after the situation changed — its tail is trimmed.
-    with np.errstate(invalid="ignore"):
-        outer = (
-            valid
-            & (g < coast_gates.max_grade_pct)
-            & (a > settings.coasting.min_accel_mps2)
-            & (v > settings.coasting.min_speed_mps)
-        )
+    outer = coasting_situation(
+        v, a, g, valid, rs.coast_max_grade_pct, cs.min_accel_mps2, cs.min_speed_mps
+    )
+    mask = outer & coasting_kappa_gate(
+        x[:, 0], x[:, 1], cs.kappa_min_per_m, cs.kappa_max_per_m, cs.max_abs_kappa_rate_per_m_s
+    )
+    min_len = int(np.ceil(cs.min_duration_s / dt))
+    half_rho_cda = 0.5 * rs.rho_kg_m3 * veh.drag_area_m2
+    lo_k, hi_k = -half_rho_cda / rs.plausible_mass_kg[0], -half_rho_cda / rs.plausible_mass_kg[1]
     trim = round(rs.fit_tail_trim_s / dt)
     cands: list[_Candidate] = []
     for lo, hi in intervals(mask, min_len):
@@ -168,7 +227,7 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
                 t_end_s=float(t[c.hi - 1]),
                 kappa_mean=c.kappa_mean,
                 accepted=acc,
-                mass_kg=-half_rho_cda / c.kappa_mean if c.kappa_mean < 0 else np.nan,
+                mass_kg=mass_from_kappa_kg(c.kappa_mean, half_rho_cda),
             )
         )
 
@@ -189,7 +248,7 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
             full_mask_final = fp_mask
     # A refit whose envelope has no full power yet keeps the last P/m found (with the road
     # load of its time): the power then follows the current mass, as the thesis's RLS holds.
-    p_per_m = _hold_last_finite(p_per_m)
+    p_per_m = with_last_finite_held(p_per_m)
     for lo, hi in intervals(full_mask_final, 1):
         out["full_power"][lo:hi] = 1.0
         fp_intervals.append(
@@ -205,10 +264,13 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
         f_per_m_80 = p_per_m / HIGHWAY_SPEED_MPS
         power = mass * p_per_m
         force = mass * f_per_m_80
-        cg = 100.0 * (f_per_m_80 / veh.g_mps2 - c_air * HIGHWAY_SPEED_MPS**2 / veh.g_mps2 - cr_t)
+        # (5.9) per unit mass: the lumped values alone, no nominal C_dA.
+        cg = critical_grade_pct(f_per_m_80, 1.0, cr_t, veh.g_mps2, c_air * HIGHWAY_SPEED_MPS**2)
     out["mass_kg"], out["max_power_w"], out["max_force_n"] = mass, power, force
     out["critical_grade_pct_estimated"] = cg
-    out["critical_grade_pct_measured"] = _measured(track, settings)
+    out["critical_grade_pct_measured"] = measured_critical_grade_pct(
+        g, a, v, valid, settings.estimator.measured_min_speed_mps
+    )
     fp_intervals = [
         FullPowerInterval(
             t_start_s=f.t_start_s, t_end_s=f.t_end_s, max_force_n=_value_at(force, t, f.t_end_s)
@@ -224,12 +286,6 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
         full_power_intervals=tuple(fp_intervals),
         summary=summary,
     )
-
-
-def _hold_last_finite(x: FloatArray) -> FloatArray:
-    """``x`` with each NaN after a finite value replaced by the last finite value."""
-    last = np.maximum.accumulate(np.where(np.isfinite(x), np.arange(x.size), -1))
-    return np.where(last >= 0, x[np.maximum(last, 0)], np.nan)
 
 
 def _speed_trend_mps2(t_s: FloatArray, speed_mps: FloatArray) -> float:
@@ -277,21 +333,12 @@ def _full_power(
     """Specific power p [W/kg] with the fitted road load, and where the search is enabled."""
     rs, g0 = settings.robust, settings.vehicle.g_mps2
     v, a = track.speed_mps, track.accel_mps2
-    alpha = np.arctan(track.grade_pct / 100.0)
-    f_per_m = (
-        a * (1 + fit.inertia)
-        + g0 * np.sin(alpha)
-        + g0 * fit.cr * np.cos(alpha)
-        + fit.c_air_per_m * v**2
-    )
+    sin_a, cos_a = sin_cos_grade(track.grade_pct)
+    f_per_m = a * (1 + fit.inertia) + g0 * sin_a + g0 * fit.cr * cos_a + fit.c_air_per_m * v**2
     p = f_per_m * v
-    with np.errstate(invalid="ignore"):
-        enabled = (
-            track.valid
-            & (track.grade_pct > rs.full_power_min_grade_pct)
-            & (v > rs.full_power_min_speed_mps)
-            & np.isfinite(p)
-        )
+    enabled = full_power_enabled(
+        v, track.grade_pct, track.valid, rs.full_power_min_grade_pct, rs.full_power_min_speed_mps
+    ) & np.isfinite(p)
     return p, enabled
 
 
@@ -372,18 +419,6 @@ def _full_power_mask(
     if not mask.any():
         return mask, float("nan")
     return mask, float(np.median(p[mask]))
-
-
-def _measured(track: Track, settings: AnalysisSettings) -> FloatArray:
-    from vahead_cli.estimation.estimators import measured_critical_grade_pct
-
-    return measured_critical_grade_pct(
-        track.grade_pct,
-        track.accel_mps2,
-        track.speed_mps,
-        track.valid,
-        settings.estimator.measured_min_speed_mps,
-    )
 
 
 def _value_at(x: FloatArray, t: FloatArray, t_s: float) -> float:

@@ -32,22 +32,29 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from vahead_cli.estimation.detect import intervals
-from vahead_cli.estimation.estimators import measured_critical_grade_pct
-from vahead_cli.estimation.pipeline import (
-    SAMPLE_COLUMNS,
+from vahead_cli.estimation.detect import (
+    coasting_situation,
+    full_power_enabled,
+    intervals,
+    measured_critical_grade_pct,
+)
+from vahead_cli.estimation.types import (
     AnalysisSettings,
     CoastingInterval,
     FullPowerInterval,
     TrackResult,
+    empty_samples,
 )
 from vahead_cli.frame.normalise import Track
 from vahead_cli.physics import (
     HIGHWAY_SPEED_MPS,
-    VehicleParams,
+    critical_grade_pct,
     kappa_per_m,
+    mass_from_kappa_kg,
     max_power_w,
+    sin_cos_grade,
     specific_road_load_mps2,
+    with_last_finite_held,
 )
 
 FloatArray = npt.NDArray[np.float64]
@@ -102,56 +109,6 @@ def _min_samples(duration_s: float, dt_s: float) -> int:
     return int(np.floor(duration_s / dt_s + 1e-9)) + 1
 
 
-def coasting_mask(
-    *,
-    speed_mps: FloatArray,
-    accel_mps2: FloatArray,
-    grade_pct: FloatArray,
-    valid: BoolArray,
-    settings: SlettengrenSettings,
-) -> BoolArray:
-    """Samples within Slettengren's fixed coasting limits (before the duration test)."""
-    with np.errstate(invalid="ignore"):
-        return np.asarray(
-            valid
-            & (grade_pct < settings.coast_max_grade_pct)
-            & (accel_mps2 > settings.coast_min_accel_mps2)
-            & (speed_mps > settings.coast_min_speed_mps),
-            dtype=np.bool_,
-        )
-
-
-def uphill_mask(
-    *, speed_mps: FloatArray, grade_pct: FloatArray, valid: BoolArray, settings: SlettengrenSettings
-) -> BoolArray:
-    """Samples on a steep enough uphill at highway speed (before the duration test)."""
-    with np.errstate(invalid="ignore"):
-        return np.asarray(
-            valid
-            & (grade_pct > settings.uphill_min_grade_pct)
-            & (speed_mps > settings.uphill_min_speed_mps),
-            dtype=np.bool_,
-        )
-
-
-def _empty(track: Track) -> dict[str, FloatArray]:
-    n = track.n
-    out = {c: np.full(n, np.nan) for c in SAMPLE_COLUMNS}
-    out["target_speed_mps"] = track.speed_mps.copy()
-    out["target_accel_mps2"] = track.accel_mps2.copy()
-    out["target_grade_pct"] = track.grade_pct.copy()
-    out["coasting"] = np.zeros(n)
-    out["full_power"] = np.zeros(n)
-    return out
-
-
-def _hold(x: FloatArray) -> FloatArray:
-    """Carry the last finite value forward (NaN before the first)."""
-    idx = np.where(np.isfinite(x), np.arange(x.size), -1)
-    idx = np.maximum.accumulate(idx) if x.size else idx
-    return np.where(idx >= 0, x[np.maximum(idx, 0)], np.nan)
-
-
 def estimate_track_slettengren(
     track: Track,
     settings: AnalysisSettings,
@@ -172,7 +129,7 @@ def estimate_track_slettengren(
     Returns
     -------
     TrackResult
-        Per-sample columns of ``pipeline.SAMPLE_COLUMNS``: ``kappa`` is the raw κ (4.1) with
+        Per-sample columns of ``types.SAMPLE_COLUMNS``: ``kappa`` is the raw κ (4.1) with
         the c_r in effect, ``kappa_filtered``, ``kappa_rate`` and ``f_nominal_n`` are NaN (no
         filter), ``coasting``/``full_power`` mark the samples used, ``mass_kg`` [kg] is
         ½ρC_dA/C_air of the running C_air estimate; every coasting interval is "accepted"
@@ -180,7 +137,7 @@ def estimate_track_slettengren(
     """
     cfg = baseline or SlettengrenSettings()
     veh = settings.vehicle
-    out = _empty(track)
+    out = empty_samples(track)
     n = track.n
     if not track.estimated or n < 2:
         return TrackResult(
@@ -194,10 +151,10 @@ def estimate_track_slettengren(
     v, a, g, valid, t = track.speed_mps, track.accel_mps2, track.grade_pct, track.valid, track.t_s
 
     # --- coasting: C_air by least squares over every interval, c_r switched per interval
-    coast_ivs = intervals(
-        coasting_mask(speed_mps=v, accel_mps2=a, grade_pct=g, valid=valid, settings=cfg),
-        _min_samples(cfg.coast_min_duration_s, dt),
+    coasting = coasting_situation(
+        v, a, g, valid, cfg.coast_max_grade_pct, cfg.coast_min_accel_mps2, cfg.coast_min_speed_mps
     )
+    coast_ivs = intervals(coasting, _min_samples(cfg.coast_min_duration_s, dt))
     # c_r in effect per sample: switched at the end of each interval from the new mass.
     cr_now = np.full(n, veh.cr_light)
     c_air = np.full(n, np.nan)
@@ -212,8 +169,9 @@ def estimate_track_slettengren(
         cum_phi2 = sum_phi2 + np.cumsum(phi * phi)
         c_air[lo:hi] = cum_phi_y / cum_phi2
         sum_phi_y, sum_phi2 = float(cum_phi_y[-1]), float(cum_phi2[-1])
-        mass = _mass_kg(sum_phi_y / sum_phi2, veh)
-        cr_now[hi:] = veh.cr_for_mass(mass if np.isfinite(mass) else None)
+        # m = ρC_dA/(2 C_air), as the mass of a coast with κ = −C_air.
+        mass = mass_from_kappa_kg(-sum_phi_y / sum_phi2, veh.half_rho_cda_kg_m)
+        cr_now[hi:] = veh.cr_for_mass(mass)
         out["coasting"][lo:hi] = 1.0
         coasts.append(
             CoastingInterval(
@@ -224,20 +182,23 @@ def estimate_track_slettengren(
                 mass_kg=mass,
             )
         )
-    c_air = _hold(c_air)
+    c_air = with_last_finite_held(c_air)
     with np.errstate(divide="ignore", invalid="ignore"):
         mass_track = np.where(c_air > 0, veh.half_rho_cda_kg_m / c_air, np.nan)
-    out["kappa"] = np.where(valid, kappa_per_m(v, a, g, cr_now, veh.g_mps2), np.nan)
+        load = specific_road_load_mps2(a, g, cr_now, veh.g_mps2)
+        out["kappa"] = np.where(valid & (v > 0), kappa_per_m(load, v), np.nan)
     out["mass_kg"] = mass_track
 
     # --- uphill: ψ = a + g sin α + C_air v², the running mean, once C_air exists
-    up = uphill_mask(speed_mps=v, grade_pct=g, valid=valid, settings=cfg) & np.isfinite(c_air)
+    up = full_power_enabled(
+        v, g, valid, cfg.uphill_min_grade_pct, cfg.uphill_min_speed_mps
+    ) & np.isfinite(c_air)
     psi_track = np.full(n, np.nan)
     sum_psi, count = 0.0, 0
     fulls: list[FullPowerInterval] = []
     for lo, hi in intervals(up, _min_samples(cfg.uphill_min_duration_s, dt)):
-        alpha = np.arctan(g[lo:hi] / 100.0)
-        psi = a[lo:hi] + veh.g_mps2 * np.sin(alpha) + c_air[lo:hi] * v[lo:hi] ** 2
+        sin_a, _ = sin_cos_grade(g[lo:hi])
+        psi = a[lo:hi] + veh.g_mps2 * sin_a + c_air[lo:hi] * v[lo:hi] ** 2
         cum = sum_psi + np.cumsum(psi)
         psi_track[lo:hi] = cum / (count + np.arange(1, hi - lo + 1))
         sum_psi, count = float(cum[-1]), count + (hi - lo)
@@ -250,12 +211,14 @@ def estimate_track_slettengren(
                 max_force_n=m_end * (sum_psi / count + veh.g_mps2 * float(cr_now[hi - 1])),
             )
         )
-    psi_track = _hold(psi_track)
-    force = mass_track * (psi_track + veh.g_mps2 * cr_now)
+    psi_track = with_last_finite_held(psi_track)
+    force_per_mass = psi_track + veh.g_mps2 * cr_now
+    force = mass_track * force_per_mass
     out["max_force_n"] = force
-    out["max_power_w"] = max_power_w(force)
-    out["critical_grade_pct_estimated"] = critical_grade_from_lumped_pct(
-        c_air, psi_track, veh.g_mps2
+    out["max_power_w"] = max_power_w(force, HIGHWAY_SPEED_MPS)
+    # (5.9) per unit mass: α_c = (ψ − C_air v²)/g, no nominal value involved.
+    out["critical_grade_pct_estimated"] = critical_grade_pct(
+        force_per_mass, 1.0, cr_now, veh.g_mps2, c_air * HIGHWAY_SPEED_MPS**2
     )
     out["critical_grade_pct_measured"] = measured_critical_grade_pct(
         g, a, v, valid, settings.estimator.measured_min_speed_mps
@@ -285,28 +248,6 @@ def _summary(c_air_per_m: float, psi_mps2: float, cr: float, g_mps2: float) -> d
     }
 
 
-def _mass_kg(c_air_per_m: float, params: VehicleParams) -> float:
-    """m = ρC_dA/(2 C_air) [kg] through the nominal ρC_dA; NaN unless C_air > 0."""
-    if not np.isfinite(c_air_per_m) or c_air_per_m <= 0:
-        return float("nan")
-    return params.half_rho_cda_kg_m / c_air_per_m
-
-
 def _last_finite(x: FloatArray) -> float:
     finite = np.flatnonzero(np.isfinite(x))
     return float(x[finite[-1]]) if finite.size else float("nan")
-
-
-def critical_grade_from_lumped_pct(
-    c_air_per_m: FloatArray | float,
-    force_per_mass_minus_g_cr_mps2: FloatArray | float,
-    g_mps2: float,
-) -> FloatArray:
-    """α_c = (ψ − C_air v²)/g [%] at 80 km/h: eq. (5.9) in lumped form, no nominal values.
-
-    With m = ρC_dA/(2 C_air) and F_w,max = m(ψ + g c_r), (5.9)
-    F_w,max/(m g) − ρC_dA v²/(2 m g) − c_r reduces to this; NaN where an input is unknown.
-    """
-    c_air = np.asarray(c_air_per_m, dtype=np.float64)
-    psi = np.asarray(force_per_mass_minus_g_cr_mps2, dtype=np.float64)
-    return np.asarray(100.0 * (psi - c_air * HIGHWAY_SPEED_MPS**2) / g_mps2, dtype=np.float64)

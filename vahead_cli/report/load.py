@@ -21,7 +21,7 @@ import numpy.typing as npt
 import pandas as pd
 
 from vahead_cli.errors import ResultsError
-from vahead_cli.estimation.pipeline import SAMPLE_COLUMNS
+from vahead_cli.estimation.types import SAMPLE_COLUMNS
 from vahead_cli.evaluate import (
     ANY_TARGET,
     RESULTS_SCHEMA,

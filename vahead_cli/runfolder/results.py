@@ -20,7 +20,7 @@ import pandas as pd
 
 from vahead_cli import __version__
 from vahead_cli.errors import OutputError
-from vahead_cli.estimation.pipeline import DriveResult, TrackResult
+from vahead_cli.estimation.types import DriveResult, TrackResult
 from vahead_cli.runfolder.csvtext import FloatArray, write_csv
 
 SCHEMA = "vahead.results/1"

@@ -1,23 +1,104 @@
-"""Estimators of the thesis: mass RLS (4.7), max-force RLS (5.8), critical grade (5.9).
+"""The types every estimation method shares: settings, results and the method protocol.
 
-Mass: y = κ, φ = −½ρC_dA, θ = 1/m, λ = 1, over the samples of accepted coasting intervals.
-Max force: y = m̂(a + g sin α + c_r g cos α) + ½ρC_dA v², φ = 1, θ0 = 12 000 N, P0 = 4, over
-full-power samples once a mass estimate exists. P_max = F_w,max · 80/3.6.
+Settings are frozen, keyword-only dataclasses with every threshold's source; variants via
+:func:`dataclasses.replace`. A method (:mod:`~vahead_cli.estimation.thesis`,
+:mod:`~vahead_cli.estimation.robust`, :mod:`~vahead_cli.estimation.slettengren`) is a
+:class:`TrackEstimator`: a track and the settings in, a :class:`TrackResult` out. The methods
+share this module (and physics, filters, detect) and nothing of each other.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from collections.abc import Set as AbstractSet
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
+from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
+import pandas as pd
 
-from vahead_cli.estimation.filters import RecursiveLeastSquares, rls_scalar_batch
-from vahead_cli.physics import VehicleParams, specific_road_load_mps2
+from vahead_cli.estimation.filters import KalmanSettings
+from vahead_cli.frame.drive import DriveFrame
+from vahead_cli.frame.normalise import NormaliseSettings, Track
+from vahead_cli.physics import VehicleParams
 
 FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
+
+
+@dataclass(frozen=True, kw_only=True)
+class CoastingSettings:
+    """Gates of the coasting (F_w = 0) detector.
+
+    Attributes
+    ----------
+    max_grade_pct
+        Target grade must be below this [%]: −0.9 (section 4.1).
+    min_accel_mps2
+        Target acceleration must be above this [m/s²]: −0.35, rules out distinct braking
+        (section 4.1).
+    min_speed_mps
+        Target speed must exceed this [m/s]: 50 km/h (section 1.4).
+    kappa_min_per_m, kappa_max_per_m
+        Plausible band of the filtered κ [1/m]: −5e-4 … −5e-5, from a 15 t/12 m²/C_d 1.1 and a
+        60 t/9 m²/c_r 0.006 truck (section 4.1).
+    max_abs_kappa_rate_per_m_s
+        "κ̂̇ ≈ 0" [1/(m·s)]: 1e-5. A coast of a 40 t truck sits at κ ≈ −1e-4; over the Kalman
+        filter's ≈ 3 s time constant this rate moves κ̂ by 3e-5, a third of that value, while the
+        switch between driving and coasting (F_w of some kN over m v² ≈ 2e7 kg·m²/s²) moves κ
+        by ~1e-4 per second — ten times more.
+    min_duration_s
+        An interval shorter than this [s] is ignored: 3 s, about the Kalman filter's time
+        constant (its eigenvalues 0.984 per 50 ms sample); a shorter run is the filter's own
+        transient, not a situation.
+    accept_rel_tol
+        "Close enough" to the median of the stored κ values, relative: 0.25. True coasts of one
+        vehicle differ by the wind (±3 m/s on 22 m/s changes the air force by ±27 %), the
+        speed dependence of rolling resistance and map grade errors; a light throttle or
+        retarder torque of 1–2 kN on a 20 t truck at 80 km/h shifts κ by 50–100 %.
+    """
+
+    max_grade_pct: float = -0.9
+    min_accel_mps2: float = -0.35
+    min_speed_mps: float = 50.0 / 3.6
+    kappa_min_per_m: float = -5e-4
+    kappa_max_per_m: float = -5e-5
+    max_abs_kappa_rate_per_m_s: float = 1e-5
+    min_duration_s: float = 3.0
+    accept_rel_tol: float = 0.25
+
+
+@dataclass(frozen=True, kw_only=True)
+class FullPowerSettings:
+    """Gates of the full-power (F_w = F_w,max) detector.
+
+    Attributes
+    ----------
+    min_grade_pct
+        Target grade must be above this [%]: 0.4 (section 5.1).
+    min_speed_mps
+        Target speed must exceed this [m/s]: 70 km/h (section 5.1).
+    running_max_rel_tol
+        F̂_nom counts as "at its running maximum" within this fraction below it: 0.05. The
+        record is set by the filtered F_nom's noise peaks: with σ ≈ 300 N on ≈ 15 kN its
+        extreme over a climb lies 3–4σ ≈ 7 % above the mean of short excursions, the steady
+        level about 5 % below the record. Exactly "≥ max" would only ever hold on the rising
+        edge of a new record. At constant power the force also varies as 1/v: a pull that
+        loses 5 % of its speed gains 5 % of force.
+    max_abs_force_rate_n_s
+        "F̂̇_nom ≈ 0" [N/s]: 500. At full power on a climb F = P/v rises as the truck slows:
+        300 kW at 22 m/s losing 0.2 m/s² gives +125 N/s, and the filtered rate's own noise
+        reaches ≈ 400 N/s (90th percentile at σ_a ≈ 0.01 m/s²), while opening or closing the
+        throttle changes the force by tens of kN within seconds.
+    min_duration_s
+        Shorter runs are ignored [s]: 2 s, the shortest full-load pull worth an RLS update.
+    """
+
+    min_grade_pct: float = 0.4
+    min_speed_mps: float = 70.0 / 3.6
+    running_max_rel_tol: float = 0.05
+    max_abs_force_rate_n_s: float = 500.0
+    min_duration_s: float = 2.0
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -55,127 +136,9 @@ class EstimatorSettings:
     measured_min_speed_mps: float = 70.0 / 3.6
 
 
-class MassEstimator:
-    """RLS on y = κ = −½ρC_dA · (1/m) (4.7), with snapshot/restore for rejected intervals."""
-
-    def __init__(self, params: VehicleParams, settings: EstimatorSettings) -> None:
-        self.phi = -params.half_rho_cda_kg_m
-        self.settings = settings
-        self.rls = RecursiveLeastSquares(
-            theta0=np.array([1.0 / settings.mass_initial_kg]), p0=np.array([[settings.mass_p0]])
-        )
-
-    def reset(self) -> None:
-        """Forget everything (a new target)."""
-        self.rls.reset()
-
-    def step(self, kappa_per_m: float) -> float:
-        """Add one coasting sample; returns the running mass [kg] (NaN if θ ≤ 0)."""
-        theta = float(self.rls.step(self.phi, kappa_per_m)[0])
-        return 1.0 / theta if theta > 0 else float("nan")
-
-    def update_interval(self, kappa_per_m: FloatArray) -> float:
-        """Add an interval's κ samples at once (closed form of λ = 1); returns the mass [kg]."""
-        k = np.asarray(kappa_per_m, dtype=np.float64)
-        k = k[np.isfinite(k)]
-        if k.size == 0:
-            return self.mass_kg
-        theta0 = float(self.rls.theta[0])
-        p0 = float(self.rls.p[0, 0])
-        theta, p = rls_scalar_batch(theta0, p0, np.full(k.size, self.phi), k)
-        self.rls.theta = np.array([theta[-1]])
-        self.rls.p = np.array([[p[-1]]])
-        self.rls.n += int(k.size)
-        return self.mass_kg
-
-    @property
-    def mass_kg(self) -> float:
-        """Current estimate 1/θ [kg]; NaN before any sample or if θ ≤ 0."""
-        theta = float(self.rls.theta[0])
-        return 1.0 / theta if self.rls.n > 0 and theta > 0 else float("nan")
-
-
-class MaxForceEstimator:
-    """RLS on y = m̂(a + g sin α + c_r g cos α) + ½ρC_dA v² = F_w,max (5.8)."""
-
-    def __init__(self, settings: EstimatorSettings) -> None:
-        self.rls = RecursiveLeastSquares(
-            theta0=np.array([settings.force_initial_n]), p0=np.array([[settings.force_p0]])
-        )
-
-    def reset(self) -> None:
-        """Forget everything (a new target)."""
-        self.rls.reset()
-
-    def update_samples(self, force_n: FloatArray) -> FloatArray:
-        """Add full-power samples of the force y [N]; returns θ after each sample [N]."""
-        y = np.asarray(force_n, dtype=np.float64)
-        out = np.full(y.size, np.nan)
-        finite = np.isfinite(y)
-        if not np.any(finite):
-            return out
-        theta0 = float(self.rls.theta[0])
-        p0 = float(self.rls.p[0, 0])
-        theta, p = rls_scalar_batch(theta0, p0, np.ones(int(finite.sum())), y[finite])
-        out[finite] = theta
-        out = _hold_forward(out, theta0 if self.rls.n > 0 else np.nan)
-        self.rls.theta = np.array([theta[-1]])
-        self.rls.p = np.array([[p[-1]]])
-        self.rls.n += int(finite.sum())
-        return out
-
-    @property
-    def max_force_n(self) -> float:
-        """Current F_w,max [N]; NaN before the first full-power sample."""
-        return float(self.rls.theta[0]) if self.rls.n > 0 else float("nan")
-
-
-def full_power_force_n(
-    mass_kg: float,
-    speed_mps: FloatArray,
-    accel_mps2: FloatArray,
-    grade_pct: FloatArray,
-    cr: float,
-    params: VehicleParams,
-) -> FloatArray:
-    """The max-force RLS observation (5.8) [N] with the estimated mass."""
-    v = np.asarray(speed_mps, dtype=np.float64)
-    return (
-        mass_kg * specific_road_load_mps2(accel_mps2, grade_pct, cr, params.g_mps2)
-        + params.half_rho_cda_kg_m * v * v
-    )
-
-
-def measured_critical_grade_pct(
-    grade_pct: FloatArray,
-    accel_mps2: FloatArray,
-    speed_mps: FloatArray,
-    valid: BoolArray,
-    min_speed_mps: float,
-) -> FloatArray:
-    """Running maximum of the grade [%] on which the vehicle kept a ≥ 0 (section 5.3).
-
-    Counts uphill samples only (a grade ≤ 0 says nothing about engine power); NaN until the
-    first such sample.
-    """
-    with np.errstate(invalid="ignore"):
-        ok = valid & (accel_mps2 >= 0) & (speed_mps >= min_speed_mps) & (grade_pct > 0)
-    v = np.where(ok, grade_pct, -np.inf)
-    out = np.maximum.accumulate(v) if v.size else v
-    return np.where(np.isfinite(out), out, np.nan)
-
-
-def _hold_forward(x: FloatArray, initial: float) -> FloatArray:
-    """Replace NaN by the last finite value before it (``initial`` before the first)."""
-    idx = np.where(np.isfinite(x), np.arange(x.size), -1)
-    idx = np.maximum.accumulate(idx)
-    out = np.where(idx >= 0, x[np.maximum(idx, 0)], initial)
-    return np.asarray(out, dtype=np.float64)
-
-
 @dataclass(frozen=True, kw_only=True)
 class RobustSettings:
-    """The robust method (``--method vahead``, docs/accuracy.md): physics tests, lumped fit.
+    """The robust method (``--method robust``, formerly ``vahead``; docs/accuracy.md): physics tests, lumped fit.
 
     Attributes
     ----------
@@ -328,61 +291,158 @@ def known_priors(
     return robust
 
 
+#: Per-sample columns of estimates.csv after t_s and target_id (DESIGN.md order).
+SAMPLE_COLUMNS: tuple[str, ...] = (
+    "target_speed_mps",
+    "target_accel_mps2",
+    "target_grade_pct",
+    "kappa",
+    "kappa_filtered",
+    "kappa_rate",
+    "f_nominal_n",
+    "coasting",
+    "full_power",
+    "mass_kg",
+    "max_force_n",
+    "max_power_w",
+    "critical_grade_pct_estimated",
+    "critical_grade_pct_measured",
+)
+
+
 @dataclass(frozen=True, kw_only=True)
-class RoadLoadFit:
-    """Joint fit of the lumped road load over accepted coasts.
+class AnalysisSettings:
+    """Every parameter of one analysis; variants via :func:`dataclasses.replace`."""
 
-    y = a + g sin α = −C_air v² − g c_r cos α − δ a, θ = [C_air, c_r, δ] with a Gaussian prior.
-    """
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    kalman: KalmanSettings = field(default_factory=KalmanSettings)
+    coasting: CoastingSettings = field(default_factory=CoastingSettings)
+    full_power: FullPowerSettings = field(default_factory=FullPowerSettings)
+    estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
+    normalise: NormaliseSettings = field(default_factory=NormaliseSettings)
+    robust: RobustSettings = field(default_factory=RobustSettings)
 
-    c_air_per_m: float
-    cr: float
-    inertia: float
-    covariance: FloatArray
-    n_samples: int
+    def flat(self) -> dict[str, float | str]:
+        """All parameters as one flat ``section.name -> value`` dict (results.json "params")."""
+        out: dict[str, float | str] = {}
+        sections = (
+            "vehicle",
+            "kalman",
+            "coasting",
+            "full_power",
+            "estimator",
+            "normalise",
+            "robust",
+        )
+        for section in sections:
+            obj = getattr(self, section)
+            for name, value in vars(obj).items():
+                out[f"{section}.{name}"] = (
+                    list(value) if isinstance(value, tuple) else value  # type: ignore[assignment]
+                )
+        return out
 
-    @property
-    def c_air_sd_per_m(self) -> float:
-        """Standard deviation of C_air [1/m]."""
-        return float(np.sqrt(self.covariance[0, 0]))
+
+@dataclass(frozen=True, kw_only=True)
+class CoastingInterval:
+    """One finished coasting candidate interval (figure 4.3)."""
+
+    t_start_s: float
+    t_end_s: float
+    kappa_mean: float
+    accepted: bool
+    #: Accepted: the mass estimate after its update [kg]. Rejected: the mass its own κ mean
+    #: implies (−½ρC_dA/κ̄), shown for diagnosis; the update was discarded.
+    mass_kg: float
 
 
-def fit_road_load(
-    speed_mps: FloatArray,
-    accel_mps2: FloatArray,
-    grade_pct: FloatArray,
-    g_mps2: float,
-    settings: RobustSettings,
-    sample_time_s: float,
-) -> RoadLoadFit | None:
-    """Bayesian least squares of (C_air, c_r, δ) on coasting samples; None without data.
+@dataclass(frozen=True, kw_only=True)
+class FullPowerInterval:
+    """One full-power interval and the max-force estimate after it."""
 
-    The prior on C_air is flat; c_r and δ have the priors of ``settings``. The noise variance
-    comes from the residuals, and samples within ``noise_correlation_s`` count as one.
-    """
-    v = np.asarray(speed_mps, dtype=np.float64)
-    a = np.asarray(accel_mps2, dtype=np.float64)
-    alpha = np.arctan(np.asarray(grade_pct, dtype=np.float64) / 100.0)
-    ok = np.isfinite(v) & np.isfinite(a) & np.isfinite(alpha)
-    if ok.sum() < 10:
-        return None
-    v, a, alpha = v[ok], a[ok], alpha[ok]
-    y = a + g_mps2 * np.sin(alpha)
-    x = np.column_stack([-(v**2), -g_mps2 * np.cos(alpha), -a])
-    prior_mean = np.array([0.0, settings.cr_prior, settings.inertia_prior])
-    prior_prec = np.diag([0.0, 1 / settings.cr_prior_sd**2, 1 / settings.inertia_prior_sd**2])
-    n_corr = max(settings.noise_correlation_s / sample_time_s, 1.0)
-    # Two passes: the noise variance from an unweighted fit, then the posterior.
-    theta = np.linalg.lstsq(x, y, rcond=None)[0]
-    sigma2 = max(float(np.mean((y - x @ theta) ** 2)), 1e-8)
-    info = x.T @ x / (sigma2 * n_corr) + prior_prec
-    rhs = x.T @ y / (sigma2 * n_corr) + prior_prec @ prior_mean
-    cov = np.linalg.inv(info)
-    theta = cov @ rhs
-    return RoadLoadFit(
-        c_air_per_m=float(theta[0]),
-        cr=float(theta[1]),
-        inertia=float(theta[2]),
-        covariance=np.asarray(cov, dtype=np.float64),
-        n_samples=int(ok.sum()),
-    )
+    t_start_s: float
+    t_end_s: float
+    max_force_n: float
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrackResult:
+    """Estimates of one target segment: per-sample arrays and the summary."""
+
+    track: Track
+    samples: dict[str, FloatArray]
+    coasting_intervals: tuple[CoastingInterval, ...]
+    full_power_intervals: tuple[FullPowerInterval, ...]
+    #: Method-specific summary keys for results.json (the robust method's c_air, c_r, ...).
+    summary: dict[str, object] = field(default_factory=dict)
+
+    def final(self, name: str) -> float:
+        """Last finite value of a per-sample column (NaN if none)."""
+        x = self.samples[name]
+        finite = np.flatnonzero(np.isfinite(x))
+        return float(x[finite[-1]]) if finite.size else float("nan")
+
+    def time_to_first_s(self, name: str) -> float:
+        """Seconds from the segment start to the first finite value of a column (NaN if none)."""
+        finite = np.flatnonzero(np.isfinite(self.samples[name]))
+        if not finite.size:
+            return float("nan")
+        return float(self.track.t_s[finite[0]] - self.track.t_s[0])
+
+
+@dataclass(frozen=True, kw_only=True)
+class DriveResult:
+    """The analysis of a whole drive."""
+
+    frame: DriveFrame
+    settings: AnalysisSettings
+    tracks: tuple[TrackResult, ...]
+    #: "targets" (vehicles ahead) or "own" (validation on the own vehicle).
+    subject: str = "targets"
+
+    def estimates_table(self) -> pd.DataFrame:
+        """The per-sample table of estimates.csv, one row per clock sample of the drive."""
+        n = len(self.frame.data)
+        table: dict[str, object] = {"t_s": self.frame.t_s}
+        ids = np.full(n, "", dtype=object)
+        cols = {c: np.full(n, np.nan) for c in SAMPLE_COLUMNS}
+        for res in self.tracks:
+            sl = slice(res.track.start, res.track.stop)
+            ids[sl] = res.track.target_id
+            for c in SAMPLE_COLUMNS:
+                cols[c][sl] = res.samples[c]
+        table["target_id"] = ids
+        table.update(cols)
+        for c in ("coasting", "full_power"):
+            table[c] = np.nan_to_num(cols[c]).astype(np.int8)
+        table["ego_speed_mps"] = self.frame.column("ego_speed_mps")
+        table["road_grade_pct"] = self.frame.column("road_grade_pct")
+        table["target_range_m"] = self.frame.column("target_range_m")
+        return pd.DataFrame(table)
+
+
+
+
+def empty_samples(track: Track) -> dict[str, FloatArray]:
+    """The per-sample columns of a track before any estimate: the track's own speed,
+    acceleration and grade, no situation flagged, every estimate NaN."""
+    n = track.n
+    out = {c: np.full(n, np.nan) for c in SAMPLE_COLUMNS}
+    out["target_speed_mps"] = track.speed_mps.copy()
+    out["target_accel_mps2"] = track.accel_mps2.copy()
+    out["target_grade_pct"] = track.grade_pct.copy()
+    out["coasting"] = np.zeros(n)
+    out["full_power"] = np.zeros(n)
+    return out
+
+
+class TrackEstimator(Protocol):
+    """An estimation method on one track: :data:`vahead_cli.estimation.methods.METHODS`."""
+
+    def __call__(self, track: Track, settings: AnalysisSettings) -> TrackResult:
+        """Estimate ``track`` with ``settings``; the per-sample columns of SAMPLE_COLUMNS."""
+        ...
+
+
+#: Progress of a drive's analysis: (tracks done, tracks in all).
+ProgressFn = Callable[[int, int], None]
