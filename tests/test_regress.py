@@ -39,7 +39,7 @@ from vahead_cli.apps.regress import (
 )
 from vahead_cli.cli.main import main
 from vahead_cli.errors import InputFileError, VaheadError
-from vahead_cli.estimation.pipeline import AnalysisSettings
+from vahead_cli.estimation.types import AnalysisSettings
 from vahead_cli.messages import CAMERA, EGO, MAP, RADAR
 
 sys.path.insert(0, str(Path(__file__).parent))

@@ -22,7 +22,7 @@ from PIL import Image
 
 from vahead_cli.apps.jobs import analyze_log
 from vahead_cli.errors import ResultsError
-from vahead_cli.estimation.pipeline import SAMPLE_COLUMNS
+from vahead_cli.estimation.types import SAMPLE_COLUMNS
 from vahead_cli.report import figures as figs
 from vahead_cli.report import load_run, render_run
 from vahead_cli.report.load import estimates_as_read, read_estimates

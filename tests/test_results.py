@@ -14,7 +14,8 @@ import pytest
 
 from vahead_cli.errors import OutputError
 from vahead_cli.estimation.methods import get_estimator
-from vahead_cli.estimation.pipeline import DriveResult, analyze_frame
+from vahead_cli.estimation.pipeline import analyze_frame
+from vahead_cli.estimation.types import DriveResult
 from vahead_cli.readers import read_drive
 from vahead_cli.runfolder import results
 from vahead_cli.runfolder.results import (

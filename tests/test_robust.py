@@ -12,9 +12,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from synth import SynthTruck, make_frame
-from vahead_cli.estimation.estimators import RobustSettings
 from vahead_cli.estimation.methods import get_estimator
-from vahead_cli.estimation.pipeline import AnalysisSettings, TrackResult, analyze_frame
+from vahead_cli.estimation.pipeline import analyze_frame
+from vahead_cli.estimation.types import AnalysisSettings, RobustSettings, TrackResult
 from vahead_cli.frame import DriveFrame
 
 ROBUST = get_estimator("vahead")
@@ -174,7 +174,6 @@ def test_information_study_hands_the_method_exactly_the_truth() -> None:
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
     import accuracy
 
-    from vahead_cli.estimation.pipeline import AnalysisSettings
 
     base, settings = accuracy.scenarios(10)[3], AnalysisSettings()
     assert accuracy.given_variant(base, settings, set()) == (base, settings)

@@ -10,13 +10,11 @@ import pytest
 
 from synth import AREA, CD, RHO, SynthTruck, make_frame
 from vahead_cli.estimation.methods import get_estimator
-from vahead_cli.estimation.pipeline import AnalysisSettings, analyze_frame, estimate_track
-from vahead_cli.estimation.slettengren import (
-    SlettengrenSettings,
-    coasting_mask,
-    critical_grade_from_lumped_pct,
-    estimate_track_slettengren,
-)
+from vahead_cli.estimation.detect import coasting_situation
+from vahead_cli.estimation.pipeline import analyze_frame
+from vahead_cli.estimation.slettengren import SlettengrenSettings, estimate_track_slettengren
+from vahead_cli.estimation.thesis import estimate_track
+from vahead_cli.estimation.types import AnalysisSettings
 from vahead_cli.frame.normalise import Track
 from vahead_cli.physics import HIGHWAY_SPEED_MPS, critical_grade_pct
 from vahead_cli.runfolder.results import results_document
@@ -59,8 +57,14 @@ def test_fixed_coasting_limits_gate_each_condition() -> None:
     speed = np.array([80, 80, 80, 80, 45]) / 3.6
     accel = np.array([0.0, -0.019, -0.021, 0.0, 0.0])
     grade = np.array([-1.31, -2.0, -2.0, -1.29, -2.0])
-    mask = coasting_mask(
-        speed_mps=speed, accel_mps2=accel, grade_pct=grade, valid=np.ones(5, bool), settings=cfg
+    mask = coasting_situation(
+        speed,
+        accel,
+        grade,
+        np.ones(5, bool),
+        cfg.coast_max_grade_pct,
+        cfg.coast_min_accel_mps2,
+        cfg.coast_min_speed_mps,
     )
     assert mask.tolist() == [True, True, False, False, False]
 
@@ -110,7 +114,13 @@ def test_critical_grade_is_eq_5_9_and_free_of_nominal_values(weak_run) -> None: 
     s = res.samples
     np.testing.assert_allclose(
         s["critical_grade_pct_estimated"],
-        critical_grade_pct(s["max_force_n"], s["mass_kg"], veh.cr_light, veh),
+        critical_grade_pct(
+            s["max_force_n"],
+            s["mass_kg"],
+            veh.cr_light,
+            veh.g_mps2,
+            veh.half_rho_cda_kg_m * HIGHWAY_SPEED_MPS**2,
+        ),
         rtol=1e-9,
     )
     # Another nominal C_dA (the mass stays below the 31 t switch): the mass scales with it,
@@ -121,9 +131,9 @@ def test_critical_grade_is_eq_5_9_and_free_of_nominal_values(weak_run) -> None: 
     assert res2.final("critical_grade_pct_estimated") == pytest.approx(
         res.final("critical_grade_pct_estimated"), abs=1e-9
     )
-    lumped = critical_grade_from_lumped_pct(
-        res.summary["c_air"], res.summary["force_per_mass_minus_g_cr_mps2"], G
-    )
+    # α_c = (ψ − C_air v²)/g from the summary's lumped values alone.
+    psi, c_air = res.summary["force_per_mass_minus_g_cr_mps2"], res.summary["c_air"]
+    lumped = 100.0 * (psi - c_air * HIGHWAY_SPEED_MPS**2) / G
     assert res.final("critical_grade_pct_estimated") == pytest.approx(float(lumped), abs=1e-9)
 
 

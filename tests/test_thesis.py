@@ -371,3 +371,36 @@ def test_uniform_step_nan_as_numpy() -> None:
     assert counted
     assert math.isnan(got)
     assert math.isnan(float(np.median(np.diff(t))))
+
+
+def test_mass_update_is_the_rls_recursion() -> None:
+    """The kernel's closed form (λ = 1) is the RLS recursion (3.13) over the finite κ."""
+    rng = np.random.default_rng(3)
+    c = thesis.thesis_constants(AnalysisSettings(), 0.05)
+    n = 400
+    out = np.zeros((len(thesis.KERNEL_COLUMNS), n))
+    out[thesis.KAPPA] = -1.9e-4 + 2e-5 * rng.standard_normal(n)
+    out[thesis.KAPPA, 17] = np.nan
+    rls = np.array([1.0 / c.mass_initial_kg, c.mass_p0, 0.0, 0.0, 0.0, 0.0, np.nan])
+    thesis._mass_update(c, 10, 300, out, rls)
+    phi, theta, p = -c.half_rho_cda_kg_m, 1.0 / c.mass_initial_kg, c.mass_p0
+    for y in out[thesis.KAPPA, 10:300]:
+        if np.isfinite(y):
+            gain = p * phi / (1.0 + phi * p * phi)
+            theta += gain * (y - phi * theta)
+            p -= gain * phi * p
+    assert rls[0] == pytest.approx(theta, rel=1e-12)
+    assert rls[1] == pytest.approx(p, rel=1e-9)
+    assert rls[2] == 289 and rls[6] == pytest.approx(1.0 / theta, rel=1e-12)
+    assert out[thesis.MASS, 299] == rls[6]
+    np.testing.assert_array_equal(out[thesis.COASTING, 10:300], 1.0)
+    assert not out[thesis.COASTING, :10].any() and not out[thesis.COASTING, 300:].any()
+
+
+def test_median_test_first_interval_and_tolerance() -> None:
+    stored = np.array([-4e-4, -2.2e-4, -2e-4, 0.0])
+    assert thesis._median_test(-2e-4, stored, 0, 0.25)  # nothing stored: accepted
+    assert thesis._median_test(-2.5e-4, stored, 3, 0.25)  # median −2.2e-4
+    assert not thesis._median_test(-1.5e-4, stored, 3, 0.25)
+    assert thesis._median_test(-3.5e-4, stored, 2, 0.25)  # median of two: −3.1e-4
+    assert not thesis._median_test(float("nan"), stored, 3, 0.25)

@@ -27,7 +27,7 @@ from vahead_cli.apps.validation import (
 )
 from vahead_cli.cli.main import main
 from vahead_cli.errors import InputFileError
-from vahead_cli.estimation.estimators import RobustSettings
+from vahead_cli.estimation.types import RobustSettings
 from vahead_cli.evaluate import detector_confusion
 from vahead_cli.frame import DriveFrame, FrameMeta
 from vahead_cli.physics import VehicleParams

@@ -1,0 +1,27 @@
+"""The METHODS registry: one estimator per name, ``vahead`` an alias of ``robust``."""
+
+from __future__ import annotations
+
+import pytest
+
+from vahead_cli.errors import VaheadError
+from vahead_cli.estimation.methods import ALIASES, METHODS, get_estimator, method_name
+from vahead_cli.estimation.robust import estimate_track_robust
+from vahead_cli.estimation.slettengren import estimate_track_slettengren
+from vahead_cli.estimation.thesis import estimate_track
+
+
+def test_each_name_means_one_method() -> None:
+    assert METHODS == {
+        "thesis": estimate_track,
+        "robust": estimate_track_robust,
+        "slettengren": estimate_track_slettengren,
+    }
+    assert get_estimator("vahead") is get_estimator("robust") is estimate_track_robust
+    assert method_name("vahead") == "robust" and method_name("thesis") == "thesis"
+    assert set(ALIASES.values()) <= set(METHODS)
+
+
+def test_an_unknown_method_is_refused_naming_the_valid_ones() -> None:
+    with pytest.raises(VaheadError, match=r"unknown method 'fast'; available: thesis, robust"):
+        get_estimator("fast")
