@@ -252,6 +252,7 @@ def run_stage(stage: str, log: Path, repeat: int) -> dict[str, float]:
         # the same tracks, in turns, so that all see the same load of the machine (ratio b).
         sys.path.insert(0, str(HERE))
         from reference import reference_track
+
         from vahead_cli.estimation.pipeline import DriveResult, estimate_track, jit_available
 
         tracks = _load(_pickle_path(log, "tracks"))

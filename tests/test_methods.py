@@ -12,11 +12,11 @@ from vahead_cli.estimation.thesis import estimate_track
 
 
 def test_each_name_means_one_method() -> None:
-    assert METHODS == {
+    assert {
         "thesis": estimate_track,
         "robust": estimate_track_robust,
         "slettengren": estimate_track_slettengren,
-    }
+    } == METHODS
     assert get_estimator("vahead") is get_estimator("robust") is estimate_track_robust
     assert method_name("vahead") == "robust" and method_name("thesis") == "thesis"
     assert set(ALIASES.values()) <= set(METHODS)

@@ -174,7 +174,6 @@ def test_information_study_hands_the_method_exactly_the_truth() -> None:
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
     import accuracy
 
-
     base, settings = accuracy.scenarios(10)[3], AnalysisSettings()
     assert accuracy.given_variant(base, settings, set()) == (base, settings)
     sc, given = accuracy.given_variant(base, settings, set(accuracy.STUDY_GIVENS))

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from synth import AREA, CD, RHO, SynthTruck, make_frame
-from vahead_cli.estimation.methods import get_estimator
 from vahead_cli.estimation.detect import coasting_situation
+from vahead_cli.estimation.methods import get_estimator
 from vahead_cli.estimation.pipeline import analyze_frame
 from vahead_cli.estimation.slettengren import SlettengrenSettings, estimate_track_slettengren
 from vahead_cli.estimation.thesis import estimate_track

@@ -14,6 +14,7 @@ robust method and the Slettengren baseline). NaN fails every comparison.
 from __future__ import annotations
 
 import math
+from typing import Any, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -34,7 +35,17 @@ def intervals(mask: BoolArray, min_samples: int = 1) -> list[tuple[int, int]]:
     return list(zip(starts[keep].tolist(), stops[keep].tolist(), strict=True))
 
 
-@jit
+@overload
+def coasting_situation(
+    speed_mps: float,
+    accel_mps2: float,
+    grade_pct: float,
+    valid: bool,
+    max_grade_pct: float,
+    min_accel_mps2: float,
+    min_speed_mps: float,
+) -> bool: ...
+@overload
 def coasting_situation(
     speed_mps: FloatArray,
     accel_mps2: FloatArray,
@@ -43,7 +54,17 @@ def coasting_situation(
     max_grade_pct: float,
     min_accel_mps2: float,
     min_speed_mps: float,
-) -> BoolArray:
+) -> BoolArray: ...
+@jit
+def coasting_situation(
+    speed_mps: Any,
+    accel_mps2: Any,
+    grade_pct: Any,
+    valid: Any,
+    max_grade_pct: float,
+    min_accel_mps2: float,
+    min_speed_mps: float,
+) -> Any:
     """The road and motion gates of coasting: downhill (grade below ``max_grade_pct`` [%]), no
     distinct braking (acceleration above ``min_accel_mps2`` [m/s²]), speed above
     ``min_speed_mps`` [m/s], on valid samples. Scalars or arrays."""
@@ -55,14 +76,30 @@ def coasting_situation(
     )
 
 
-@jit
+@overload
+def coasting_kappa_gate(
+    kappa_filtered_per_m: float,
+    kappa_rate_per_m_s: float,
+    kappa_min_per_m: float,
+    kappa_max_per_m: float,
+    max_abs_rate_per_m_s: float,
+) -> bool: ...
+@overload
 def coasting_kappa_gate(
     kappa_filtered_per_m: FloatArray,
     kappa_rate_per_m_s: FloatArray,
     kappa_min_per_m: float,
     kappa_max_per_m: float,
     max_abs_rate_per_m_s: float,
-) -> BoolArray:
+) -> BoolArray: ...
+@jit
+def coasting_kappa_gate(
+    kappa_filtered_per_m: Any,
+    kappa_rate_per_m_s: Any,
+    kappa_min_per_m: float,
+    kappa_max_per_m: float,
+    max_abs_rate_per_m_s: float,
+) -> Any:
     """The filter gates of coasting: κ̂ within (``kappa_min_per_m``, ``kappa_max_per_m``)
     [1/m] and |κ̂̇| below ``max_abs_rate_per_m_s`` [1/(m·s)]. Scalars or arrays."""
     return (
@@ -72,14 +109,22 @@ def coasting_kappa_gate(
     )
 
 
-@jit
+@overload
+def full_power_enabled(
+    speed_mps: float, grade_pct: float, valid: bool, min_grade_pct: float, min_speed_mps: float
+) -> bool: ...
+@overload
 def full_power_enabled(
     speed_mps: FloatArray,
     grade_pct: FloatArray,
     valid: BoolArray,
     min_grade_pct: float,
     min_speed_mps: float,
-) -> BoolArray:
+) -> BoolArray: ...
+@jit
+def full_power_enabled(
+    speed_mps: Any, grade_pct: Any, valid: Any, min_grade_pct: float, min_speed_mps: float
+) -> Any:
     """Where a full-power detector runs: uphill (grade above ``min_grade_pct`` [%]) at highway
     speed (above ``min_speed_mps`` [m/s]), on valid samples. Scalars or arrays."""
     return valid & (grade_pct > min_grade_pct) & (speed_mps > min_speed_mps)

@@ -27,7 +27,8 @@ def analyze_frame(
 ) -> DriveResult:
     """Estimate every target segment of a drive (``vahead analyze``).
 
-    ``estimator`` defaults to the thesis method, :func:`~vahead_cli.estimation.thesis.estimate_track`.
+    ``estimator`` defaults to the thesis method,
+    :func:`~vahead_cli.estimation.thesis.estimate_track`.
     """
     settings = settings or AnalysisSettings()
     estimate = estimator or estimate_track

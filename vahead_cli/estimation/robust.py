@@ -1,4 +1,5 @@
-"""The robust method (``--method robust``, formerly ``vahead``): physics-tested coasts and identifiable lumped values.
+"""The robust method (``--method robust``, formerly ``vahead``): physics-tested coasts and
+identifiable lumped values.
 
 What the physics identifies when the target's force is unknown (docs/accuracy.md):
 

@@ -271,7 +271,11 @@ def _kalman_step(
 
 @jit
 def _sample_situations(
-    inp: ThesisInput, c: ThesisConstants, i: int, filtered: tuple[float, float, float, float], rm: float
+    inp: ThesisInput,
+    c: ThesisConstants,
+    i: int,
+    filtered: tuple[float, float, float, float],
+    rm: float,
 ) -> tuple[bool, bool, float]:
     """Whether sample ``i`` is a coasting and a full-power candidate, and the running maximum
     of F̂_nom [N] after it (``rm`` before)."""
@@ -417,7 +421,7 @@ def _median_test(kappa_mean: float, stored: FloatArray, n_stored: int, rel_tol: 
     half = n_stored // 2
     pair = (stored[half - 1] + stored[half]) / 2 if n_stored > 1 else stored[0]
     med = stored[half] if n_stored % 2 == 1 else pair
-    return abs(kappa_mean - med) <= rel_tol * abs(med)
+    return bool(abs(kappa_mean - med) <= rel_tol * abs(med))
 
 
 @jit
@@ -586,7 +590,9 @@ def thesis_kernel(
     cap_full = n // c.full_min_samples + 1
     runs = (np.empty((cap, 2), np.int64), np.empty((cap, 6)), np.empty((cap_full, 2), np.int64))
     est = (
-        np.array([1.0 / c.mass_initial_kg, c.mass_p0, 0.0, c.force_initial_n, c.force_p0, 0.0, np.nan]),
+        np.array(
+            [1.0 / c.mass_initial_kg, c.mass_p0, 0.0, c.force_initial_n, c.force_p0, 0.0, np.nan]
+        ),
         np.zeros(3, np.int64),
         np.empty(cap),  # the κ means of finished intervals, sorted, for the median test
         np.empty((cap, len(COAST_COLUMNS))),
@@ -617,7 +623,10 @@ def estimate_track(track: Track, settings: AnalysisSettings) -> TrackResult:
     """The thesis method on one track (figures 4.3 and 5.1) through :func:`thesis_kernel`."""
     if not track.estimated or track.n < 2:
         return TrackResult(
-            track=track, samples=empty_samples(track), coasting_intervals=(), full_power_intervals=()
+            track=track,
+            samples=empty_samples(track),
+            coasting_intervals=(),
+            full_power_intervals=(),
         )
     t = np.ascontiguousarray(track.t_s, dtype=np.float64)
     counted, dt = uniform_step_s(t)

@@ -138,7 +138,8 @@ class EstimatorSettings:
 
 @dataclass(frozen=True, kw_only=True)
 class RobustSettings:
-    """The robust method (``--method robust``, formerly ``vahead``; docs/accuracy.md): physics tests, lumped fit.
+    """The robust method (``--method robust``, formerly ``vahead``; docs/accuracy.md): physics
+    tests, lumped fit.
 
     Attributes
     ----------
@@ -419,8 +420,6 @@ class DriveResult:
         table["road_grade_pct"] = self.frame.column("road_grade_pct")
         table["target_range_m"] = self.frame.column("target_range_m")
         return pd.DataFrame(table)
-
-
 
 
 def empty_samples(track: Track) -> dict[str, FloatArray]:
