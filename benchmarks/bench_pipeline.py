@@ -13,10 +13,10 @@ memory, ``ru_maxrss``, is its own, imports included):
 
 * read+decode: ``read_drive`` (decode the mapped topics, field paths, merge, align);
 * normalise: ``target_tracks`` (target speed, acceleration, grade, segments);
-* estimate: the thesis pass ``estimate_track`` over every track (filters, detectors,
-  estimators), through the compiled kernels of ``vahead_cli.estimation.fused`` (numba, the ``fast``
-  extra; skipped when numba is not installed) and through the numpy path
-  (``compiled=False``, what ``VAHEAD_JIT=0`` selects);
+* estimate: the thesis method ``estimate_track`` over every track (filters, detectors,
+  estimators): its kernel (``vahead_cli.estimation.thesis``) compiled by numba (the ``fast``
+  extra; plain Python when numba is not installed), and the same kernel as plain Python
+  (``VAHEAD_JIT=0``, in its own subprocess: the per-sample reference);
 * report: ``write_results`` + ``render_run`` (results.json, estimates.csv, figures, HTML);
 * analyze: the whole ``analyze_log`` job, end to end;
 
@@ -27,10 +27,9 @@ same run:
 (a) analyze end to end / bare decode: the mcap library iterating and decoding the mapped
     channels of the same MCAP file (``make_reader(...).iter_decoded_messages(topics=...)``
     with ``mcap_ros2``'s ``DecoderFactory``) — the floor of a reader built on the library;
-(b) the reference per-sample Python pass (``benchmarks/reference.py``, tested equal in
-    results by ``tests/test_reference_equal.py``) / the batch pass ``estimate_track``, on the
-    same tracks: how many times faster the batch pass is — for the compiled and for the
-    numpy path, both timed in turns with the reference.
+(b) the kernel as plain Python (the per-sample reference, tested equal bit for bit by
+    ``tests/test_thesis.py``) / the compiled kernel, on the same tracks: how many times faster
+    compiling makes it.
 
 Once per run, also the one-off cost of the compiled path: ``import numba`` and the first
 ``estimate_track`` of a fresh interpreter, with an empty numba cache (compiling the kernels)
@@ -215,7 +214,7 @@ def mapped_message_count(log: Path) -> int:
 
 def run_stage(stage: str, log: Path, repeat: int) -> dict[str, float]:
     """Run one stage in this (fresh) process; returns seconds, RSS before and peak [MB]."""
-    from vahead_cli.estimation.pipeline import AnalysisSettings
+    from vahead_cli.estimation.types import AnalysisSettings
 
     settings = AnalysisSettings()
     out: dict[str, float] = {}
@@ -248,31 +247,15 @@ def run_stage(stage: str, log: Path, repeat: int) -> dict[str, float]:
         out["peak_mb"] = _rss_mb()
         _dump(target_tracks(frame, settings.normalise), _pickle_path(log, "tracks"))
     elif stage == "estimate":
-        # The batch pass (compiled kernels and numpy path) and the per-sample reference on
-        # the same tracks, in turns, so that all see the same load of the machine (ratio b).
-        sys.path.insert(0, str(HERE))
-        from reference import reference_track
-
-        from vahead_cli.estimation.pipeline import DriveResult, estimate_track, jit_available
+        # The thesis kernel, compiled unless VAHEAD_JIT=0 (then plain Python: the reference).
+        from vahead_cli.estimation.thesis import estimate_track
+        from vahead_cli.estimation.types import DriveResult
 
         tracks = _load(_pickle_path(log, "tracks"))
-        paths = {"compiled": True, "numpy": False} if jit_available() else {"numpy": False}
-        for compiled in paths.values():
-            # Warm the gain tables (and load or compile the kernels), as a long run has.
-            [estimate_track(t, settings, compiled=compiled) for t in tracks]
+        # Warm the gain tables (and load or compile the kernel), as a long run has.
+        [estimate_track(t, settings) for t in tracks]
         out["before_mb"] = _rss_mb()
-        out["reference_s"] = float("inf")
-        for name in paths:
-            out[f"{name}_s"] = float("inf")
-        for _ in range(max(repeat, 3)):
-            for name, compiled in paths.items():
-                took = _best_of(
-                    1, lambda c=compiled: [estimate_track(t, settings, compiled=c) for t in tracks]
-                )
-                out[f"{name}_s"] = min(out[f"{name}_s"], took)
-            slow = _best_of(1, lambda: [reference_track(t, settings) for t in tracks])
-            out["reference_s"] = min(out["reference_s"], slow)
-        out["s"] = out["compiled_s"] if "compiled_s" in out else out["numpy_s"]
+        out["s"] = _best_of(repeat, lambda: [estimate_track(t, settings) for t in tracks])
         out["peak_mb"] = _rss_mb()
         frame = _load(_pickle_path(log, "frame"))
         results = tuple(estimate_track(t, settings) for t in tracks)
@@ -282,9 +265,9 @@ def run_stage(stage: str, log: Path, repeat: int) -> dict[str, float]:
         )
     elif stage == "jit":
         # The one-off cost of the compiled path in this fresh interpreter: import numba, then
-        # the first compiled estimate_track (compile, or load from NUMBA_CACHE_DIR). The
-        # numpy path runs first, so the gain tables both paths share are already computed.
-        from vahead_cli.estimation.pipeline import estimate_track
+        # the first estimate_track (compile, or load from NUMBA_CACHE_DIR). The gain tables
+        # are computed first, so only the kernel's own cost is timed.
+        from vahead_cli.estimation.filters import gain_table
         from vahead_cli.frame.normalise import Track
 
         n = 1000
@@ -300,13 +283,16 @@ def run_stage(stage: str, log: Path, repeat: int) -> dict[str, float]:
             grade_pct=np.zeros(n),
             valid=np.ones(n, dtype=np.bool_),
         )
-        estimate_track(track, settings, compiled=False)
+        gain_table(settings.kalman.block(0))
+        gain_table(settings.kalman.block(1))
         t0 = time.perf_counter()
         import numba  # noqa: F401
 
         out["import_s"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        estimate_track(track, settings, compiled=True)
+        from vahead_cli.estimation.thesis import estimate_track
+
+        estimate_track(track, settings)
         out["s"] = time.perf_counter() - t0
         out["before_mb"] = 0.0
     elif stage == "report":
@@ -419,15 +405,9 @@ def bench_log(log: Path, repeat: int) -> dict[str, dict[str, float]]:
         names.append("bare")
     for name in names:
         figures[name] = stage_in_subprocess(name, log, repeat)
-    est = figures["estimate"]
-    figures["reference"] = {**est, "s": est["reference_s"]}
-    figures["estimate:numpy"] = {**est, "s": est["numpy_s"]}
-    at = names.index("estimate")
-    if "compiled_s" in est:
-        figures["estimate"] = {**est, "s": est["compiled_s"]}
-        names[at + 1 : at + 1] = ["estimate:numpy", "reference"]
-    else:
-        names[at : at + 1] = ["estimate:numpy", "reference"]
+    # The same kernel as plain Python (once: it is slow), after the compiled one.
+    figures["reference"] = stage_in_subprocess("estimate", log, 1, {"VAHEAD_JIT": "0"})
+    names.insert(names.index("estimate") + 1, "reference")
     samples = figures["read"]["samples"]
     size_mb = log.stat().st_size / 1e6
     print(
@@ -439,8 +419,7 @@ def bench_log(log: Path, repeat: int) -> dict[str, dict[str, float]]:
         "read": ("read+decode (read_drive)", units, "msg" if is_mcap else "rows"),
         "normalise": ("normalise (target_tracks)", samples, "smp"),
         "estimate": ("filters+detectors+estimators, compiled", samples, "smp"),
-        "estimate:numpy": ("filters+detectors+estimators, numpy", samples, "smp"),
-        "reference": ("  per-sample Python reference", samples, "smp"),
+        "reference": ("  the same kernel as plain Python", samples, "smp"),
         "report": ("report (results + render_run)", samples, "smp"),
         "analyze": ("analyze end to end (--method vahead)", units, "msg" if is_mcap else "rows"),
         "analyze:thesis": (
@@ -458,14 +437,12 @@ def bench_log(log: Path, repeat: int) -> dict[str, dict[str, float]]:
             f"{label:42} {f['s']:8.3f} {count / f['s']:9.0f} {unit:3} {f['peak_mb']:7.0f} "
             f"{f['peak_mb'] - f['before_mb']:+7.0f}"
         )
-    reference_s = figures["reference"]["s"]
-    for key, path in (("compiled_s", "compiled (numba)"), ("numpy_s", "numpy (VAHEAD_JIT=0)")):
-        if key in est:
-            print(
-                f"ratio (b) per-sample reference / batch pass, {path}: "
-                f"{reference_s / est[key]:.0f}x faster ({est[key] / samples * 1e9:.0f} ns per "
-                f"sample, reference {reference_s / samples * 1e9:.0f} ns)"
-            )
+    reference_s, compiled_s = figures["reference"]["s"], figures["estimate"]["s"]
+    print(
+        f"ratio (b) plain Python / compiled kernel: {reference_s / compiled_s:.0f}x faster "
+        f"({compiled_s / samples * 1e9:.0f} ns per sample, plain Python "
+        f"{reference_s / samples * 1e9:.0f} ns)"
+    )
     if is_mcap:
         for key in ("analyze", "analyze:thesis", "analyze:noreport"):
             ratio_a = figures[key]["s"] / figures["bare"]["s"]
