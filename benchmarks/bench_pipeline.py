@@ -212,6 +212,39 @@ def mapped_message_count(log: Path) -> int:
     return sum(summary.statistics.channel_message_counts.get(i, 0) for i in ids)
 
 
+def _first_call(settings: Any) -> dict[str, float]:
+    """The one-off cost of the compiled path in this fresh interpreter: import numba, then
+    the first estimate_track (compile, or load from NUMBA_CACHE_DIR). The gain tables are
+    computed first, so only the kernel's own cost is timed."""
+    from vahead_cli.estimation.filters import gain_table
+    from vahead_cli.frame.normalise import Track
+
+    n = 1000
+    track = Track(
+        target_id="1",
+        vehicle_class="truck",
+        estimated=True,
+        start=0,
+        stop=n,
+        t_s=np.arange(n) * 0.05,
+        speed_mps=np.full(n, 22.0),
+        accel_mps2=np.zeros(n),
+        grade_pct=np.zeros(n),
+        valid=np.ones(n, dtype=np.bool_),
+    )
+    gain_table(settings.kalman.block(0))
+    gain_table(settings.kalman.block(1))
+    t0 = time.perf_counter()
+    import numba  # noqa: F401
+
+    import_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    from vahead_cli.estimation.thesis import estimate_track
+
+    estimate_track(track, settings)
+    return {"import_s": import_s, "s": time.perf_counter() - t0, "before_mb": 0.0}
+
+
 def run_stage(stage: str, log: Path, repeat: int) -> dict[str, float]:
     """Run one stage in this (fresh) process; returns seconds, RSS before and peak [MB]."""
     from vahead_cli.estimation.types import AnalysisSettings
@@ -264,37 +297,7 @@ def run_stage(stage: str, log: Path, repeat: int) -> dict[str, float]:
             _pickle_path(log, "result"),
         )
     elif stage == "jit":
-        # The one-off cost of the compiled path in this fresh interpreter: import numba, then
-        # the first estimate_track (compile, or load from NUMBA_CACHE_DIR). The gain tables
-        # are computed first, so only the kernel's own cost is timed.
-        from vahead_cli.estimation.filters import gain_table
-        from vahead_cli.frame.normalise import Track
-
-        n = 1000
-        track = Track(
-            target_id="1",
-            vehicle_class="truck",
-            estimated=True,
-            start=0,
-            stop=n,
-            t_s=np.arange(n) * 0.05,
-            speed_mps=np.full(n, 22.0),
-            accel_mps2=np.zeros(n),
-            grade_pct=np.zeros(n),
-            valid=np.ones(n, dtype=np.bool_),
-        )
-        gain_table(settings.kalman.block(0))
-        gain_table(settings.kalman.block(1))
-        t0 = time.perf_counter()
-        import numba  # noqa: F401
-
-        out["import_s"] = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        from vahead_cli.estimation.thesis import estimate_track
-
-        estimate_track(track, settings)
-        out["s"] = time.perf_counter() - t0
-        out["before_mb"] = 0.0
+        out.update(_first_call(settings))
     elif stage == "report":
         import shutil
 

@@ -170,51 +170,6 @@ def _random_track(
     )
 
 
-def _random_track(
-    seed: int, n: int, dt: float, mass_kg: float, gap_share: float, estimated: bool
-) -> Track:
-    """A truck on segments of coasting downhill, full power uphill, cruising and braking to
-    hold its speed downhill (a coast candidate the median test should reject), with noise,
-    missing samples, invalid samples and the odd standstill."""
-    rng = np.random.default_rng(seed)
-    g_mps2, half_rho_cda, cr = 9.82, 3.9375, 0.006
-    # Segments: 0 coast, 1 full power, 2 cruise, 3 braking to hold the speed downhill.
-    kinds = np.resize([2, 0, 1, 3, 0, 1], n // 50 + 1)
-    lengths = rng.integers(50, 800, size=kinds.size)
-    kind = np.repeat(kinds, lengths)[:n]
-    kind = np.pad(kind, (0, n - kind.size), constant_values=2)
-    # Changes of grade and of the driver's force take some seconds (a moving mean of 5 s).
-    grade_of_kind = np.array([-2.0, 1.5, 0.0, -2.0])
-    grade = _moving_mean(grade_of_kind[kind], 100)
-    grade = grade + np.cumsum(rng.normal(0, 0.002, n)) + rng.normal(0, 0.05, n)
-    v = np.clip(23.0 + np.cumsum(rng.normal(0, 0.01, n)), 12.0, 28.0)
-    alpha = np.arctan(grade / 100.0)
-    road_n = half_rho_cda * v * v + mass_kg * g_mps2 * (cr * np.cos(alpha) + np.sin(alpha))
-    wheel_n = np.select([kind == 0, kind == 1], [0.0, 14e3], road_n)
-    wheel_n = _moving_mean(wheel_n, 100)
-    # Noise of the acceleration as the 4 s smoothing of the target speed leaves it: ≈ 0.01.
-    noise = _moving_mean(rng.normal(0, 0.08, n), 80)
-    a = (wheel_n - road_n) / mass_kg + noise
-    for x in (v, a, grade):
-        x[rng.random(n) < gap_share] = np.nan
-    v[rng.random(n) < gap_share / 4] = 0.0
-    valid = np.isfinite(v) & np.isfinite(a) & np.isfinite(grade)
-    valid[rng.random(n) < gap_share / 4] = False
-    t = 1000.0 + np.arange(n, dtype=np.float64) * dt
-    return Track(
-        target_id="7",
-        vehicle_class="truck",
-        estimated=estimated,
-        start=0,
-        stop=n,
-        t_s=t,
-        speed_mps=v,
-        accel_mps2=a,
-        grade_pct=grade,
-        valid=valid,
-    )
-
-
 def _random_settings(rng: np.random.Generator) -> AnalysisSettings:
     """The defaults with the detectors' thresholds, the Kalman start and T varied."""
     base = AnalysisSettings()

@@ -179,42 +179,10 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
     mask = outer & coasting_kappa_gate(
         x[:, 0], x[:, 1], cs.kappa_min_per_m, cs.kappa_max_per_m, cs.max_abs_kappa_rate_per_m_s
     )
-    min_len = int(np.ceil(cs.min_duration_s / dt))
     half_rho_cda = 0.5 * rs.rho_kg_m3 * veh.drag_area_m2
-    lo_k, hi_k = -half_rho_cda / rs.plausible_mass_kg[0], -half_rho_cda / rs.plausible_mass_kg[1]
-    trim = round(rs.fit_tail_trim_s / dt)
-    cands: list[_Candidate] = []
-    for lo, hi in intervals(mask, min_len):
-        k_mean = float(np.nanmean(kappa[lo:hi]))
-        trend = _speed_trend_mps2(t[lo:hi], v[lo:hi])
-        held = abs(trend) < rs.hold_max_accel_mps2
-        plausible = bool(lo_k <= k_mean <= hi_k) and not held
-        fit_hi = hi - trim if hi < n and outer[hi] else hi
-        cands.append(
-            _Candidate(
-                lo=lo,
-                hi=hi,
-                fit_hi=max(fit_hi, lo + 1),
-                kappa_mean=k_mean,
-                plausible=plausible,
-                weight_mps=abs(trend) * (hi - lo) * dt,
-            )
-        )
-
-    # Events: each interval end re-decides the accepted set and refits the road load.
-    fits: list[tuple[int, RoadLoadFit, list[int]]] = []
-    for k, cand in enumerate(cands):
-        accepted = _consensus(cands[: k + 1], rs.consensus_rel_tol, rs.consensus_min_share)
-        if not accepted:
-            continue
-        idx = np.concatenate([np.arange(cands[j].lo, cands[j].fit_hi) for j in accepted])
-        fit = fit_road_load(v[idx], a[idx], g[idx], veh.g_mps2, rs, dt)
-        # A fit is an estimate only if its 95 % interval excludes a C_air of 0: one that does
-        # not says nothing about the mass (a C_air of 1e-7 1/m, i.e. 50 000 t, was reported
-        # on a 5 Hz radar, docs/accuracy.md).
-        if fit is not None and fit.c_air_per_m > Z95 * fit.c_air_sd_per_m:
-            # The estimate exists from the interval's last sample on.
-            fits.append((cand.hi - 1, fit, accepted))
+    runs = intervals(mask, int(np.ceil(cs.min_duration_s / dt)))
+    cands = _candidates(track, kappa, runs, outer, rs, dt, half_rho_cda)
+    fits = _road_load_fits(track, cands, rs, veh.g_mps2, dt)
 
     final_accepted = set(fits[-1][2]) if fits else set()
     coasts = []
@@ -287,6 +255,66 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
         full_power_intervals=tuple(fp_intervals),
         summary=summary,
     )
+
+
+def _candidates(
+    track: Track,
+    kappa: FloatArray,
+    runs: list[tuple[int, int]],
+    outer: BoolArray,
+    rs: RobustSettings,
+    dt: float,
+    half_rho_cda_kg_m: float,
+) -> list[_Candidate]:
+    """The coasting candidates of the runs [lo, hi) with their physics tests: a plausible
+    implied mass (through ``half_rho_cda_kg_m``) and a speed that is not held; ``outer`` marks
+    where the gates other than κ̂'s hold (a run that ends inside them has its tail trimmed)."""
+    t, v, n = track.t_s, track.speed_mps, track.n
+    lo_k = -half_rho_cda_kg_m / rs.plausible_mass_kg[0]
+    hi_k = -half_rho_cda_kg_m / rs.plausible_mass_kg[1]
+    trim = round(rs.fit_tail_trim_s / dt)
+    cands: list[_Candidate] = []
+    for lo, hi in runs:
+        k_mean = float(np.nanmean(kappa[lo:hi]))
+        trend = _speed_trend_mps2(t[lo:hi], v[lo:hi])
+        held = abs(trend) < rs.hold_max_accel_mps2
+        plausible = bool(lo_k <= k_mean <= hi_k) and not held
+        fit_hi = hi - trim if hi < n and outer[hi] else hi
+        cands.append(
+            _Candidate(
+                lo=lo,
+                hi=hi,
+                fit_hi=max(fit_hi, lo + 1),
+                kappa_mean=k_mean,
+                plausible=plausible,
+                weight_mps=abs(trend) * (hi - lo) * dt,
+            )
+        )
+    return cands
+
+
+def _road_load_fits(
+    track: Track, cands: list[_Candidate], rs: RobustSettings, g_mps2: float, dt: float
+) -> list[tuple[int, RoadLoadFit, list[int]]]:
+    """Events: each interval end re-decides the accepted set and refits the road load.
+
+    Returns (first sample of the estimate, the fit, the accepted candidates) per usable fit.
+    """
+    v, a, g = track.speed_mps, track.accel_mps2, track.grade_pct
+    fits: list[tuple[int, RoadLoadFit, list[int]]] = []
+    for k, cand in enumerate(cands):
+        accepted = _consensus(cands[: k + 1], rs.consensus_rel_tol, rs.consensus_min_share)
+        if not accepted:
+            continue
+        idx = np.concatenate([np.arange(cands[j].lo, cands[j].fit_hi) for j in accepted])
+        fit = fit_road_load(v[idx], a[idx], g[idx], g_mps2, rs, dt)
+        # A fit is an estimate only if its 95 % interval excludes a C_air of 0: one that does
+        # not says nothing about the mass (a C_air of 1e-7 1/m, i.e. 50 000 t, was reported
+        # on a 5 Hz radar, docs/accuracy.md).
+        if fit is not None and fit.c_air_per_m > Z95 * fit.c_air_sd_per_m:
+            # The estimate exists from the interval's last sample on.
+            fits.append((cand.hi - 1, fit, accepted))
+    return fits
 
 
 def _speed_trend_mps2(t_s: FloatArray, speed_mps: FloatArray) -> float:

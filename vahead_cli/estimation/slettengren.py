@@ -48,6 +48,7 @@ from vahead_cli.estimation.types import (
 from vahead_cli.frame.normalise import Track
 from vahead_cli.physics import (
     HIGHWAY_SPEED_MPS,
+    VehicleParams,
     critical_grade_pct,
     kappa_per_m,
     mass_from_kappa_kg,
@@ -155,34 +156,9 @@ def estimate_track_slettengren(
         v, a, g, valid, cfg.coast_max_grade_pct, cfg.coast_min_accel_mps2, cfg.coast_min_speed_mps
     )
     coast_ivs = intervals(coasting, _min_samples(cfg.coast_min_duration_s, dt))
-    # c_r in effect per sample: switched at the end of each interval from the new mass.
-    cr_now = np.full(n, veh.cr_light)
-    c_air = np.full(n, np.nan)
-    sum_phi_y = 0.0
-    sum_phi2 = 0.0
-    coasts: list[CoastingInterval] = []
-    for lo, hi in coast_ivs:
-        cr = float(cr_now[lo])
-        phi = -(v[lo:hi] ** 2)
-        y = specific_road_load_mps2(a[lo:hi], g[lo:hi], cr, veh.g_mps2)
-        cum_phi_y = sum_phi_y + np.cumsum(phi * y)
-        cum_phi2 = sum_phi2 + np.cumsum(phi * phi)
-        c_air[lo:hi] = cum_phi_y / cum_phi2
-        sum_phi_y, sum_phi2 = float(cum_phi_y[-1]), float(cum_phi2[-1])
-        # m = ρC_dA/(2 C_air), as the mass of a coast with κ = −C_air.
-        mass = mass_from_kappa_kg(-sum_phi_y / sum_phi2, veh.half_rho_cda_kg_m)
-        cr_now[hi:] = veh.cr_for_mass(mass)
-        out["coasting"][lo:hi] = 1.0
-        coasts.append(
-            CoastingInterval(
-                t_start_s=float(t[lo]),
-                t_end_s=float(t[hi - 1]),
-                kappa_mean=float(np.mean(y / v[lo:hi] ** 2)),
-                accepted=True,
-                mass_kg=mass,
-            )
-        )
-    c_air = with_last_finite_held(c_air)
+    c_air, cr_now, coasts = _coasting_c_air(track, coast_ivs, veh)
+    for c_lo, c_hi in coast_ivs:
+        out["coasting"][c_lo:c_hi] = 1.0
     with np.errstate(divide="ignore", invalid="ignore"):
         mass_track = np.where(c_air > 0, veh.half_rho_cda_kg_m / c_air, np.nan)
         load = specific_road_load_mps2(a, g, cr_now, veh.g_mps2)
@@ -230,6 +206,41 @@ def estimate_track_slettengren(
         full_power_intervals=tuple(fulls),
         summary=_summary(_last_finite(c_air), _last_finite(psi_track), cr_now[-1], veh.g_mps2),
     )
+
+
+def _coasting_c_air(
+    track: Track, coast_ivs: list[tuple[int, int]], veh: VehicleParams
+) -> tuple[FloatArray, FloatArray, list[CoastingInterval]]:
+    """C_air [1/m] by least squares over every coasting interval (held from its last value),
+    the c_r in effect per sample (switched at each interval's end from the new mass) and the
+    intervals' records."""
+    v, a, g, t = track.speed_mps, track.accel_mps2, track.grade_pct, track.t_s
+    cr_now = np.full(track.n, veh.cr_light)
+    c_air = np.full(track.n, np.nan)
+    sum_phi_y = 0.0
+    sum_phi2 = 0.0
+    coasts: list[CoastingInterval] = []
+    for lo, hi in coast_ivs:
+        cr = float(cr_now[lo])
+        phi = -(v[lo:hi] ** 2)
+        y = specific_road_load_mps2(a[lo:hi], g[lo:hi], cr, veh.g_mps2)
+        cum_phi_y = sum_phi_y + np.cumsum(phi * y)
+        cum_phi2 = sum_phi2 + np.cumsum(phi * phi)
+        c_air[lo:hi] = cum_phi_y / cum_phi2
+        sum_phi_y, sum_phi2 = float(cum_phi_y[-1]), float(cum_phi2[-1])
+        # m = ρC_dA/(2 C_air), as the mass of a coast with κ = −C_air.
+        mass = mass_from_kappa_kg(-sum_phi_y / sum_phi2, veh.half_rho_cda_kg_m)
+        cr_now[hi:] = veh.cr_for_mass(mass)
+        coasts.append(
+            CoastingInterval(
+                t_start_s=float(t[lo]),
+                t_end_s=float(t[hi - 1]),
+                kappa_mean=float(np.mean(y / v[lo:hi] ** 2)),
+                accepted=True,
+                mass_kg=mass,
+            )
+        )
+    return with_last_finite_held(c_air), cr_now, coasts
 
 
 def _summary(c_air_per_m: float, psi_mps2: float, cr: float, g_mps2: float) -> dict[str, object]:
