@@ -180,7 +180,7 @@ class RobustSettings:
         faster than the −0.35 m/s² acceleration gate, so a higher limit changes nothing.
     consensus_rel_tol
         Width of a κ̄ cluster, relative: 0.25 (as the thesis method's "close enough", see
-        detect.CoastingSettings.accept_rel_tol).
+        CoastingSettings.accept_rel_tol).
     consensus_min_share
         The coast is the least negative κ̄ cluster holding at least this share of the
         plausible candidates' vote: 0.35. Each candidate votes with its speed change |Δv|
