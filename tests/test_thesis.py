@@ -290,15 +290,15 @@ def test_kernel_kalman_step_equals_kalman_filter(t: float) -> None:
         gains_force=gain_table(kalman.block(1))[0],
         x0=np.zeros(4),
     )
-    filt = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -np.inf])
+    x = (0.0, 0.0, 0.0, 0.0, 0.0, -np.inf)
     scale = np.array([1e-4, 1e-5, 1e4, 1e3])
     for k in range(3000):
         y = np.array([-2e-4 + 3e-5 * rng.standard_normal(), 1.5e4 + 600 * rng.standard_normal()])
         if k % 500 == 7:
             y[1] = np.nan  # a dropout pauses both
         want = kf.step(y)
-        got = np.array(thesis._kalman_step(filt, inp, t, float(y[0]), float(y[1])))
-        np.testing.assert_allclose(got / scale, want / scale, rtol=0, atol=1e-11)
+        x, filtered = thesis._kalman_step(x, inp, t, float(y[0]), float(y[1]))
+        np.testing.assert_allclose(np.array(filtered) / scale, want / scale, rtol=0, atol=1e-11)
 
 
 @settings(max_examples=200, deadline=None)

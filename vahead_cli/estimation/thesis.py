@@ -244,29 +244,31 @@ def _signals(inp: ThesisInput, c: ThesisConstants, i: int, cr: float) -> tuple[f
     return load, kappa, fnom
 
 
+#: The filter state of a pass as scalars (kept in registers in the per-sample loop):
+#: [κ, κ̇, F_nom, Ḟ_nom] predicted, the measurement count, the running maximum of F̂_nom.
+FilterState = tuple[float, float, float, float, float, float]
+
+
 @jit
 def _kalman_step(
-    filt: FloatArray, inp: ThesisInput, dt: float, kappa: float, fnom: float
-) -> tuple[float, float, float, float]:
-    """One update and time step of both blocks (state in ``filt``); the filtered
-    [κ̂, κ̂̇, F̂_nom, F̂̇_nom], or NaN and the state held when a measurement is missing."""
+    x: FilterState, inp: ThesisInput, dt: float, kappa: float, fnom: float
+) -> tuple[FilterState, tuple[float, float, float, float]]:
+    """One update and time step of both blocks from state ``x``: the new state and the
+    filtered [κ̂, κ̂̇, F̂_nom, F̂̇_nom] — NaN, and the state held, when a measurement is
+    missing."""
     if not (math.isfinite(kappa) and math.isfinite(fnom)):
-        return np.nan, np.nan, np.nan, np.nan
-    count = int(filt[_COUNT])
+        return x, (np.nan, np.nan, np.nan, np.nan)
+    count = int(x[_COUNT])
     jk = min(count, inp.gains_kappa.shape[0] - 1)
     jf = min(count, inp.gains_force.shape[0] - 1)
-    filt[_COUNT] = count + 1
-    innovation = kappa - filt[_XK0]
-    k_f = filt[_XK0] + inp.gains_kappa[jk, 0] * innovation
-    k_r = filt[_XK1] + inp.gains_kappa[jk, 1] * innovation
-    innovation = fnom - filt[_XF0]
-    f_f = filt[_XF0] + inp.gains_force[jf, 0] * innovation
-    f_r = filt[_XF1] + inp.gains_force[jf, 1] * innovation
-    filt[_XK0] = k_f + dt * k_r
-    filt[_XK1] = k_r
-    filt[_XF0] = f_f + dt * f_r
-    filt[_XF1] = f_r
-    return k_f, k_r, f_f, f_r
+    innovation = kappa - x[_XK0]
+    k_f = x[_XK0] + inp.gains_kappa[jk, 0] * innovation
+    k_r = x[_XK1] + inp.gains_kappa[jk, 1] * innovation
+    innovation = fnom - x[_XF0]
+    f_f = x[_XF0] + inp.gains_force[jf, 0] * innovation
+    f_r = x[_XF1] + inp.gains_force[jf, 1] * innovation
+    state = (k_f + dt * k_r, k_r, f_f + dt * f_r, f_r, float(count + 1), x[_RMAX])
+    return state, (k_f, k_r, f_f, f_r)
 
 
 @jit
@@ -318,17 +320,18 @@ def _detect_pass(
     n = inp.speed_mps.size
     n_c = n_f = 0
     c_start = f_start = -1
+    x = (filt[0], filt[1], filt[2], filt[3], filt[4], filt[5])
     for i in range(start, n):
         # The state before this sample: after the last one of a run ending here.
-        before = (filt[0], filt[1], filt[2], filt[3], filt[4], filt[5])
+        before = x
         _, kappa, fnom = _signals(inp, c, i, cr)
-        filtered = _kalman_step(filt, inp, c.sample_time_s, kappa, fnom)
+        x, filtered = _kalman_step(x, inp, c.sample_time_s, kappa, fnom)
         out[KAPPA, i] = kappa
         out[KAPPA_FILTERED, i] = filtered[0]
         out[KAPPA_RATE, i] = filtered[1]
         out[F_NOMINAL, i] = filtered[2]
-        coast, full, rm = _sample_situations(inp, c, i, filtered, filt[_RMAX])
-        filt[_RMAX] = rm
+        coast, full, rm = _sample_situations(inp, c, i, filtered, x[_RMAX])
+        x = (x[0], x[1], x[2], x[3], x[4], rm)
         if coast:
             if c_start < 0:
                 c_start = i
@@ -347,6 +350,8 @@ def _detect_pass(
                 full_runs[n_f, 0], full_runs[n_f, 1] = f_start, i
                 n_f += 1
             f_start = -1
+    for q in range(6):
+        filt[q] = x[q]
     if c_start >= 0 and n - c_start >= c.coast_min_samples:
         coast_runs[n_c, 0], coast_runs[n_c, 1] = c_start, n
         coast_state[n_c, :] = filt
@@ -642,8 +647,12 @@ def estimate_track(track: Track, settings: AnalysisSettings) -> TrackResult:
     )
     out = np.empty((len(KERNEL_COLUMNS), track.n))
     coasts, fulls = thesis_kernel(inp, thesis_constants(settings, kalman.sample_time_s), out)
-    samples = empty_samples(track)
-    samples.update({name: out[row] for row, name in enumerate(KERNEL_COLUMNS)})
+    samples = {
+        "target_speed_mps": track.speed_mps.copy(),
+        "target_accel_mps2": track.accel_mps2.copy(),
+        "target_grade_pct": track.grade_pct.copy(),
+        **{name: out[row] for row, name in enumerate(KERNEL_COLUMNS)},
+    }
     return TrackResult(
         track=track,
         samples=samples,
