@@ -5,9 +5,13 @@ thesis and the robust method, once with the code of a base commit (checked out i
 temporary git worktree) and once with the working tree, and compares ``results.json`` and
 ``estimates.csv``: every number within ``--rtol`` relative (default 1e-9), every text equal.
 The run's version, input paths and the method's name (``vahead`` became ``robust``) are
-not compared. Prints one line per run and a closing count; exits 1 on any difference.
+not compared. In estimates.csv a difference below ``--column-floor`` (1e-12) of its column's
+largest magnitude is rounding, not a change: the file holds 10 significant digits, so a
+value near zero (a κ̇ of 1e-11 in a column of 1e-6) can differ relatively by 1e-8 when
+the same formula is evaluated in another order. Prints one line per run and a closing
+count; exits 1 on any difference.
 
-    python scripts/compare_runs.py --base b2fa387
+    python scripts/compare_runs.py --base e6630a1
 """
 
 from __future__ import annotations
@@ -67,11 +71,26 @@ def run_analyze(tree: Path, log: Path, method: str, out: Path) -> tuple[int, str
     return proc.returncode, proc.stderr.strip()
 
 
-def numbers_differ(a: float, b: float, rtol: float) -> bool:
-    """True when ``a`` and ``b`` are not equal within ``rtol`` (NaN equals NaN)."""
+def numbers_differ(a: float, b: float, rtol: float, atol: float = 0.0) -> bool:
+    """True when ``a`` and ``b`` differ by more than ``rtol`` relative and ``atol`` absolute
+    (NaN equals NaN)."""
     if math.isnan(a) or math.isnan(b):
         return not (math.isnan(a) and math.isnan(b))
-    return abs(a - b) > rtol * max(abs(a), abs(b), 1e-300)
+    return abs(a - b) > max(rtol * max(abs(a), abs(b), 1e-300), atol)
+
+
+def column_scales(rows: list[list[str]]) -> list[float]:
+    """The largest finite magnitude of each column (0 for text or empty columns)."""
+    scales = [0.0] * len(rows[0])
+    for row in rows[1:]:
+        for i, cell in enumerate(row[: len(scales)]):
+            try:
+                value = abs(float(cell))
+            except ValueError:
+                continue
+            if math.isfinite(value):
+                scales[i] = max(scales[i], value)
+    return scales
 
 
 def json_differences(a: Any, b: Any, rtol: float, where: str = "") -> Iterator[str]:
@@ -102,8 +121,9 @@ def json_differences(a: Any, b: Any, rtol: float, where: str = "") -> Iterator[s
         yield f"{where}: {a!r} vs {b!r}"
 
 
-def csv_differences(a: Path, b: Path, rtol: float) -> Iterator[str]:
-    """Every cell where two CSV files differ beyond ``rtol`` (empty cells must match)."""
+def csv_differences(a: Path, b: Path, rtol: float, floor: float) -> Iterator[str]:
+    """Every cell where two CSV files differ beyond ``rtol`` relative and ``floor`` of its
+    column's scale (empty cells must match)."""
     with a.open(newline="") as fa, b.open(newline="") as fb:
         rows_a, rows_b = list(csv.reader(fa)), list(csv.reader(fb))
     if rows_a[:1] != rows_b[:1]:
@@ -112,12 +132,13 @@ def csv_differences(a: Path, b: Path, rtol: float) -> Iterator[str]:
     if len(rows_a) != len(rows_b):
         yield f"{len(rows_a)} vs {len(rows_b)} rows"
     header = rows_a[0]
+    scales = column_scales(rows_a)
     for i, (ra, rb) in enumerate(zip(rows_a[1:], rows_b[1:], strict=False), start=2):
-        for name, x, y in zip(header, ra, rb, strict=False):
+        for name, x, y, scale in zip(header, ra, rb, scales, strict=False):
             if x == y:
                 continue
             try:
-                differs = numbers_differ(float(x), float(y), rtol)
+                differs = numbers_differ(float(x), float(y), rtol, floor * scale)
             except ValueError:
                 differs = True
             if differs:
@@ -125,7 +146,7 @@ def csv_differences(a: Path, b: Path, rtol: float) -> Iterator[str]:
                 break
 
 
-def compare_run(base_dir: Path, new_dir: Path, rtol: float) -> list[str]:
+def compare_run(base_dir: Path, new_dir: Path, rtol: float, floor: float) -> list[str]:
     """The differences between two run folders' results.json and estimates.csv."""
     found: list[str] = []
     base_doc = json.loads((base_dir / "results.json").read_text())
@@ -133,7 +154,7 @@ def compare_run(base_dir: Path, new_dir: Path, rtol: float) -> list[str]:
     found += [f"results.json{d}" for d in json_differences(base_doc, new_doc, rtol)]
     found += [
         f"estimates.csv {d}"
-        for d in csv_differences(base_dir / "estimates.csv", new_dir / "estimates.csv", rtol)
+        for d in csv_differences(base_dir / "estimates.csv", new_dir / "estimates.csv", rtol, floor)
     ]
     return found
 
@@ -142,6 +163,12 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--base", required=True, help="the commit to compare against")
     parser.add_argument("--rtol", type=float, default=1e-9, help="relative tolerance")
+    parser.add_argument(
+        "--column-floor",
+        type=float,
+        default=1e-12,
+        help="estimates.csv: differences below this share of a column's largest value are equal",
+    )
     parser.add_argument("--keep", type=Path, help="keep the run folders under this folder")
     args = parser.parse_args()
     work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="vahead-compare-"))
@@ -165,7 +192,7 @@ def main() -> int:
                 if rc_base != 0 or rc_new != 0:
                     diffs = [f"exit {rc_base} vs {rc_new}: {err_base[-200:]} | {err_new[-200:]}"]
                 else:
-                    diffs = compare_run(outs["base"], outs["new"], args.rtol)
+                    diffs = compare_run(outs["base"], outs["new"], args.rtol, args.column_floor)
                 compared += 1
                 failed += bool(diffs)
                 print(f"{'DIFF' if diffs else 'same'}  {name}")
@@ -176,7 +203,10 @@ def main() -> int:
             subprocess.run(
                 ["git", "worktree", "remove", "--force", str(base_tree)], cwd=ROOT, check=False
             )
-    print(f"{compared - failed} of {compared} runs equal within {args.rtol:g} relative")
+    print(
+        f"{compared - failed} of {compared} runs equal within {args.rtol:g} relative "
+        f"(estimates.csv: and {args.column_floor:g} of each column's scale)"
+    )
     return 1 if failed else 0
 
 

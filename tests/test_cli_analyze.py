@@ -44,17 +44,16 @@ def test_analyze_csv_writes_the_design_outputs(
     out = tmp_path / "run"
     res = vahead("analyze", str(drive_csv), "--method", method, "--out", str(out), cwd=tmp_path)
     assert res.returncode == 0, res.stderr
-    assert "target 17 (truck)" in res.stdout
-    if method == "robust":  # the mass and power intervals on screen, as in results.json
-        lo, hi = (
-            v / 1000
-            for v in json.loads((out / "results.json").read_text())["targets"][0][
-                "mass_kg_interval"
-            ]
-        )
-        assert f" t [{lo:.1f}–{hi:.1f} t], power " in res.stdout
+    row = next(line.split() for line in res.stdout.splitlines() if line.startswith("17 "))
+    assert row[1] == "truck"  # the console table: one line per heavy target
+    doc = json.loads((out / "results.json").read_text())
+    mass_t = doc["targets"][0]["mass_kg"] / 1000
+    assert row[4] == f"{mass_t:.1f}"
+    if method == "robust":  # the mass interval on screen, as in results.json
+        lo, hi = (v / 1000 for v in doc["targets"][0]["mass_kg_interval"])
+        assert row[5] == f"{lo:.1f}–{hi:.1f}"
     else:
-        assert " t, power " in res.stdout
+        assert row[5] == "—"
     doc = json.loads((out / "results.json").read_text())
     assert doc["schema"] == "vahead.results/1" and doc["method"] == method
     tgt = doc["targets"][0]
@@ -69,6 +68,18 @@ def test_analyze_csv_writes_the_design_outputs(
     # null before the first estimate: empty CSV fields, never a made-up 0
     assert table["mass_kg"].isna().iloc[0]
     assert (out / "report.html").exists() and (out / "figures").is_dir()
+
+
+def test_json_prints_only_the_summary_and_quiet_nothing(drive_csv: Path, tmp_path: Path) -> None:
+    res = vahead("analyze", str(drive_csv), "--json", "--out", str(tmp_path / "a"), cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    summary = json.loads(res.stdout)
+    doc = json.loads((tmp_path / "a" / "results.json").read_text())
+    assert [s["target_id"] for s in summary] == [t["target_id"] for t in doc["targets"]]
+    assert summary[0]["mass_kg"] == doc["targets"][0]["mass_kg"]
+    res = vahead("analyze", str(drive_csv), "--quiet", "--out", str(tmp_path / "q"), cwd=tmp_path)
+    assert res.returncode == 0 and res.stdout == "", res.stderr
+    assert (tmp_path / "q" / "results.json").is_file()
 
 
 def test_truth_gives_error_tables(drive_csv: Path, tmp_path: Path) -> None:

@@ -11,7 +11,8 @@ import pytest
 
 from vahead_cli.errors import VaheadError
 from vahead_cli.estimation.methods import get_estimator
-from vahead_cli.estimation.pipeline import DriveResult, analyze_frame, analyze_own
+from vahead_cli.estimation.pipeline import analyze_frame, analyze_own
+from vahead_cli.estimation.types import DriveResult
 from vahead_cli.prediction import PredictionSettings, predict_drive
 from vahead_cli.prediction.learn import learn_driver
 from vahead_cli.prediction.predict import (

@@ -13,7 +13,8 @@ import pytest
 
 from vahead_cli.errors import ResultsError
 from vahead_cli.estimation.methods import get_estimator
-from vahead_cli.estimation.pipeline import DriveResult, analyze_frame
+from vahead_cli.estimation.pipeline import analyze_frame
+from vahead_cli.estimation.types import DriveResult
 from vahead_cli.readers import read_drive
 from vahead_cli.runfolder.document import ResultsDocument
 from vahead_cli.runfolder.files import json_text

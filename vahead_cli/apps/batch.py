@@ -802,8 +802,8 @@ def _checked_options(options: BatchOptions) -> BatchOptions:
     VaheadError
         An unknown method, or a signal map, DBC or vehicle file that cannot be used.
     """
-    from vahead_cli.runfolder.vehicle import load_vehicle_file
     from vahead_cli.readers import load_signal_map
+    from vahead_cli.runfolder.vehicle import load_vehicle_file
 
     job = replace(options.job, method=method_name(options.job.method))
     if job.signal_map is not None:

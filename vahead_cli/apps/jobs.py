@@ -20,7 +20,7 @@ import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Final, Protocol
+from typing import Any, Protocol
 
 import numpy.typing as npt
 import pandas as pd
@@ -29,29 +29,22 @@ from vahead_cli.apps.options import DEFAULT_OPTIONS, JobOptions, detector_of, me
 from vahead_cli.apps.vehicle import with_vehicle
 from vahead_cli.errors import InputFileError, OutputError
 from vahead_cli.estimation.methods import get_estimator
-from vahead_cli.estimation.pipeline import (
-    AnalysisSettings,
-    DriveResult,
-    TrackEstimator,
-    analyze_frame,
-)
+from vahead_cli.estimation.pipeline import analyze_frame
+from vahead_cli.estimation.types import AnalysisSettings, DriveResult, TrackEstimator
 from vahead_cli.frame.drive import DriveFrame
+from vahead_cli.prediction import DrivePrediction, predict_drive
 from vahead_cli.readers import read_drive
 from vahead_cli.runfolder.document import ResultsDocument
 from vahead_cli.runfolder.files import check_run_dir
+from vahead_cli.runfolder.predictions import write_predictions
 from vahead_cli.runfolder.results import WrittenRun, write_run, write_side_files
 from vahead_cli.runfolder.truth import TruthDocument, load_truth
 from vahead_cli.runfolder.vehicle import OwnVehicle, load_vehicle_file
 
-#: The estimator registry's name of a method where it differs
-#: (:func:`vahead_cli.estimation.methods.get_estimator` knows the robust method as "vahead").
-_ESTIMATOR_NAMES: Final = {"robust": "vahead"}
-
 
 def estimator_of(method: str) -> TrackEstimator:
     """The track estimator of a method (:data:`~vahead_cli.apps.options.METHODS`)."""
-    canonical = method_name(method)
-    return get_estimator(_ESTIMATOR_NAMES.get(canonical, canonical))
+    return get_estimator(method)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -72,6 +65,8 @@ class RunFolder:
     #: Per-sample columns appended to estimates.csv, and warnings added to results.json.
     extra_columns: Mapping[str, npt.ArrayLike] = field(default_factory=dict)
     extra_warnings: tuple[str, ...] = ()
+    #: The truck ahead predicted over the road ahead (predictions.csv, climbs.csv; analyze).
+    prediction: DrivePrediction | None = None
     #: Further files of the folder: JSON documents and CSV tables by file name.
     documents: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     tables: Mapping[str, pd.DataFrame] = field(default_factory=dict)
@@ -181,6 +176,8 @@ def write_folder(out_dir: Path, folder: RunFolder) -> WrittenRun:
         extra_warnings=folder.extra_warnings,
     )
     write_side_files(out_dir, folder.documents, folder.tables)
+    if folder.prediction is not None:
+        write_predictions(out_dir, folder.prediction)
     if folder.truth_file is not None:
         copy_truth_samples(folder.truth_file, out_dir)
     return written
@@ -207,6 +204,7 @@ class AnalyzeJob:
         return [
             RunFolder(
                 result=result,
+                prediction=predict_drive(result),
                 method=method_name(self.method),
                 truth=self.truth,
                 truth_file=self.truth_file,

@@ -13,31 +13,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Final
 
-from vahead_cli.errors import VaheadError
+from vahead_cli.estimation.names import ALIASES, METHOD_NAMES, method_name
 
 if TYPE_CHECKING:
-    from vahead_cli.estimation.pipeline import AnalysisSettings
+    from vahead_cli.estimation.types import AnalysisSettings
 
-#: The estimation methods of ``--method``, the default first.
-METHODS: Final = ("robust", "thesis", "slettengren")
-#: Old method names that are still accepted, and the method each names.
-METHOD_ALIASES: Final = {"vahead": "robust"}
-
-
-def method_name(name: str) -> str:
-    """The method ``name`` stands for (``vahead`` → ``robust``).
-
-    Raises
-    ------
-    VaheadError
-        ``name`` is no method.
-    """
-    method = METHOD_ALIASES.get(name, name)
-    if method not in METHODS:
-        raise VaheadError(
-            f"unknown method {name!r}; available: {', '.join(METHODS)} (vahead = robust)"
-        )
-    return method
+#: The estimation methods of ``--method``, the default first, and their former names.
+METHODS: Final = METHOD_NAMES
+METHOD_ALIASES: Final = ALIASES
 
 
 def detector_of(method: str) -> str:
@@ -73,3 +56,13 @@ class JobOptions:
 
 #: The options of a job that is given none: the commands' defaults.
 DEFAULT_OPTIONS: Final = JobOptions()
+
+
+__all__ = [
+    "DEFAULT_OPTIONS",
+    "METHODS",
+    "METHOD_ALIASES",
+    "JobOptions",
+    "detector_of",
+    "method_name",
+]

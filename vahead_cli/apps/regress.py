@@ -56,7 +56,7 @@ from vahead_cli.apps.regress_junit import junit_bytes
 from vahead_cli.apps.text import metric_text, text_table
 from vahead_cli.apps.validation import validate_log
 from vahead_cli.errors import InputFileError, ResultsError, VaheadError
-from vahead_cli.estimation.pipeline import AnalysisSettings
+from vahead_cli.estimation.types import AnalysisSettings
 from vahead_cli.evaluate import (
     Confusion,
     detector_confusions,

@@ -17,7 +17,7 @@ determine (κ and F_w,max/m): it should move far less. :func:`finding` states wh
 
 With the robust method (``method="robust"``) a c_r variant is a *known* c_r: the centre of
 its c_r prior with the σ of a measured tyre
-(:func:`vahead_cli.estimation.estimators.known_priors`, as a
+(:func:`vahead_cli.estimation.types.known_priors`, as a
 vehicle file's ``cr``); its nominal level is its own prior (0.0075 ± 0.0015). C_d and A enter
 only the conversion of C_air into mass.
 """
@@ -38,14 +38,8 @@ from vahead_cli.apps.jobs import JobOutput, RunFolder, estimator_of, run_job
 from vahead_cli.apps.options import DEFAULT_OPTIONS, JobOptions, detector_of, method_name
 from vahead_cli.apps.text import text_table
 from vahead_cli.errors import MissingSignalError, VaheadError
-from vahead_cli.estimation.estimators import known_priors
-from vahead_cli.estimation.pipeline import (
-    AnalysisSettings,
-    DriveResult,
-    TrackResult,
-    analyze_frame,
-    analyze_own,
-)
+from vahead_cli.estimation.pipeline import analyze_frame, analyze_own
+from vahead_cli.estimation.types import AnalysisSettings, DriveResult, TrackResult, known_priors
 from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.physics import VehicleParams
 from vahead_cli.runfolder.files import check_run_dir

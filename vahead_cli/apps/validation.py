@@ -42,7 +42,8 @@ from vahead_cli.apps.jobs import JobOutput, RunFolder, estimator_of, run_job
 from vahead_cli.apps.options import DEFAULT_OPTIONS, METHODS, JobOptions, detector_of, method_name
 from vahead_cli.apps.text import text_table
 from vahead_cli.apps.vehicle import with_vehicle
-from vahead_cli.estimation.pipeline import AnalysisSettings, DriveResult, analyze_own
+from vahead_cli.estimation.pipeline import analyze_own
+from vahead_cli.estimation.types import AnalysisSettings, DriveResult
 from vahead_cli.evaluate import Confusion, detector_confusion, error_pct
 from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.physics import own_net_wheel_power_w

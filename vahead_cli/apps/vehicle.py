@@ -9,14 +9,13 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from vahead_cli.estimation.estimators import RobustSettings, known_priors
-from vahead_cli.estimation.pipeline import AnalysisSettings
+from vahead_cli.estimation.types import AnalysisSettings, RobustSettings, known_priors
 from vahead_cli.runfolder.vehicle import OwnVehicle
 
 
 def known_road_load(vehicle: OwnVehicle, robust: RobustSettings) -> RobustSettings:
     """The robust method's priors where the vehicle file knows the own truck
-    (:func:`~vahead_cli.estimation.estimators.known_priors` of the keys the file set)."""
+    (:func:`~vahead_cli.estimation.types.known_priors` of the keys the file set)."""
     return known_priors(robust, vehicle.params, vehicle.given)
 
 

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import click
 
-from vahead_cli.cli.common import JobArgs, fmt, job_options, print_target_summary, sample_drive
+from vahead_cli.cli.common import JobArgs, fmt, job_options, sample_drive
 
 
 @click.command("analyze")
@@ -25,13 +26,22 @@ from vahead_cli.cli.common import JobArgs, fmt, job_options, print_target_summar
     is_flag=True,
     help="Also run the Slettengren baseline into OUT/slettengren and print both side by side.",
 )
+@click.option("--quiet", is_flag=True, help="Print nothing on success (errors: one line, exit 2).")
+@click.option("--json", "as_json", is_flag=True, help="Print only the per-target summary, as JSON.")
 @job_options(
     default_out="vahead_out",
     vehicle_help="What is known of the vehicles ahead (TOML vehicle file, docs/validation.md: "
     "cd, front_area_m2, rho_kg_m3, cr), e.g. your own fleet's trucks in a platoon. Default: "
     "Table 4.1 and the robust method's priors.",
 )
-def command(logs: tuple[Path, ...], truth: Path | None, compare: bool, job: JobArgs) -> None:
+def command(
+    logs: tuple[Path, ...],
+    truth: Path | None,
+    compare: bool,
+    quiet: bool,
+    as_json: bool,
+    job: JobArgs,
+) -> None:
     """Estimate mass, power and critical grade of every vehicle ahead in LOGS.
 
     LOGS are one drive (several files are merged on time, e.g. the truck's CAN log with
@@ -41,6 +51,7 @@ def command(logs: tuple[Path, ...], truth: Path | None, compare: bool, job: JobA
     """
     from vahead_cli.apps.jobs import analyze_log
     from vahead_cli.apps.logs import truth_beside
+    from vahead_cli.report.console import summary_json, summary_lines
     from vahead_cli.runfolder.files import check_run_dir
 
     paths = list(logs) or [sample_drive()]
@@ -50,12 +61,16 @@ def command(logs: tuple[Path, ...], truth: Path | None, compare: bool, job: JobA
         truth = truth_beside(paths[0])
     run = analyze_log(paths, out_dir, options, truth=truth)
     doc = run.document
+    if as_json:
+        click.echo(json.dumps(summary_json(doc), allow_nan=False))
+        return
+    if quiet:
+        return
     click.echo(f"analysed {', '.join(str(p) for p in paths)} ({doc['drive']['duration_s']:.0f} s)")
     if options.vehicle_file is not None:
         click.echo(f"vehicles ahead: parameters of {options.vehicle_file}")
-    print_target_summary(doc["targets"])
-    for w in doc["warnings"]:
-        click.echo(f"warning: {w}")
+    for line in summary_lines(doc):
+        click.echo(line)
     if run.error_text:
         click.echo(run.error_text)
     click.echo(f"results in {out_dir}/")

@@ -24,9 +24,9 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from vahead_cli.estimation.pipeline import AnalysisSettings, TrackResult
 from vahead_cli.estimation.robust import Z95
-from vahead_cli.physics import HIGHWAY_SPEED_MPS, grade_to_rad
+from vahead_cli.estimation.types import AnalysisSettings, TrackResult
+from vahead_cli.physics import HIGHWAY_SPEED_MPS, sin_cos_grade
 from vahead_cli.prediction.model import PredictionSettings
 
 FloatArray = npt.NDArray[np.float64]
@@ -131,9 +131,9 @@ def learn_driver(
     if lumped is not None:
         c_air = np.where(np.isfinite(lumped.c_air_per_m), lumped.c_air_per_m, c_air)
         cr = np.where(np.isfinite(lumped.cr), lumped.cr, cr)
-    alpha = grade_to_rad(grade)
+    sin_a, cos_a = sin_cos_grade(grade)
     with np.errstate(invalid="ignore"):
-        coast_accel = -c_air * v * v - settings.g_mps2 * (cr * np.cos(alpha) + np.sin(alpha))
+        coast_accel = -c_air * v * v - settings.g_mps2 * (cr * cos_a + sin_a)
         descent = held & (coast_accel > settings.descent_push_mps2)
     hold = running_median(v, descent, set_speed + settings.hold_offset_default_mps)
     climb_power = np.full(v.shape, np.nan)
@@ -142,7 +142,7 @@ def learn_driver(
         # uphill below its set speed: it wants the speed back, so it gives what it has.
         p = v * (
             (1 + settings.inertia_factor) * a
-            + settings.g_mps2 * (np.sin(alpha) + lumped.cr * np.cos(alpha))
+            + settings.g_mps2 * (sin_a + lumped.cr * cos_a)
             + lumped.c_air_per_m * v * v
         )
         with np.errstate(invalid="ignore"):

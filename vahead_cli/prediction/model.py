@@ -29,7 +29,7 @@ import numpy as np
 import numpy.typing as npt
 
 from vahead_cli.errors import VaheadError
-from vahead_cli.physics import grade_to_rad
+from vahead_cli.physics import sin_cos_grade
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -263,10 +263,8 @@ def road_ahead(distance_m: FloatArray, grade_pct: FloatArray, step_m: float = 10
     n = max(int(np.floor((d[-1] - d[0]) / step_m)), 1)
     centres = d[0] + step_m * (np.arange(n) + 0.5)
     grid = np.interp(centres, d, g)
-    alpha = grade_to_rad(grid)
-    return RoadAhead(
-        start_m=float(d[0]), step_m=step_m, grade_pct=grid, sin_a=np.sin(alpha), cos_a=np.cos(alpha)
-    )
+    sin_a, cos_a = sin_cos_grade(grid)
+    return RoadAhead(start_m=float(d[0]), step_m=step_m, grade_pct=grid, sin_a=sin_a, cos_a=cos_a)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -462,12 +460,12 @@ def crawl_speed_mps(
     The closed form the integrator must converge to (bisection on the monotone balance; above
     the force cap's speed). NaN when the truck cannot move up the grade at all.
     """
-    alpha = float(grade_to_rad(grade_pct))
+    sin_grade, cos_grade = sin_cos_grade(float(grade_pct))
     c, cr, p = (
         float(np.asarray(x)) for x in (vehicle.c_air_per_m, vehicle.cr, vehicle.power_per_mass_w_kg)
     )
     g = settings.g_mps2
-    sin_a, cos_a = float(np.sin(alpha)), float(np.cos(alpha))
+    sin_a, cos_a = float(sin_grade), float(cos_grade)
 
     def surplus(v: float) -> float:
         return float(

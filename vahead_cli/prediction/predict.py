@@ -21,7 +21,7 @@ import numpy.typing as npt
 import pandas as pd
 
 from vahead_cli.errors import VaheadError
-from vahead_cli.estimation.pipeline import DriveResult, TrackResult
+from vahead_cli.estimation.types import DriveResult, TrackResult
 from vahead_cli.frame.normalise import ego_distance_m
 from vahead_cli.prediction.learn import LearnedDriver, TrackLumped, learn_driver, track_lumped
 from vahead_cli.prediction.model import (

@@ -16,7 +16,7 @@ import numpy.typing as npt
 import pandas as pd
 
 from vahead_cli.errors import VaheadError
-from vahead_cli.estimation.pipeline import DriveResult
+from vahead_cli.estimation.types import DriveResult
 from vahead_cli.prediction.predict import (
     PREDICTION_COLUMNS,
     DrivePrediction,

@@ -49,6 +49,8 @@ class RunInfo:
     #: ``duration_s``, ``source``, ``format``, ``signal_map``, ``start_time_ns``.
     drive: Mapping[str, Any] = field(default_factory=dict)
     warnings: tuple[str, ...] = ()
+    #: The truth file given with ``--truth`` (None without, or in older runs).
+    truth_file: str | None = None
 
     @classmethod
     def of(cls, doc: ResultsDocument) -> RunInfo:
@@ -62,6 +64,7 @@ class RunInfo:
             params=doc.params,
             drive=doc.drive,
             warnings=doc.warnings,
+            truth_file=doc.truth_file,
         )
 
 

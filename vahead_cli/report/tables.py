@@ -175,7 +175,7 @@ def error_tables(run: RunData) -> ErrorTables | None:
     elif run.validation is not None and set(run.truth) == {ANY_TARGET} and run.has_own_truth:
         source = "validation.json (own vehicle, CAN)"
     else:
-        source = "results.json truth"
+        source = run.info.truth_file or "results.json truth"
     return ErrorTables(
         targets=targets,
         intervals=intervals,

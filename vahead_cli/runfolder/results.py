@@ -18,7 +18,7 @@ import pandas as pd
 
 from vahead_cli import __version__
 from vahead_cli.errors import ResultsError
-from vahead_cli.estimation.pipeline import DriveResult, TrackResult
+from vahead_cli.estimation.types import DriveResult, TrackResult
 from vahead_cli.runfolder.document import (
     COMMON_KEYS,
     METHOD_FIELDS,

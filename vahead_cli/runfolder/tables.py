@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from vahead_cli.errors import ResultsError
-from vahead_cli.estimation.pipeline import SAMPLE_COLUMNS
+from vahead_cli.estimation.types import SAMPLE_COLUMNS
 
 #: estimates.csv columns every run has (DESIGN.md): the time, the target and the pipeline's
 #: per-sample columns, in that order.
