@@ -302,7 +302,7 @@ def evaluate(
     if rates_hz:
         frame = held_at_rates(frame, rates_hz)
     rows = []
-    for method in ("thesis", "vahead"):
+    for method in ("thesis", "robust"):
         res = analyze_frame(frame, settings, estimator=get_estimator(method))
         doc = results_document(res, method=method).to_json()
         for tgt in doc["targets"]:
@@ -373,7 +373,7 @@ def table(rows: list[dict[str, Any]], by_class: bool) -> str:
     head += ["median time to first estimate s", "median time to trusted s"]
     lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     for group in groups:
-        for method in ("thesis", "vahead"):
+        for method in ("thesis", "robust"):
             rs = [r for r in scored if r["method"] == method and group in ("all", r["class"])]
             if not rs:
                 continue

@@ -225,7 +225,12 @@ def test_task_replaces_an_old_folder_and_leaves_none_on_failure(
     (runs / "r" / "stale.txt").write_text("old")
     ok = run_log(_log_task(fleet / "truck1" / "a.csv", "a", "r", runs))
     assert ok["status"] == "ok"
-    assert sorted(p.name for p in (runs / "r").iterdir()) == ["estimates.csv", "results.json"]
+    assert sorted(p.name for p in (runs / "r").iterdir()) == [
+        "climbs.csv",
+        "estimates.csv",
+        "predictions.csv",
+        "results.json",
+    ]
 
     bad = run_log(_log_task(fleet / "truck2" / "empty.csv", "e", "e", runs))
     assert bad["status"] == "failed"

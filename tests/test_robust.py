@@ -136,9 +136,9 @@ def test_results_carry_the_robust_keys(tmp_path: Path) -> None:
 
     frame, _ = make_frame(BASE, duration_s=1200.0, noise=True)
     res = analyze_frame(frame, SETTINGS, estimator=ROBUST)
-    doc = write_run(tmp_path, res, method="vahead").document.to_json()
+    doc = write_run(tmp_path, res, method="robust").document.to_json()
     tgt = json.loads((tmp_path / "results.json").read_text())["targets"][0]
-    assert doc["method"] == "vahead" and tgt["method"] == "vahead"
+    assert doc["method"] == "robust" and tgt["method"] == "robust"
     for key in ("c_air", "c_r", "force_per_mass_max_mps2", "mass_kg_interval",
                 "max_power_w_interval", "trusted_from_s"):  # fmt: skip
         assert key in tgt
@@ -158,9 +158,9 @@ def test_intervals_cover_the_truth_on_simulated_drives_at_the_stated_rate(tmp_pa
     rows = []
     for sc in accuracy.scenarios(10, seed=7)[:6]:
         rows += accuracy.evaluate(tmp_path, replace(sc, duration_s=1500.0), 3)
-    robust = [r for r in rows if r["method"] == "vahead"]
-    mass = [r["mass_covered"] for r in robust if r["mass_covered"] is not None]
-    power = [r["power_covered"] for r in robust if r["power_covered"] is not None]
+    robust = [r for r in rows if r["method"] == "robust"]
+    mass = [r["mass_kg_cov90"] for r in robust if r["mass_kg_cov90"] is not None]
+    power = [r["max_power_w_cov90"] for r in robust if r["max_power_w_cov90"] is not None]
     assert len(mass) >= 8 and len(power) >= 8
     assert np.mean(mass) >= 0.7
     assert np.mean(power) >= 0.7

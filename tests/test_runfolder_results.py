@@ -30,7 +30,7 @@ def simulated(tmp_path_factory: pytest.TempPathFactory) -> tuple[DriveResult, Pa
     written = write_drive(simulate(load_scenario("short"), seed=3), folder / "d.mcap")
     assert written.truth_json is not None
     frame = read_drive([written.path])
-    return analyze_frame(frame, estimator=get_estimator("vahead")), written.truth_json
+    return analyze_frame(frame, estimator=get_estimator("robust")), written.truth_json
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +39,7 @@ def drive_result(simulated: tuple[DriveResult, Path]) -> DriveResult:
 
 
 def test_estimates_csv_is_what_pandas_writes(drive_result: DriveResult, tmp_path: Path) -> None:
-    run = write_run(tmp_path, drive_result, method="vahead")
+    run = write_run(tmp_path, drive_result, method="robust")
     table = drive_result.estimates_table()
     text = (tmp_path / "estimates.csv").read_bytes()
     assert text == table.to_csv(index=False, float_format="%.10g").encode("utf-8")
@@ -48,7 +48,7 @@ def test_estimates_csv_is_what_pandas_writes(drive_result: DriveResult, tmp_path
 
 
 def test_the_table_as_written_reads_as_the_file(drive_result: DriveResult, tmp_path: Path) -> None:
-    run = write_run(tmp_path, drive_result, method="vahead")
+    run = write_run(tmp_path, drive_result, method="robust")
     back = pd.read_csv(tmp_path / "estimates.csv", dtype={"target_id": "string"})
     assert list(run.estimates.columns) == list(back.columns)
     for name in back.columns:
@@ -65,13 +65,13 @@ def test_results_json_of_a_simulated_drive_reads_back_as_the_typed_document(
 ) -> None:
     result, truth_path = simulated
     truth = load_truth(truth_path)
-    run = write_run(tmp_path, result, method="vahead", truth=truth)
+    run = write_run(tmp_path, result, method="robust", truth=truth)
     back = read_results(tmp_path / "results.json")
     assert back == run.document
     assert (tmp_path / "results.json").read_text() == json_text(back.to_json())
     assert [t.target_id for t in back.targets] == [r.track.target_id for r in result.tracks]
     for target, res in zip(back.targets, result.tracks, strict=True):
-        assert target.method == "vahead" and "c_air" in target.method_keys
+        assert target.method == "robust" and "c_air" in target.method_keys
         assert target.t_start_s == res.track.t_s[0] and target.t_end_s == res.track.t_s[-1]
         measured = res.samples["critical_grade_pct_measured"]
         finite = measured[np.isfinite(measured)]
