@@ -1,0 +1,178 @@
+"""The own-vehicle observer against the simulator's truth (issue 22, docs/own_sensor.md)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from vahead_cli.estimation.own_sensor import (
+    OwnSensorResult,
+    OwnSignals,
+    OwnVehicleModel,
+    air_density_kg_m3,
+    observe_own,
+    own_signals_available,
+    own_signals_from_frame,
+)
+from vahead_cli.frame.drive import DriveFrame
+from vahead_cli.readers import read_drive
+from vahead_cli.simulate import simulate, write_drive
+from vahead_cli.simulate.scenario import scenario_from_dict
+from vahead_cli.simulate.simulation import SimulatedDrive
+
+#: 20 min of the thesis road without traffic, so the own truck drives on its own.
+BASE: dict[str, Any] = {
+    "base": "thesis",
+    "duration_s": 1200.0,
+    "traffic": {"cut_ins": 0, "slow_vehicles": 0},
+}
+
+
+def _drive(tmp_path: Path, changes: dict[str, Any], seed: int) -> tuple[SimulatedDrive, DriveFrame]:
+    scenario = scenario_from_dict({**BASE, **changes}, where="test")
+    drive = simulate(scenario, seed=seed)
+    written = write_drive(drive, tmp_path / "drive.csv")
+    return drive, read_drive([written.path])
+
+
+def _true_model(drive: SimulatedDrive) -> OwnVehicleModel:
+    """The own truck's parameters as a vehicle file would give them (c_r at 80 km/h)."""
+    own = drive.scenario.own
+    return OwnVehicleModel(
+        drag_area_m2=own.cd * own.front_area_m2,
+        drag_area_sd_m2=0.03 * own.cd * own.front_area_m2,
+        drag_area_known=True,
+        cr=own.cr0 * (1.0 + own.cr_speed_slope_spm * 80.0 / 3.6),
+        cr_sd=0.0003,
+        driveline_efficiency=own.driveline_efficiency,
+        driveline_efficiency_sd=0.01,
+        rho_kg_m3=drive.scenario.environment.rho_kg_m3,
+        g_mps2=9.818,
+    )
+
+
+def _map_error_truth(drive: SimulatedDrive, signals: OwnSignals) -> tuple[np.ndarray, np.ndarray]:
+    """True grade − map grade [%] per map sample, on the log's distance axis."""
+    topic = drive.map_topic
+    k = np.minimum(topic.t_ns // round(drive.dt_s * 1e9), len(drive.own.position_m) - 1)
+    x = drive.own.position_m[k]
+    first = signals.distance_m[np.isfinite(signals.distance_m)][0]
+    return x - x[0] + first, drive.road.grade_at(x) - topic.fields["grade_pct"]
+
+
+def _smoothed(x: np.ndarray, values: np.ndarray, at: np.ndarray, length_m: float) -> np.ndarray:
+    """Centred box mean of ``values`` over ``length_m`` at ``at`` (the truth, smoothed alike)."""
+    order = np.argsort(x)
+    xs, cum = x[order], np.concatenate([[0.0], np.cumsum(values[order])])
+    lo = np.searchsorted(xs, at - length_m / 2)
+    hi = np.searchsorted(xs, at + length_m / 2)
+    with np.errstate(invalid="ignore"):
+        return np.where(hi > lo, (cum[hi] - cum[lo]) / np.maximum(hi - lo, 1), np.nan)
+
+
+def _grade_errors(
+    drive: SimulatedDrive, signals: OwnSignals, result: OwnSensorResult
+) -> tuple[float, float, float]:
+    """RMS of the true (drive-mean free) correction, RMS error, fraction within 1σ."""
+    x, truth = _map_error_truth(drive, signals)
+    g = result.grade
+    true_smooth = _smoothed(x, truth, g.distance_m, 1000.0)
+    ok = np.isfinite(g.correction_pct) & np.isfinite(true_smooth)
+    true_c = true_smooth[ok] - np.mean(true_smooth[ok])
+    err = g.correction_pct[ok] - true_c
+    within = float(np.mean(np.abs(err) <= g.sd_pct[ok]))
+    return float(np.sqrt(np.mean(true_c**2))), float(np.sqrt(np.mean(err**2))), within
+
+
+def test_grade_correction_matches_a_map_bias_along_the_road(tmp_path: Path) -> None:
+    drive, frame = _drive(tmp_path, {"sensors": {"map_bias_pct": 0.3}}, seed=3)
+    assert own_signals_available(frame)
+    signals = own_signals_from_frame(frame)
+    model = _true_model(drive)
+    offline = observe_own(signals, model)
+    bias_rms, err_rms, within = _grade_errors(drive, signals, offline)
+    assert bias_rms > 0.15
+    assert err_rms < 0.45 * bias_rms
+    assert within > 0.9
+    causal = observe_own(signals, model, causal=True)
+    _, causal_rms, _ = _grade_errors(drive, signals, causal)
+    assert causal_rms < 0.8 * bias_rms
+    # without a vehicle file (Table 4.1 priors) the constant own-parameter error is removed
+    _, prior_rms, _ = _grade_errors(drive, signals, observe_own(signals))
+    assert prior_rms < 0.5 * bias_rms
+    # braking samples never count
+    assert not np.any(offline.known & (signals.brake_active > 0.5))
+
+
+def _true_wind(drive: SimulatedDrive, t_s: np.ndarray, window_s: float) -> np.ndarray:
+    return _smoothed(drive.t_s, drive.own.wind_mps, t_s, window_s)
+
+
+def test_head_wind_and_front_within_the_uncertainty(tmp_path: Path) -> None:
+    env = {
+        "wind_mean_mps": 4.0,
+        "front_time_s": 600.0,
+        "front_wind_change_mps": -3.0,
+        "front_temperature_change_c": -6.0,
+        "front_pressure_change_pa": 200.0,
+    }
+    drive, frame = _drive(tmp_path, {"environment": env}, seed=5)
+    signals = own_signals_from_frame(frame)
+    air = observe_own(signals, _true_model(drive)).air
+    ok = np.isfinite(air.wind_mps)
+    truth = _true_wind(drive, air.t_s, 60.0)
+    err = air.wind_mps[ok] - truth[ok]
+    within = np.abs(err) <= air.wind_sd_mps[ok]
+    assert np.mean(within) > 0.68
+    before = ok & (air.t_s < 500.0)
+    after = ok & (air.t_s > 800.0)
+    assert np.median(air.wind_mps[before]) == pytest.approx(4.0, abs=1.0)
+    assert np.median(air.wind_mps[after]) == pytest.approx(1.0, abs=1.0)
+    assert air.rho_source == "prior"
+
+
+def _with_ambient(drive: SimulatedDrive, frame: DriveFrame) -> DriveFrame:
+    """The frame with the temperature and pressure the simulator's air had (as an AMB PGN)."""
+    env = drive.scenario.environment
+    t = frame.t_s
+    f = np.array([env.front_fraction(x) for x in t])
+    data = frame.data.copy()
+    data["ambient_temperature_c"] = env.temperature_c + f * env.front_temperature_change_c
+    data["ambient_pressure_pa"] = env.pressure_pa + f * env.front_pressure_change_pa
+    return replace(frame, data=data)
+
+
+def test_rho_from_temperature_and_pressure_is_exact(tmp_path: Path) -> None:
+    env = {
+        "front_time_s": 300.0,
+        "front_temperature_change_c": -8.0,
+        "front_pressure_change_pa": 300.0,
+    }
+    drive, frame = _drive(tmp_path, {"duration_s": 600.0, "environment": env}, seed=7)
+    signals = own_signals_from_frame(_with_ambient(drive, frame))
+    air = observe_own(signals, _true_model(drive)).air
+    assert air.rho_source == "ambient"
+    ok = np.isfinite(air.rho_kg_m3)
+    env_truth = drive.scenario.environment
+    truth = np.array([env_truth.rho_at_kg_m3(t) for t in air.t_s[ok]])
+    np.testing.assert_allclose(air.rho_kg_m3[ok], truth, rtol=1e-6)
+    assert np.all(air.rho_sd_kg_m3[ok] == 0.0)
+    assert air_density_kg_m3(15.0, 101325.0) == pytest.approx(1.2250, abs=1e-4)
+
+
+def test_rho_from_the_air_term_with_known_drag_area(tmp_path: Path) -> None:
+    drive, frame = _drive(
+        tmp_path, {"environment": {"wind_mean_mps": 0.0, "temperature_c": -5.0}}, seed=11
+    )
+    signals = own_signals_from_frame(frame)
+    air = observe_own(signals, _true_model(drive)).air
+    rho_true = drive.scenario.environment.rho_kg_m3
+    ok = np.isfinite(air.rho_air_term_kg_m3)
+    assert np.mean(ok) > 0.5
+    assert np.median(air.rho_air_term_kg_m3[ok]) == pytest.approx(rho_true, rel=0.04)
+    # unknown C_dA: no ρ from the air term
+    assert np.all(np.isnan(observe_own(signals).air.rho_air_term_kg_m3))
