@@ -301,7 +301,7 @@ def test_signal_map_can_entries_are_checked(tmp_path: Path, drive: SimulatedDriv
         (
             'message = "Nope"\nsignal = "X"',
             "message = 'Nope' is in none of the CAN databases; they hold: "
-            "vahead's j1939_vahead.dbc: CCVS1, CVW, EBC1, EC1",
+            "vahead's j1939_vahead.dbc: AMB, CCVS1, CVW, EBC1, EC1",
         ),
         (
             'message = "CCVS1"\nsignal = "Speed"',

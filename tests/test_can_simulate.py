@@ -150,7 +150,7 @@ def test_bad_can_input_exits_2_with_one_line(
     code = _run(["analyze", str(mf4), mcap, "--map", str(smap), "--out", str(tmp_path / "o")])
     err = _one_line_error(capsys, code)
     assert "message = 'VehSpd' is in none of the CAN databases" in err
-    assert "vahead's j1939_vahead.dbc: CCVS1, CVW, EBC1" in err
+    assert "vahead's j1939_vahead.dbc: AMB, CCVS1, CVW, EBC1" in err
 
     no_ec1 = tmp_path / "no_ec1.blf"
     drive = simulate(load_scenario(str(written / "s.toml")), seed=2)  # the drive of the MCAP

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import can
+import cantools
 import numpy as np
 import pytest
 
@@ -21,6 +22,7 @@ from vahead_cli.estimation.own_sensor import (
 from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.readers import read_drive
 from vahead_cli.simulate import simulate, write_drive
+from vahead_cli.simulate.can import dbc_path, own_can_frames
 from vahead_cli.simulate.scenario import scenario_from_dict
 from vahead_cli.simulate.simulation import SimulatedDrive
 
@@ -135,31 +137,76 @@ def test_head_wind_and_front_within_the_uncertainty(tmp_path: Path) -> None:
     assert air.rho_source == "prior"
 
 
-def _with_ambient(drive: SimulatedDrive, frame: DriveFrame) -> DriveFrame:
-    """The frame with the temperature and pressure the simulator's air had (as an AMB PGN)."""
+#: AMB (PGN 65269) every second, as trucks send it (J1939-71: 1 s).
+AMB_PERIOD_NS = 1_000_000_000
+
+
+def _write_bus_with_ambient(drive: SimulatedDrive, path: Path) -> None:
+    """The own J1939 bus (simulate/can.py) plus AMB frames carrying the simulator's air."""
     env = drive.scenario.environment
-    t = frame.t_s
-    f = np.array([env.front_fraction(x) for x in t])
-    data = frame.data.copy()
-    data["ambient_temperature_c"] = env.temperature_c + f * env.front_temperature_change_c
-    data["ambient_pressure_pa"] = env.pressure_pa + f * env.front_pressure_change_pa
-    return replace(frame, data=data)
+    db = cantools.database.load_file(str(dbc_path()))
+    amb = db.get_message_by_name("AMB")
+    frames = own_can_frames(drive)
+    messages = [
+        (int(t), int(i), bytes(d))
+        for t, i, d in zip(frames.t_ns.tolist(), frames.can_id.tolist(), frames.data, strict=True)
+    ]
+    for t_ns in range(0, round(drive.duration_s * 1e9), AMB_PERIOD_NS):
+        f = env.front_fraction(t_ns / 1e9)
+        payload = amb.encode(
+            {
+                "BarometricPressure": (env.pressure_pa + f * env.front_pressure_change_pa) / 1e3,
+                "CabInteriorTemperature": 20.0,
+                "AmbientAirTemperature": env.temperature_c + f * env.front_temperature_change_c,
+                "EngineAirInletTemperature": 20.0,
+                "RoadSurfaceTemperature": 5.0,
+            }
+        )
+        messages.append((t_ns, amb.frame_id, payload))
+    writer = can.BLFWriter(str(path))
+    start_s = drive.start_time_ns / 1e9
+    try:
+        for t_ns, can_id, payload in sorted(messages, key=lambda m: m[0]):
+            writer.on_message_received(
+                can.Message(
+                    timestamp=start_s + t_ns / 1e9,
+                    arbitration_id=can_id,
+                    is_extended_id=True,
+                    data=payload,
+                    channel=0,
+                )
+            )
+    finally:
+        writer.stop()
 
 
-def test_rho_from_temperature_and_pressure_is_exact(tmp_path: Path) -> None:
+def test_rho_from_temperature_and_pressure_on_the_j1939_bus(tmp_path: Path) -> None:
     env = {
-        "front_time_s": 300.0,
+        "front_time_s": 200.0,
         "front_temperature_change_c": -8.0,
         "front_pressure_change_pa": 300.0,
     }
-    drive, frame = _drive(tmp_path, {"duration_s": 600.0, "environment": env}, seed=7)
-    signals = own_signals_from_frame(_with_ambient(drive, frame))
+    scenario = scenario_from_dict(
+        {**BASE, "duration_s": 400.0, "environment": env, "own": {"max_torque_nm": 2900.0}},
+        where="test",
+    )
+    drive = simulate(scenario, seed=7)
+    mcap = write_drive(drive, tmp_path / "drive.mcap").path
+    bus = tmp_path / "bus.blf"
+    _write_bus_with_ambient(drive, bus)
+    frame = read_drive([bus, mcap])
+    assert frame.has("ambient_temperature_c") and frame.has("ambient_pressure_pa")
+    signals = own_signals_from_frame(frame)
     air = observe_own(signals, _true_model(drive)).air
     assert air.rho_source == "ambient"
     ok = np.isfinite(air.rho_kg_m3)
-    env_truth = drive.scenario.environment
-    truth = np.array([env_truth.rho_at_kg_m3(t) for t in air.t_s[ok]])
-    np.testing.assert_allclose(air.rho_kg_m3[ok], truth, rtol=1e-6)
+    # exact: the ideal gas of what the bus carried
+    t_k = np.interp(air.t_s[ok], frame.t_s, signals.ambient_temperature_c) + 273.15
+    p_pa = np.interp(air.t_s[ok], frame.t_s, signals.ambient_pressure_pa)
+    np.testing.assert_allclose(air.rho_kg_m3[ok], p_pa / (287.05 * t_k), rtol=1e-12)
+    # and the simulator's air within the bus's resolution (0.5 kPa, 1/32 °C)
+    truth = np.array([drive.scenario.environment.rho_at_kg_m3(t) for t in air.t_s[ok]])
+    np.testing.assert_allclose(air.rho_kg_m3[ok], truth, rtol=3e-3)
     assert np.all(air.rho_sd_kg_m3[ok] == 0.0)
     assert air_density_kg_m3(15.0, 101325.0) == pytest.approx(1.2250, abs=1e-4)
 

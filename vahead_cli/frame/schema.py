@@ -163,6 +163,24 @@ COLUMNS: Final[tuple[Column, ...]] = (
         meaning="actual torque as percent of reference",
         plausible=(-125.0, 125.0),
     ),
+    Column(
+        name="ambient_temperature_c",
+        unit="°C",
+        kind="float",
+        required="no",
+        align="linear",
+        meaning="outside air temperature (J1939 AMB, PGN 65269, SPN 171)",
+        plausible=(-60.0, 60.0),
+    ),
+    Column(
+        name="ambient_pressure_pa",
+        unit="Pa",
+        kind="float",
+        required="no",
+        align="linear",
+        meaning="barometric pressure (J1939 AMB, PGN 65269, SPN 108)",
+        plausible=(50_000.0, 110_000.0),
+    ),
 )
 
 COLUMN_BY_NAME: Final[dict[str, Column]] = {c.name: c for c in COLUMNS}

@@ -17,6 +17,8 @@ ego_brake_active               CCVS1 SPN 597 brake switch = 1, or EBC1 (61441)  
                                SPN 1121 EBS brake switch = 1, or ERC1 (61440)
                                SPN 520 actual retarder percent torque ≠ 0
 ego_mass_kg                    CVW (65136) SPN 1760 gross combination weight     kg
+ambient_temperature_c          AMB (65269) SPN 171 ambient air temperature       °C
+ambient_pressure_pa            AMB SPN 108 barometric pressure                   kPa × 1000
 =============================  ================================================  =========
 
 SPN 513 and 514 are *indicated* torques, as percent of the engine's reference torque SPN 544
@@ -84,6 +86,13 @@ COMBINATION_WEIGHT: Final = J1939Parameter(
     group="CVW", pgn=65136, spn=1760, signal="GrossCombinationVehicleWeight", unit="kg"
 )
 
+AMBIENT_TEMPERATURE: Final = J1939Parameter(
+    group="AMB", pgn=65269, spn=171, signal="AmbientAirTemperature", unit="°C"
+)
+BAROMETRIC_PRESSURE: Final = J1939Parameter(
+    group="AMB", pgn=65269, spn=108, signal="BarometricPressure", unit="kPa"
+)
+
 
 @dataclass(frozen=True, kw_only=True)
 class BuiltinRule:
@@ -125,6 +134,11 @@ BUILTIN_RULES: Final[tuple[BuiltinRule, ...]] = (
         active=("on", "on", "nonzero"),
     ),
     BuiltinRule(name="ego_mass_kg", rule="linear", inputs=(COMBINATION_WEIGHT,)),
+    BuiltinRule(name="ambient_temperature_c", rule="linear", inputs=(AMBIENT_TEMPERATURE,)),
+    # kPa -> Pa
+    BuiltinRule(
+        name="ambient_pressure_pa", rule="linear", inputs=(BAROMETRIC_PRESSURE,), divisor=0.001
+    ),
 )
 
 BUILTIN_BY_NAME: Final[dict[str, BuiltinRule]] = {r.name: r for r in BUILTIN_RULES}
