@@ -8,6 +8,7 @@ from typing import Any
 import can
 import cantools
 import numpy as np
+import pandas as pd
 import pytest
 
 from vahead_cli.estimation.own_sensor import (
@@ -16,10 +17,12 @@ from vahead_cli.estimation.own_sensor import (
     OwnVehicleModel,
     air_density_kg_m3,
     observe_own,
+    own_model_from_params,
     own_signals_available,
     own_signals_from_frame,
 )
 from vahead_cli.frame.drive import DriveFrame
+from vahead_cli.physics import VehicleParams
 from vahead_cli.readers import read_drive
 from vahead_cli.simulate import simulate, write_drive
 from vahead_cli.simulate.can import dbc_path, own_can_frames
@@ -223,3 +226,33 @@ def test_rho_from_the_air_term_with_known_drag_area(tmp_path: Path) -> None:
     assert np.median(air.rho_air_term_kg_m3[ok]) == pytest.approx(rho_true, rel=0.04)
     # unknown C_dA: no ρ from the air term
     assert np.all(np.isnan(observe_own(signals).air.rho_air_term_kg_m3))
+
+
+def test_csv_ambient_columns_and_a_log_without_the_own_can(tmp_path: Path) -> None:
+    """The CSV built-in map reads the optional ambient columns; without the own CAN signals
+    the observer is not available."""
+    scenario = scenario_from_dict({**BASE, "duration_s": 120.0}, where="test")
+    drive = simulate(scenario, seed=2)
+    path = write_drive(drive, tmp_path / "drive.csv").path
+    table = pd.read_csv(path)
+    table["ambient_temperature_c"] = -10.0
+    table["ambient_pressure_pa"] = 99_000.0
+    table.to_csv(path, index=False)
+    frame = read_drive([path])
+    signals = own_signals_from_frame(frame)
+    assert np.allclose(signals.ambient_temperature_c, -10.0)
+    rho = observe_own(signals).air.rho_kg_m3
+    assert np.nanmax(np.abs(rho - 99_000.0 / (287.05 * 263.15))) < 1e-12
+    stripped = table.drop(columns=["ego_engine_torque_nm", "ego_mass_kg"])
+    stripped.to_csv(tmp_path / "no_can.csv", index=False)
+    assert not own_signals_available(read_drive([tmp_path / "no_can.csv"]))
+
+
+def test_model_from_the_vehicle_file() -> None:
+    params = VehicleParams(cd=0.6, front_area_m2=10.0, driveline_efficiency=0.92)
+    known = own_model_from_params(params, frozenset({"cd", "front_area_m2"}))
+    assert known.drag_area_known and known.drag_area_m2 == pytest.approx(6.0)
+    assert known.drag_area_sd_m2 == pytest.approx(0.18)
+    assert known.driveline_efficiency_sd == OwnVehicleModel().driveline_efficiency_sd
+    prior = own_model_from_params(VehicleParams(), frozenset())
+    assert not prior.drag_area_known and prior.drag_area_sd_m2 == pytest.approx(1.4)

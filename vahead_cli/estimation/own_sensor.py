@@ -307,16 +307,34 @@ def _grade_behind_pct(signals: OwnSignals, model: OwnVehicleModel) -> tuple[Floa
     return centre, np.where(np.isfinite(centre), grade, np.nan)
 
 
-def air_force_per_mass_mps2(
+@dataclass(frozen=True, kw_only=True)
+class OwnBalance:
+    """The own vehicle's longitudinal balance per sample (NaN where the force is unknown)."""
+
+    #: Wheel force per mass F/m [m/s²].
+    force_mps2: FloatArray
+    #: D = F/m − a − g(sin α_map + c_r cos α) [m/s²]: the air term plus grade error and noise.
+    air_mps2: FloatArray
+    #: Travelled distance of the mass centre [m] (``ego_distance_m`` − L/2).
+    centre_m: FloatArray
+    #: Where the own force is known and the sample counts.
+    known: BoolArray
+
+
+def own_balance(
     signals: OwnSignals, model: OwnVehicleModel, settings: OwnSensorSettings
-) -> tuple[FloatArray, FloatArray, BoolArray]:
-    """D = F/m − a − g(sin α_map + c_r cos α) [m/s²] (the air term plus grade error and
-    noise), the mass-centre distance [m], and where it is known."""
+) -> OwnBalance:
+    """Wheel force and air force per mass of the own vehicle, per sample (module docstring)."""
     force, known = own_force_per_mass_mps2(signals, model, settings)
     centre, grade = _grade_behind_pct(signals, model)
     known = known & np.isfinite(grade)
     load = specific_road_load_mps2(signals.accel_mps2, grade, model.cr, model.g_mps2)
-    return np.where(known, force - load, np.nan), centre, known
+    return OwnBalance(
+        force_mps2=np.where(known, force, np.nan),
+        air_mps2=np.where(known, force - load, np.nan),
+        centre_m=centre,
+        known=known,
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -451,12 +469,13 @@ def _air_density(signals: OwnSignals, model: OwnVehicleModel) -> tuple[FloatArra
 
 def air_estimate(
     signals: OwnSignals,
+    balance: OwnBalance,
     model: OwnVehicleModel,
     settings: OwnSensorSettings,
     causal: bool,
 ) -> AirEstimate:
     """Head wind, air speed and ρ over time from the air force per mass (module docstring)."""
-    d, _, known = air_force_per_mass_mps2(signals, model, settings)
+    d, known = balance.air_mps2, balance.known
     rho, rho_sd, source = _air_density(signals, model)
     t = signals.t_s
     v = np.where(known, signals.speed_mps, np.nan)
@@ -472,7 +491,7 @@ def air_estimate(
     w_air2 = win(air2, settings.noise_correlation_s)
     w_v = win(v, settings.noise_correlation_s)
     w_d = win(d, settings.noise_correlation_s)
-    w_force = win(own_force_per_mass_mps2(signals, model, settings)[0], settings.time_bin_s)
+    w_force = win(balance.force_mps2, settings.time_bin_s)
     # ρ itself is a measurement (or the prior): taken at the bin centres, not averaged.
     rho_at = np.interp(w_v.centre, t, rho)
     rho_sd_at = np.interp(w_v.centre, t, rho_sd)
@@ -545,15 +564,16 @@ def observe_own(
     """
     model = model or OwnVehicleModel()
     settings = settings or OwnSensorSettings()
-    d, centre, known = air_force_per_mass_mps2(signals, model, settings)
+    balance = own_balance(signals, model, settings)
+    known = balance.known
     rho, _, _ = _air_density(signals, model)
     v = signals.speed_mps
     with np.errstate(invalid="ignore"):
-        residual = d - rho * model.drag_area_m2 * v * v / (2.0 * signals.mass_kg)
+        residual = balance.air_mps2 - rho * model.drag_area_m2 * v * v / (2.0 * signals.mass_kg)
     residual = np.where(known, residual, np.nan)
     return OwnSensorResult(
-        grade=grade_correction(residual, centre, model, settings, causal),
-        air=air_estimate(signals, model, settings, causal),
+        grade=grade_correction(residual, balance.centre_m, model, settings, causal),
+        air=air_estimate(signals, balance, model, settings, causal),
         residual_mps2=residual,
         known=known,
         causal=causal,
