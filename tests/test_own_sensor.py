@@ -1,0 +1,258 @@
+"""The own-vehicle observer against the simulator's truth (issue 22, docs/own_sensor.md)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import can
+import cantools
+import numpy as np
+import pandas as pd
+import pytest
+
+from vahead_cli.estimation.own_sensor import (
+    OwnSensorResult,
+    OwnSignals,
+    OwnVehicleModel,
+    air_density_kg_m3,
+    observe_own,
+    own_model_from_params,
+    own_signals_available,
+    own_signals_from_frame,
+)
+from vahead_cli.frame.drive import DriveFrame
+from vahead_cli.physics import VehicleParams
+from vahead_cli.readers import read_drive
+from vahead_cli.simulate import simulate, write_drive
+from vahead_cli.simulate.can import dbc_path, own_can_frames
+from vahead_cli.simulate.scenario import scenario_from_dict
+from vahead_cli.simulate.simulation import SimulatedDrive
+
+#: 20 min of the thesis road without traffic, so the own truck drives on its own.
+BASE: dict[str, Any] = {
+    "base": "thesis",
+    "duration_s": 1200.0,
+    "traffic": {"cut_ins": 0, "slow_vehicles": 0},
+}
+
+
+def _drive(tmp_path: Path, changes: dict[str, Any], seed: int) -> tuple[SimulatedDrive, DriveFrame]:
+    scenario = scenario_from_dict({**BASE, **changes}, where="test")
+    drive = simulate(scenario, seed=seed)
+    written = write_drive(drive, tmp_path / "drive.csv")
+    return drive, read_drive([written.path])
+
+
+def _true_model(drive: SimulatedDrive) -> OwnVehicleModel:
+    """The own truck's parameters as a vehicle file would give them (c_r at 80 km/h)."""
+    own = drive.scenario.own
+    return OwnVehicleModel(
+        drag_area_m2=own.cd * own.front_area_m2,
+        drag_area_sd_m2=0.03 * own.cd * own.front_area_m2,
+        drag_area_known=True,
+        cr=own.cr0 * (1.0 + own.cr_speed_slope_spm * 80.0 / 3.6),
+        cr_sd=0.0003,
+        driveline_efficiency=own.driveline_efficiency,
+        driveline_efficiency_sd=0.01,
+        rho_kg_m3=drive.scenario.environment.rho_kg_m3,
+        g_mps2=9.818,
+    )
+
+
+def _map_error_truth(drive: SimulatedDrive, signals: OwnSignals) -> tuple[np.ndarray, np.ndarray]:
+    """True grade − map grade [%] per map sample, on the log's distance axis."""
+    topic = drive.map_topic
+    k = np.minimum(topic.t_ns // round(drive.dt_s * 1e9), len(drive.own.position_m) - 1)
+    x = drive.own.position_m[k]
+    first = signals.distance_m[np.isfinite(signals.distance_m)][0]
+    return x - x[0] + first, drive.road.grade_at(x) - topic.fields["grade_pct"]
+
+
+def _smoothed(x: np.ndarray, values: np.ndarray, at: np.ndarray, length_m: float) -> np.ndarray:
+    """Centred box mean of ``values`` over ``length_m`` at ``at`` (the truth, smoothed alike)."""
+    order = np.argsort(x)
+    xs, cum = x[order], np.concatenate([[0.0], np.cumsum(values[order])])
+    lo = np.searchsorted(xs, at - length_m / 2)
+    hi = np.searchsorted(xs, at + length_m / 2)
+    with np.errstate(invalid="ignore"):
+        return np.where(hi > lo, (cum[hi] - cum[lo]) / np.maximum(hi - lo, 1), np.nan)
+
+
+def _grade_errors(
+    drive: SimulatedDrive, signals: OwnSignals, result: OwnSensorResult
+) -> tuple[float, float, float]:
+    """RMS of the true (drive-mean free) correction, RMS error, fraction within 1σ."""
+    x, truth = _map_error_truth(drive, signals)
+    g = result.grade
+    true_smooth = _smoothed(x, truth, g.distance_m, 1000.0)
+    ok = np.isfinite(g.correction_pct) & np.isfinite(true_smooth)
+    true_c = true_smooth[ok] - np.mean(true_smooth[ok])
+    err = g.correction_pct[ok] - true_c
+    within = float(np.mean(np.abs(err) <= g.sd_pct[ok]))
+    return float(np.sqrt(np.mean(true_c**2))), float(np.sqrt(np.mean(err**2))), within
+
+
+def test_grade_correction_matches_a_map_bias_along_the_road(tmp_path: Path) -> None:
+    drive, frame = _drive(tmp_path, {"sensors": {"map_bias_pct": 0.3}}, seed=3)
+    assert own_signals_available(frame)
+    signals = own_signals_from_frame(frame)
+    model = _true_model(drive)
+    offline = observe_own(signals, model)
+    bias_rms, err_rms, within = _grade_errors(drive, signals, offline)
+    assert bias_rms > 0.15
+    assert err_rms < 0.45 * bias_rms
+    assert within > 0.9
+    causal = observe_own(signals, model, causal=True)
+    _, causal_rms, _ = _grade_errors(drive, signals, causal)
+    assert causal_rms < 0.8 * bias_rms
+    # without a vehicle file (Table 4.1 priors) the constant own-parameter error is removed
+    _, prior_rms, _ = _grade_errors(drive, signals, observe_own(signals))
+    assert prior_rms < 0.5 * bias_rms
+    # braking samples never count
+    assert not np.any(offline.known & (signals.brake_active > 0.5))
+
+
+def _true_wind(drive: SimulatedDrive, t_s: np.ndarray, window_s: float) -> np.ndarray:
+    return _smoothed(drive.t_s, drive.own.wind_mps, t_s, window_s)
+
+
+def test_head_wind_and_front_within_the_uncertainty(tmp_path: Path) -> None:
+    env = {
+        "wind_mean_mps": 4.0,
+        "front_time_s": 600.0,
+        "front_wind_change_mps": -3.0,
+        "front_temperature_change_c": -6.0,
+        "front_pressure_change_pa": 200.0,
+    }
+    drive, frame = _drive(tmp_path, {"environment": env}, seed=5)
+    signals = own_signals_from_frame(frame)
+    air = observe_own(signals, _true_model(drive)).air
+    ok = np.isfinite(air.wind_mps)
+    truth = _true_wind(drive, air.t_s, 60.0)
+    err = air.wind_mps[ok] - truth[ok]
+    within = np.abs(err) <= air.wind_sd_mps[ok]
+    assert np.mean(within) > 0.68
+    before = ok & (air.t_s < 500.0)
+    after = ok & (air.t_s > 800.0)
+    assert np.median(air.wind_mps[before]) == pytest.approx(4.0, abs=1.0)
+    assert np.median(air.wind_mps[after]) == pytest.approx(1.0, abs=1.0)
+    assert air.rho_source == "prior"
+
+
+#: AMB (PGN 65269) every second, as trucks send it (J1939-71: 1 s).
+AMB_PERIOD_NS = 1_000_000_000
+
+
+def _write_bus_with_ambient(drive: SimulatedDrive, path: Path) -> None:
+    """The own J1939 bus (simulate/can.py) plus AMB frames carrying the simulator's air."""
+    env = drive.scenario.environment
+    db = cantools.database.load_file(str(dbc_path()))
+    amb = db.get_message_by_name("AMB")
+    frames = own_can_frames(drive)
+    messages = [
+        (int(t), int(i), bytes(d))
+        for t, i, d in zip(frames.t_ns.tolist(), frames.can_id.tolist(), frames.data, strict=True)
+    ]
+    for t_ns in range(0, round(drive.duration_s * 1e9), AMB_PERIOD_NS):
+        f = env.front_fraction(t_ns / 1e9)
+        payload = amb.encode(
+            {
+                "BarometricPressure": (env.pressure_pa + f * env.front_pressure_change_pa) / 1e3,
+                "CabInteriorTemperature": 20.0,
+                "AmbientAirTemperature": env.temperature_c + f * env.front_temperature_change_c,
+                "EngineAirInletTemperature": 20.0,
+                "RoadSurfaceTemperature": 5.0,
+            }
+        )
+        messages.append((t_ns, amb.frame_id, payload))
+    writer = can.BLFWriter(str(path))
+    start_s = drive.start_time_ns / 1e9
+    try:
+        for t_ns, can_id, payload in sorted(messages, key=lambda m: m[0]):
+            writer.on_message_received(
+                can.Message(
+                    timestamp=start_s + t_ns / 1e9,
+                    arbitration_id=can_id,
+                    is_extended_id=True,
+                    data=payload,
+                    channel=0,
+                )
+            )
+    finally:
+        writer.stop()
+
+
+def test_rho_from_temperature_and_pressure_on_the_j1939_bus(tmp_path: Path) -> None:
+    env = {
+        "front_time_s": 200.0,
+        "front_temperature_change_c": -8.0,
+        "front_pressure_change_pa": 300.0,
+    }
+    scenario = scenario_from_dict(
+        {**BASE, "duration_s": 400.0, "environment": env, "own": {"max_torque_nm": 2900.0}},
+        where="test",
+    )
+    drive = simulate(scenario, seed=7)
+    mcap = write_drive(drive, tmp_path / "drive.mcap").path
+    bus = tmp_path / "bus.blf"
+    _write_bus_with_ambient(drive, bus)
+    frame = read_drive([bus, mcap])
+    assert frame.has("ambient_temperature_c") and frame.has("ambient_pressure_pa")
+    signals = own_signals_from_frame(frame)
+    air = observe_own(signals, _true_model(drive)).air
+    assert air.rho_source == "ambient"
+    ok = np.isfinite(air.rho_kg_m3)
+    # exact: the ideal gas of what the bus carried
+    t_k = np.interp(air.t_s[ok], frame.t_s, signals.ambient_temperature_c) + 273.15
+    p_pa = np.interp(air.t_s[ok], frame.t_s, signals.ambient_pressure_pa)
+    np.testing.assert_allclose(air.rho_kg_m3[ok], p_pa / (287.05 * t_k), rtol=1e-12)
+    # and the simulator's air within the bus's resolution (0.5 kPa, 1/32 °C)
+    truth = np.array([drive.scenario.environment.rho_at_kg_m3(t) for t in air.t_s[ok]])
+    np.testing.assert_allclose(air.rho_kg_m3[ok], truth, rtol=3e-3)
+    assert np.all(air.rho_sd_kg_m3[ok] == 0.0)
+    assert air_density_kg_m3(15.0, 101325.0) == pytest.approx(1.2250, abs=1e-4)
+
+
+def test_rho_from_the_air_term_with_known_drag_area(tmp_path: Path) -> None:
+    drive, frame = _drive(
+        tmp_path, {"environment": {"wind_mean_mps": 0.0, "temperature_c": -5.0}}, seed=11
+    )
+    signals = own_signals_from_frame(frame)
+    air = observe_own(signals, _true_model(drive)).air
+    rho_true = drive.scenario.environment.rho_kg_m3
+    ok = np.isfinite(air.rho_air_term_kg_m3)
+    assert np.mean(ok) > 0.5
+    assert np.median(air.rho_air_term_kg_m3[ok]) == pytest.approx(rho_true, rel=0.04)
+    # unknown C_dA: no ρ from the air term
+    assert np.all(np.isnan(observe_own(signals).air.rho_air_term_kg_m3))
+
+
+def test_csv_ambient_columns_and_a_log_without_the_own_can(tmp_path: Path) -> None:
+    """The CSV built-in map reads the optional ambient columns; without the own CAN signals
+    the observer is not available."""
+    scenario = scenario_from_dict({**BASE, "duration_s": 120.0}, where="test")
+    drive = simulate(scenario, seed=2)
+    path = write_drive(drive, tmp_path / "drive.csv").path
+    table = pd.read_csv(path)
+    table["ambient_temperature_c"] = -10.0
+    table["ambient_pressure_pa"] = 99_000.0
+    table.to_csv(path, index=False)
+    frame = read_drive([path])
+    signals = own_signals_from_frame(frame)
+    assert np.allclose(signals.ambient_temperature_c, -10.0)
+    rho = observe_own(signals).air.rho_kg_m3
+    assert np.nanmax(np.abs(rho - 99_000.0 / (287.05 * 263.15))) < 1e-12
+    stripped = table.drop(columns=["ego_engine_torque_nm", "ego_mass_kg"])
+    stripped.to_csv(tmp_path / "no_can.csv", index=False)
+    assert not own_signals_available(read_drive([tmp_path / "no_can.csv"]))
+
+
+def test_model_from_the_vehicle_file() -> None:
+    params = VehicleParams(cd=0.6, front_area_m2=10.0, driveline_efficiency=0.92)
+    known = own_model_from_params(params, frozenset({"cd", "front_area_m2"}))
+    assert known.drag_area_known and known.drag_area_m2 == pytest.approx(6.0)
+    assert known.drag_area_sd_m2 == pytest.approx(0.18)
+    assert known.driveline_efficiency_sd == OwnVehicleModel().driveline_efficiency_sd
+    prior = own_model_from_params(VehicleParams(), frozenset())
+    assert not prior.drag_area_known and prior.drag_area_sd_m2 == pytest.approx(1.4)
