@@ -110,8 +110,86 @@ def read_csv(
     raw_names = _header(path, sep, compression)
     columns = [c.strip() for c in raw_names]
     time_column = signal_map.csv.time_column
+    _check_header(path, signal_map, columns, header_line.rstrip("\r\n").split(sep))
+    signals, wanted = _mapped_signals(path, signal_map, columns, strict=strict)
+    plan = _plan(time_column, wanted, columns, scan_all=scan_all)
+    inventory = FileInventory(
+        path=path, format="csv", library="pandas", compression=compression or "none"
+    )
+    stats = {c: TopicInfo(name=c, encoding="csv", count=0) for c in columns if c != time_column}
+    collected = {name: _Collected() for name in wanted}
+    bar = Progress(path, total=None, enabled=progress, unit="row")
+    rows = 0
+    t_lo, t_hi = np.inf, -np.inf
+    clock = _Clock(path, time_column, signal_map.csv.time_scale)
+    with bar:
+        text_raw = [r for r, c in zip(raw_names, columns, strict=True) if c in plan.text_columns]
+        chunks = _chunks(
+            path, sep, plan.read_columns, text_raw, compression, chunk_rows, len(raw_names)
+        )
+        for chunk in chunks:
+            t = clock.seconds(_numbers(chunk[time_column], path, time_column, rows))
+            finite = t[np.isfinite(t)]
+            if finite.size:
+                t_lo, t_hi = min(t_lo, float(finite.min())), max(t_hi, float(finite.max()))
+            numbers, texts = _count_chunk(plan, path, chunk, t, stats, rows)
+            _collect_chunk(plan, path, chunk, t, (numbers, texts), collected, rows)
+            del chunk, numbers, texts
+            rows += len(t)
+            bar.update(len(t))
+    signals.update(_joined(wanted, collected))
+    inventory.topics = stats
+    if t_lo <= t_hi:
+        inventory.start_ns = round(t_lo * 1e9)
+        inventory.end_ns = round(t_hi * 1e9)
+    inventory.rows = rows
+    inventory.relative_time = True
+    inventory.notes.append(f"time column {time_column!r} x {clock.scale:g} s")
+    if clock.epoch_ns is not None:
+        inventory.epoch_ns = clock.epoch_ns
+        inventory.warnings.append(clock.describe())
+    return inventory, signals
+
+
+@dataclass(frozen=True, kw_only=True)
+class _Plan:
+    """Which columns one CSV read parses, and as what."""
+
+    time_column: str
+    #: The mapped signals that name an existing column, by signal name.
+    wanted: dict[str, SignalSpec]
+    #: The columns parsed: the time column, the mapped ones (and every column with scan_all).
+    read_columns: list[str]
+    #: The mapped columns read as numbers, and those kept as text.
+    wanted_columns: set[str | None]
+    text_columns: set[str | None]
+
+
+def _plan(
+    time_column: str, wanted: dict[str, SignalSpec], columns: list[str], *, scan_all: bool
+) -> _Plan:
+    """The columns to parse for the mapped signals ``wanted`` (all ``columns`` with scan_all)."""
+    read_columns = list(
+        dict.fromkeys([time_column, *(s.column for s in wanted.values() if s.column)])
+    )
+    if scan_all:
+        read_columns = list(dict.fromkeys([*read_columns, *columns]))
+    return _Plan(
+        time_column=time_column,
+        wanted=wanted,
+        read_columns=read_columns,
+        wanted_columns={s.column for s in wanted.values()},
+        text_columns={s.column for s in wanted.values() if s.column and s.name in STRING_COLUMNS},
+    )
+
+
+def _check_header(
+    path: str, signal_map: SignalMap, columns: list[str], header_fields: list[str]
+) -> None:
+    """Raise when a mapped column repeats in the header or the time column is missing."""
+    time_column = signal_map.csv.time_column
     # pandas renames a repeated header to name.1: which copy is the signal is then a guess
-    named = [c.strip().strip('"') for c in header_line.rstrip("\r\n").split(sep)]
+    named = [c.strip().strip('"') for c in header_fields]
     mapped = {time_column, *(s.column for s in signal_map.signals.values() if s.column)}
     repeated = sorted(c for c in mapped if named.count(c) > 1)
     if repeated:
@@ -124,6 +202,18 @@ def read_csv(
             f"{path}: no time column {time_column!r} (columns: {', '.join(columns) or 'none'}); "
             'name it in the signal map: [csv] time_column = "..."'
         )
+
+
+def _mapped_signals(
+    path: str, signal_map: SignalMap, columns: list[str], *, strict: bool
+) -> tuple[dict[str, CsvSignal], dict[str, SignalSpec]]:
+    """The map's signals without a usable column (empty, with the problem) and the others.
+
+    Raises
+    ------
+    SignalMapError
+        ``strict`` and a signal names no column or one that does not exist.
+    """
     signals: dict[str, CsvSignal] = {}
     wanted: dict[str, SignalSpec] = {}
     for spec in signal_map.signals.values():
@@ -145,75 +235,86 @@ def read_csv(
             )
             continue
         wanted[spec.name] = spec
-    wanted_columns = {s.column for s in wanted.values()}
-    read_columns = list(
-        dict.fromkeys([time_column, *(s.column for s in wanted.values() if s.column)])
-    )
-    if scan_all:
-        read_columns = list(dict.fromkeys([*read_columns, *columns]))
-    text_columns = {s.column for s in wanted.values() if s.column and s.name in STRING_COLUMNS}
-    inventory = FileInventory(
-        path=path, format="csv", library="pandas", compression=compression or "none"
-    )
-    stats = {c: TopicInfo(name=c, encoding="csv", count=0) for c in columns if c != time_column}
-    collected = {name: _Collected() for name in wanted}
-    bar = Progress(path, total=None, enabled=progress, unit="row")
-    rows = 0
-    t_lo, t_hi = np.inf, -np.inf
-    clock = _Clock(path, time_column, signal_map.csv.time_scale)
-    with bar:
-        text_raw = [r for r, c in zip(raw_names, columns, strict=True) if c in text_columns]
-        chunks = _chunks(path, sep, read_columns, text_raw, compression, chunk_rows, len(raw_names))
-        for chunk in chunks:
-            t = clock.seconds(_numbers(chunk[time_column], path, time_column, rows))
-            finite = t[np.isfinite(t)]
-            if finite.size:
-                t_lo, t_hi = min(t_lo, float(finite.min())), max(t_hi, float(finite.max()))
-            numbers: dict[str, npt.NDArray[np.float64]] = {time_column: t}
-            texts: dict[str, npt.NDArray[np.object_]] = {}
-            present: dict[str, npt.NDArray[np.bool_]] = {}
-            for name in read_columns:
-                if name == time_column:
-                    continue
-                column = chunk[name]
-                if name in text_columns:
-                    texts[name] = column.to_numpy(dtype=object)
-                    present[name] = ~np.asarray(pd.isna(texts[name]), dtype=bool)
-                    info_type = "text"
-                elif name in wanted_columns:
-                    numbers[name] = _numbers(column, path, name, rows)
-                    present[name] = ~np.isnan(numbers[name])
-                    info_type = "number"
-                else:
-                    present[name] = column.notna().to_numpy()
-                    info_type = str(column.dtype)
-                info = stats[name]
-                _count(info, t, present[name])
-                info.msgtype = info.msgtype or info_type
-            times = _SharedTimes(t)
-            for name, spec in wanted.items():
-                assert spec.column is not None
-                kept = collected[name]
-                if spec.name in STRING_COLUMNS:
-                    raw = texts.get(spec.column)
-                    if raw is None:
-                        raw = chunk[spec.column].to_numpy(dtype=object)
-                    keep = ~np.asarray(pd.isna(raw), dtype=bool)
-                    stripped = np.empty(int(keep.sum()), dtype=object)
-                    stripped[:] = [str(v).strip() for v in raw[keep]]
-                    kept.values.append(stripped)
-                else:
-                    number = numbers.get(spec.column)
-                    if number is None:
-                        number = _numbers(chunk[spec.column], path, spec.column, rows)
-                    keep = ~np.isnan(number)
-                    kept.values.append(number[keep] * spec.scale + spec.offset)
-                group, t_kept = times.of(keep)
-                kept.groups.append(group)
-                kept.t_s.append(t_kept)
-            del chunk, numbers, texts, present, times
-            rows += len(t)
-            bar.update(len(t))
+    return signals, wanted
+
+
+_ChunkColumns = tuple[dict[str, npt.NDArray[np.float64]], dict[str, npt.NDArray[np.object_]]]
+
+
+def _count_chunk(
+    plan: _Plan,
+    path: str,
+    chunk: pd.DataFrame,
+    t: npt.NDArray[np.float64],
+    stats: dict[str, TopicInfo],
+    rows: int,
+) -> _ChunkColumns:
+    """Count one chunk's values per column into ``stats``; its number and text columns.
+
+    ``rows`` is the number of rows before this chunk (for error messages).
+    """
+    numbers: dict[str, npt.NDArray[np.float64]] = {plan.time_column: t}
+    texts: dict[str, npt.NDArray[np.object_]] = {}
+    for name in plan.read_columns:
+        if name == plan.time_column:
+            continue
+        column = chunk[name]
+        if name in plan.text_columns:
+            texts[name] = column.to_numpy(dtype=object)
+            present = ~np.asarray(pd.isna(texts[name]), dtype=bool)
+            info_type = "text"
+        elif name in plan.wanted_columns:
+            numbers[name] = _numbers(column, path, name, rows)
+            present = ~np.isnan(numbers[name])
+            info_type = "number"
+        else:
+            present = column.notna().to_numpy()
+            info_type = str(column.dtype)
+        info = stats[name]
+        _count(info, t, present)
+        info.msgtype = info.msgtype or info_type
+    return numbers, texts
+
+
+def _collect_chunk(
+    plan: _Plan,
+    path: str,
+    chunk: pd.DataFrame,
+    t: npt.NDArray[np.float64],
+    parsed: _ChunkColumns,
+    collected: dict[str, _Collected],
+    rows: int,
+) -> None:
+    """Append one chunk's non-empty samples of every wanted signal to ``collected``."""
+    numbers, texts = parsed
+    times = _SharedTimes(t)
+    for name, spec in plan.wanted.items():
+        assert spec.column is not None
+        kept = collected[name]
+        if spec.name in STRING_COLUMNS:
+            raw = texts.get(spec.column)
+            if raw is None:
+                raw = chunk[spec.column].to_numpy(dtype=object)
+            keep = ~np.asarray(pd.isna(raw), dtype=bool)
+            stripped = np.empty(int(keep.sum()), dtype=object)
+            stripped[:] = [str(v).strip() for v in raw[keep]]
+            kept.values.append(stripped)
+        else:
+            number = numbers.get(spec.column)
+            if number is None:
+                number = _numbers(chunk[spec.column], path, spec.column, rows)
+            keep = ~np.isnan(number)
+            kept.values.append(number[keep] * spec.scale + spec.offset)
+        group, t_kept = times.of(keep)
+        kept.groups.append(group)
+        kept.t_s.append(t_kept)
+
+
+def _joined(
+    wanted: dict[str, SignalSpec], collected: dict[str, _Collected]
+) -> dict[str, CsvSignal]:
+    """Each wanted signal's chunks joined; signals kept at the same rows share one time array."""
+    signals: dict[str, CsvSignal] = {}
     shared: dict[tuple[int, ...], npt.NDArray[np.float64]] = {}
     for name, spec in wanted.items():
         kept = collected.pop(name)
@@ -231,17 +332,7 @@ def read_csv(
         else:
             values = np.zeros(0)
         signals[name] = CsvSignal(spec=spec, t_s=t_s, values=values)
-    inventory.topics = stats
-    if t_lo <= t_hi:
-        inventory.start_ns = round(t_lo * 1e9)
-        inventory.end_ns = round(t_hi * 1e9)
-    inventory.rows = rows
-    inventory.relative_time = True
-    inventory.notes.append(f"time column {time_column!r} x {clock.scale:g} s")
-    if clock.epoch_ns is not None:
-        inventory.epoch_ns = clock.epoch_ns
-        inventory.warnings.append(clock.describe())
-    return inventory, signals
+    return signals
 
 
 class _Clock:

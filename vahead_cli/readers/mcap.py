@@ -723,7 +723,7 @@ def _read_streaming(
     options: _StreamOptions,
 ) -> None:
     """Read the file record by record (see the module docstring, "streaming")."""
-    recover, problem = options.recover, options.problem
+    recover = options.recover
     stream.seek(0, io.SEEK_SET)
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
@@ -806,6 +806,27 @@ def _read_streaming(
             else:
                 register(record)
     _note_problems(inventory, decoders)
+    _close_streaming(path, inventory, counts, compressions, failure, options)
+
+
+def _close_streaming(
+    path: str,
+    inventory: FileInventory,
+    counts: _StreamCounts,
+    compressions: set[str],
+    failure: str | None,
+    options: _StreamOptions,
+) -> None:
+    """Fill the inventory after a streaming read; say what was lost or raise.
+
+    ``failure`` is the damage that stopped the read (None: the records ran to their end).
+
+    Raises
+    ------
+    CorruptLogError
+        The data section breaks off and ``options.recover`` is off.
+    """
+    recover, problem = options.recover, options.problem
     inventory.chunks = counts.chunks + counts.bad_chunks
     inventory.compression = ", ".join(sorted(compressions))
     firsts = [t.first_ns for t in inventory.topics.values() if t.first_ns is not None]
