@@ -14,13 +14,12 @@ from __future__ import annotations
 import argparse
 import sys
 import tempfile
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
+from _common import best_of  # noqa: E402
 from bench_pipeline import make_inputs  # noqa: E402
 from vahead_cli.apps.jobs import analyze_log  # noqa: E402
 from vahead_cli.estimation.methods import get_estimator  # noqa: E402
@@ -28,16 +27,6 @@ from vahead_cli.estimation.pipeline import analyze_frame  # noqa: E402
 from vahead_cli.prediction import predict_drive  # noqa: E402
 from vahead_cli.readers import read_drive  # noqa: E402
 from vahead_cli.runfolder.predictions import write_predictions  # noqa: E402
-
-
-def best_of(repeat: int, run: Callable[[], object]) -> float:
-    """Shortest wall time [s] of ``repeat`` runs."""
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        run()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def bench(hours: int, repeat: int) -> None:

@@ -22,7 +22,6 @@ import argparse
 import dataclasses
 import json
 import tempfile
-import time
 import tracemalloc
 from collections.abc import Callable
 from pathlib import Path
@@ -32,17 +31,9 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 from rosbags.highlevel import AnyReader
 
+from _common import LOG_NAMES, best_of, size_mb
 from vahead_cli.readers import read_drive
 from vahead_cli.simulate import FORMATS, builtin_scenario, simulate, write_drive
-
-NAMES = {
-    "csv": "drive.csv",
-    "mcap-ros2": "drive.mcap",
-    "mcap-json": "drive.json.mcap",
-    "ros1": "drive.bag",
-    "ros2-sqlite3": "drive_sqlite3",
-    "ros2-mcap": "drive_mcap",
-}
 
 
 def bare_mcap_ros2(path: Path) -> int:
@@ -86,22 +77,6 @@ BARE: dict[str, Callable[[Path], int]] = {
 }
 
 
-def best_of(repeat: int, run: Callable[[], object]) -> float:
-    """Shortest wall time [s] of ``repeat`` runs."""
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        run()
-        times.append(time.perf_counter() - t0)
-    return min(times)
-
-
-def size_mb(path: Path) -> float:
-    """Size [MB] of a file or folder."""
-    files = path.rglob("*") if path.is_dir() else [path]
-    return sum(p.stat().st_size for p in files if p.is_file()) / 1e6
-
-
 def main() -> None:
     """Run the benchmark and print a table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -121,7 +96,7 @@ def main() -> None:
     print(header)
     with tempfile.TemporaryDirectory() as tmp:
         for fmt in FORMATS:
-            path = write_drive(drive, Path(tmp) / NAMES[fmt], fmt).path
+            path = write_drive(drive, Path(tmp) / LOG_NAMES[fmt], fmt).path
             units = BARE[fmt](path)  # warm up, and count what the library sees
             bare_s = best_of(args.repeat, lambda p=path, f=fmt: BARE[f](p))
             read_s = best_of(args.repeat, lambda p=path: read_drive([p]))

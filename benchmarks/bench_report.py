@@ -21,22 +21,13 @@ import argparse
 import shutil
 import sys
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
+from _common import best_of  # noqa: E402
 from bench_pipeline import WORK, make_inputs  # noqa: E402
-
-
-def _best_of(repeat: int, run: Callable[[], object]) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        run()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def run_folder(hours: int, *, regenerate: bool) -> Path:
@@ -60,8 +51,8 @@ def bench(folder: Path, repeat: int) -> dict[str, float]:
     table = load_run(folder).estimates
     return {
         "samples": float(len(table)),
-        "load_s": _best_of(repeat, lambda: load_run(folder)),
-        "render_s": _best_of(repeat, lambda: render_run(folder, estimates=table)),
+        "load_s": best_of(repeat, lambda: load_run(folder)),
+        "render_s": best_of(repeat, lambda: render_run(folder, estimates=table)),
     }
 
 

@@ -16,22 +16,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from _common import LOG_NAMES, size_mb
 from vahead_cli.simulate import FORMATS, builtin_scenario, simulate, truth_frame, write_drive
 from vahead_cli.simulate.writers import _TRUTH_FORMATS, _WRITERS, _decimals, _write_table
-
-NAMES = {
-    "csv": "drive.csv",
-    "mcap-ros2": "drive.mcap",
-    "mcap-json": "drive.json.mcap",
-    "ros1": "drive.bag",
-    "ros2-sqlite3": "drive_sqlite3",
-    "ros2-mcap": "drive_mcap",
-}
-
-
-def _size_mb(path: Path) -> float:
-    files = path.rglob("*") if path.is_dir() else [path]
-    return sum(p.stat().st_size for p in files if p.is_file()) / 1e6
 
 
 def main() -> None:
@@ -57,18 +44,18 @@ def main() -> None:
             formats=_TRUTH_FORMATS,
         )
         truth_s = time.process_time() - t0
-        print(f"truth files alone: {truth_s:.2f} s ({_size_mb(out / 'truth.csv'):.1f} MB csv)")
+        print(f"truth files alone: {truth_s:.2f} s ({size_mb(out / 'truth.csv'):.1f} MB csv)")
         print(f"{'format':14} {'log [s]':>8} {'+truth [s]':>10} {'sim+all [s]':>11} {'MB':>7}")
         for fmt in FORMATS:
             t0 = time.process_time()
-            _WRITERS[fmt](drive, out / ("log_" + NAMES[fmt]))
+            _WRITERS[fmt](drive, out / ("log_" + LOG_NAMES[fmt]))
             log_s = time.process_time() - t0
             t0 = time.process_time()
-            written = write_drive(drive, out / NAMES[fmt], fmt)
+            written = write_drive(drive, out / LOG_NAMES[fmt], fmt)
             all_s = time.process_time() - t0
             print(
                 f"{fmt:14} {log_s:8.2f} {all_s:10.2f} {sim_s + all_s:11.2f} "
-                f"{_size_mb(written.path):7.2f}"
+                f"{size_mb(written.path):7.2f}"
             )
     print(f"wall time of the whole benchmark: {time.perf_counter() - wall0:.1f} s")
 

@@ -47,13 +47,16 @@ def vahead(*args: str) -> None:
     subprocess.run([sys.executable, "-c", code, *args], check=True, env=env, cwd=ROOT)
 
 
-def screenshot(page: Path, out: Path, profile: Path) -> bool:
-    """The first 1280 × 800 screen of ``page`` as PNG; False without Chromium."""
-    binary = shutil.which("chromium")
-    if binary is None:
-        print("chromium not installed: no screenshot of", page)
-        return False
-    cmd = [
+def chromium_command(
+    binary: str, profile: Path, window_px: tuple[int, int], *args: str
+) -> list[str]:
+    """Headless Chromium with a window of ``window_px`` (width, height) [px] and its own
+    ``profile`` folder, without first-run, network, update or sync side trips; then ``args``.
+
+    tests/test_report_html.py loads the report pages with the same command line.
+    """
+    width, height = window_px
+    return [
         binary,
         "--headless",
         "--no-sandbox",
@@ -64,10 +67,20 @@ def screenshot(page: Path, out: Path, profile: Path) -> bool:
         "--disable-sync",
         "--hide-scrollbars",
         f"--user-data-dir={profile}",
-        "--window-size=1280,800",
-        f"--screenshot={out}",
-        page.resolve().as_uri(),
+        f"--window-size={width},{height}",
+        *args,
     ]
+
+
+def screenshot(page: Path, out: Path, profile: Path) -> bool:
+    """The first 1280 × 800 screen of ``page`` as PNG; False without Chromium."""
+    binary = shutil.which("chromium")
+    if binary is None:
+        print("chromium not installed: no screenshot of", page)
+        return False
+    cmd = chromium_command(
+        binary, profile, (1280, 800), f"--screenshot={out}", page.resolve().as_uri()
+    )
     subprocess.run(cmd, check=True, capture_output=True, timeout=180)
     return True
 

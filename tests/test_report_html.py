@@ -8,6 +8,7 @@ import os
 import re
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +19,8 @@ from test_report_figures import _edit, _with_intervals
 from vahead_cli.report import render_run
 
 CHROMIUM = Path("/usr/bin/chromium")
+#: scripts/report_images.py holds the Chromium command line the docs' screenshots use.
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 
 #: Written into a copy of the page (the page itself has no script): on load it records every
 #: card's box, the broken images and the page's scroll width in a <pre id="probe">, which
@@ -139,22 +142,18 @@ def _probe(page: Path, tmp_path: Path, width: int, height: int) -> dict[str, Any
     """Load a copy of ``page`` with :data:`PROBE` in Chromium at width × height [px]."""
     probed = tmp_path / "probed.html"
     probed.write_text(page.read_text(encoding="utf-8").replace("</body>", PROBE + "</body>"))
-    cmd = [
+    if str(SCRIPTS) not in sys.path:
+        sys.path.insert(0, str(SCRIPTS))
+    from report_images import chromium_command
+
+    cmd = chromium_command(
         _chromium(),
-        "--headless",
-        "--no-sandbox",
-        "--disable-gpu",
-        "--no-first-run",
-        "--disable-background-networking",
-        "--disable-component-update",
-        "--disable-sync",
-        "--hide-scrollbars",
-        f"--user-data-dir={tmp_path / 'profile'}",
-        f"--window-size={width},{height}",
+        tmp_path / "profile",
+        (width, height),
         "--virtual-time-budget=20000",
         "--dump-dom",
         probed.resolve().as_uri(),
-    ]
+    )
     env = {**os.environ, "HOME": str(tmp_path)}
     proc = subprocess.run(cmd, capture_output=True, timeout=180, env=env, check=False)
     assert proc.returncode == 0, proc.stderr.decode(errors="replace")[-2000:]
