@@ -14,7 +14,7 @@ import cantools
 import numpy as np
 import pytest
 
-from vahead_cli.cli.main import main
+from _helpers import exit_status
 from vahead_cli.errors import MissingSignalError
 from vahead_cli.readers import read_drive
 from vahead_cli.simulate import load_scenario, simulate
@@ -22,14 +22,6 @@ from vahead_cli.simulate.can import dbc_path, own_can_frames, reference_torque_n
 
 #: The short drive, with a whole-N·m plateau torque so percent torques are exact on CAN.
 SCENARIO = 'base = "short"\n[own]\nmax_torque_nm = 2900.0\n'
-
-
-def _run(args: list[str]) -> int:
-    try:
-        main(args)
-    except SystemExit as done:
-        return int(done.code or 0)
-    return 0
 
 
 def _close(a: Any, b: Any, where: str = "") -> None:
@@ -55,7 +47,7 @@ def written(tmp_path_factory: pytest.TempPathFactory) -> Path:
     scenario.write_text(SCENARIO)
     for name in ("drive.mcap", "drive.mf4", "bus.blf"):  # the format follows the suffix
         args = ["simulate", "--scenario", str(scenario), "--seed", "2"]
-        assert _run([*args, "--out", str(folder / name)]) == 0
+        assert exit_status([*args, "--out", str(folder / name)]) == 0
     return folder
 
 
@@ -91,7 +83,7 @@ def test_validate_on_can_plus_mcap_equals_mcap_alone(written: Path) -> None:
     documents = {}
     for name, logs in runs.items():
         out = written / f"val_{name}"
-        assert _run(["validate", *map(str, logs), "--out", str(out), "--no-report"]) == 0
+        assert exit_status(["validate", *map(str, logs), "--out", str(out), "--no-report"]) == 0
         documents[name] = json.loads((out / "validation.json").read_text())
     alone = documents["mcap"]
     assert alone["mass_kg"]["true"] == 24000.0 and alone["max_power_w"]["true"] is not None
@@ -106,11 +98,11 @@ def test_analyze_and_inspect_read_the_can_log_with_the_mcap(
 ) -> None:
     out = written / "analyze"
     logs = [str(written / "drive.mf4"), str(written / "drive.mcap")]
-    assert _run(["analyze", *logs, "--out", str(out), "--no-report"]) == 0
+    assert exit_status(["analyze", *logs, "--out", str(out), "--no-report"]) == 0
     results = json.loads((out / "results.json").read_text())
     assert results["drive"]["format"] == "mdf+mcap-ros2"
     capsys.readouterr()
-    assert _run(["inspect", logs[0], "--json"]) == 0
+    assert exit_status(["inspect", logs[0], "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["format"] == "mdf"
     coverage = {c["signal"]: c["status"] for c in report["coverage"]}
@@ -133,21 +125,24 @@ def test_bad_can_input_exits_2_with_one_line(
     corrupt = tmp_path / "corrupt.mf4"
     corrupt.write_bytes(mf4.read_bytes()[:200])
     err = _one_line_error(
-        capsys, _run(["validate", str(corrupt), mcap, "--out", str(tmp_path / "o")])
+        capsys, exit_status(["validate", str(corrupt), mcap, "--out", str(tmp_path / "o")])
     )
     assert "corrupt.mf4: asammdf cannot open the MDF file" in err
     assert not (tmp_path / "o").exists()
 
     err = _one_line_error(
-        capsys, _run(["analyze", str(mf4), mcap, "--dbc", "gone.dbc", "--out", str(tmp_path / "o")])
+        capsys,
+        exit_status(["analyze", str(mf4), mcap, "--dbc", "gone.dbc", "--out", str(tmp_path / "o")]),
     )
     assert "gone.dbc: DBC file not found" in err
 
     smap = tmp_path / "m.toml"
     smap.write_text('[signals.ego_speed_mps]\nmessage = "VehSpd"\nsignal = "Speed"\n')
-    assert _run(["inspect", str(mf4), "--map", str(smap)]) == 0  # inspect reports, not fails
+    assert exit_status(["inspect", str(mf4), "--map", str(smap)]) == 0  # inspect reports, not fails
     assert "'VehSpd' is in none of the CAN databases" in capsys.readouterr().out
-    code = _run(["analyze", str(mf4), mcap, "--map", str(smap), "--out", str(tmp_path / "o")])
+    code = exit_status(
+        ["analyze", str(mf4), mcap, "--map", str(smap), "--out", str(tmp_path / "o")]
+    )
     err = _one_line_error(capsys, code)
     assert "message = 'VehSpd' is in none of the CAN databases" in err
     assert "vahead's j1939_vahead.dbc: CCVS1, CVW, EBC1" in err
@@ -183,6 +178,6 @@ def test_bad_can_input_exits_2_with_one_line(
             for k in range(5)
         )
     )
-    err = _one_line_error(capsys, _run(["analyze", str(cars), "--out", str(tmp_path / "o")]))
+    err = _one_line_error(capsys, exit_status(["analyze", str(cars), "--out", str(tmp_path / "o")]))
     assert "car.asc: none of the reference topics" in err and "give its DBC with --dbc" in err
     assert "0x3E9" in err

@@ -10,7 +10,6 @@ import pytest
 from test_readers_logs import (
     T0_NS,
     Sample,
-    drive_samples,
     json_message,
     write_csv,
     write_drive_as,
@@ -23,11 +22,6 @@ from vahead_cli.messages import EGO, REFERENCE_TOPICS
 from vahead_cli.readers import InspectReport, inspect_log
 
 DURATION_S = 10.0
-
-
-@pytest.fixture(scope="module")
-def samples() -> list[Sample]:
-    return drive_samples(DURATION_S)
 
 
 def expected_topics(samples: list[Sample]) -> dict[str, tuple[int, float, float]]:

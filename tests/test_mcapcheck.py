@@ -14,7 +14,6 @@ from mcap.reader import make_reader
 
 from test_readers_logs import (
     Sample,
-    drive_samples,
     uncompressed,
     write_mcap_json,
     write_mcap_ros1,
@@ -25,11 +24,6 @@ from vahead_cli.readers import inspect_log, read_drive
 from vahead_cli.readers.mcapcheck import check_integrity
 
 DURATION_S = 8.0
-
-
-@pytest.fixture(scope="module")
-def samples() -> list[Sample]:
-    return drive_samples(DURATION_S)
 
 
 def _crc_file(tmp_path: Path, samples: list[Sample]) -> Path:

@@ -18,7 +18,6 @@ from test_readers_logs import (
     SEPARATOR,
     T0_NS,
     Sample,
-    drive_samples,
     write_csv,
     write_drive_as,
     write_mcap_json,
@@ -36,17 +35,6 @@ from vahead_cli.readers.progress import Progress, ProgressSettings
 from vahead_cli.readers.signalmap import load_signal_map
 
 DURATION_S = 12.0
-
-
-@pytest.fixture(scope="module")
-def samples() -> list[Sample]:
-    return drive_samples(DURATION_S)
-
-
-@pytest.fixture(scope="module")
-def reference(samples: list[Sample], tmp_path_factory: pytest.TempPathFactory) -> DriveFrame:
-    """The drive read from CSV: the frame every other format must reproduce."""
-    return read_drive([write_csv(tmp_path_factory.mktemp("ref") / "drive.csv", samples)])
 
 
 def assert_same_frame(a: DriveFrame, b: DriveFrame) -> None:

@@ -14,9 +14,7 @@ from mcap.writer import IndexType
 
 from test_readers_logs import (
     Sample,
-    drive_samples,
     uncompressed,
-    write_csv,
     write_mcap_json,
     write_mcap_ros2,
     write_unindexed_mcap,
@@ -27,16 +25,6 @@ from vahead_cli.messages import EGO, RADAR
 from vahead_cli.readers import read_drive
 
 DURATION_S = 12.0
-
-
-@pytest.fixture(scope="module")
-def samples() -> list[Sample]:
-    return drive_samples(DURATION_S)
-
-
-@pytest.fixture(scope="module")
-def reference(samples: list[Sample], tmp_path_factory: pytest.TempPathFactory) -> DriveFrame:
-    return read_drive([write_csv(tmp_path_factory.mktemp("ref") / "drive.csv", samples)])
 
 
 def chunk_count(path: Path) -> int:

@@ -12,9 +12,7 @@ import pytest
 
 from test_readers_logs import (
     Sample,
-    drive_samples,
     typestore,
-    write_csv,
     write_drive_as,
     write_ros1_bag,
     write_ros2_bag,
@@ -25,16 +23,6 @@ from vahead_cli.messages import RADAR
 from vahead_cli.readers import inspect_log, read_drive
 
 DURATION_S = 8.0
-
-
-@pytest.fixture(scope="module")
-def samples() -> list[Sample]:
-    return drive_samples(DURATION_S)
-
-
-@pytest.fixture(scope="module")
-def reference(samples: list[Sample], tmp_path_factory: pytest.TempPathFactory) -> DriveFrame:
-    return read_drive([write_csv(tmp_path_factory.mktemp("ref") / "drive.csv", samples)])
 
 
 def same(a: DriveFrame, b: DriveFrame) -> None:

@@ -20,6 +20,7 @@ import pandas as pd
 import pytest
 from mcap.writer import Writer
 
+from _helpers import exit_status
 from vahead_cli.apps.executor import ExecutorSettings
 from vahead_cli.apps.jobs import analyze_log
 from vahead_cli.apps.options import JobOptions
@@ -40,7 +41,6 @@ from vahead_cli.apps.regress import (
     verdict,
 )
 from vahead_cli.apps.validation import validate_log
-from vahead_cli.cli.main import main
 from vahead_cli.errors import InputFileError, VaheadError
 from vahead_cli.estimation.types import AnalysisSettings
 from vahead_cli.messages import CAMERA, EGO, MAP, RADAR
@@ -623,12 +623,9 @@ def test_simulated_drive_with_own_truth_is_validated(own_truth_drive: Path, tmp_
 
 def _cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
     """Run ``vahead ARGS`` in process: its exit status (returned or raised), stdout, stderr."""
-    try:
-        code = main(args)
-    except SystemExit as exc:
-        code = exc.code
+    code = exit_status(args)
     out, err = capsys.readouterr()
-    return (code if isinstance(code, int) else 0), out, err
+    return code, out, err
 
 
 def test_cli_passes_and_writes_junit(logs: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -651,6 +648,11 @@ def test_cli_regression_exits_1(logs: Path, capsys: pytest.CaptureFixture[str]) 
     assert moved[0][-1] == "REGRESSED"
 
 
+def _one_metric(metric: str, entry: dict[str, object]) -> str:
+    """A baseline document (JSON text) whose only entry is ``metric`` of sim/a.csv."""
+    return json.dumps({"schema": BASELINE_SCHEMA, "logs": {"sim/a.csv": {metric: entry}}})
+
+
 @pytest.mark.parametrize(
     ("content", "expected"),
     [
@@ -658,81 +660,38 @@ def test_cli_regression_exits_1(logs: Path, capsys: pytest.CaptureFixture[str]) 
         (json.dumps({"schema": "other/1", "logs": {}}), "expected schema"),
         (json.dumps({"schema": BASELINE_SCHEMA, "logs": []}), "'logs' is list"),
         (
-            json.dumps(
-                {
-                    "schema": BASELINE_SCHEMA,
-                    "logs": {"sim/a.csv": {"mass_eror_pct": {"value": 1}}},
-                }
-            ),
+            _one_metric("mass_eror_pct", {"value": 1}),
             "unknown metric",
         ),
         (
-            json.dumps(
-                {
-                    "schema": BASELINE_SCHEMA,
-                    "logs": {
-                        "sim/a.csv": {
-                            "mass_error_pct": {
-                                "value": 1.0,
-                                "tolerance": -1,
-                                "direction": "lower_is_better",
-                            }
-                        }
-                    },
-                }
+            _one_metric(
+                "mass_error_pct", {"value": 1.0, "tolerance": -1, "direction": "lower_is_better"}
             ),
             "expected a number >= 0",
         ),
         (
-            json.dumps(
-                {
-                    "schema": BASELINE_SCHEMA,
-                    "logs": {
-                        "sim/a.csv": {
-                            "coasting_recall": {
-                                "value": "high",
-                                "tolerance": 0.05,
-                                "direction": "higher_is_better",
-                            }
-                        }
-                    },
-                }
+            _one_metric(
+                "coasting_recall",
+                {"value": "high", "tolerance": 0.05, "direction": "higher_is_better"},
             ),
             "expected a number or null",
         ),
         (
-            json.dumps(
-                {
-                    "schema": BASELINE_SCHEMA,
-                    "logs": {
-                        "sim/a.csv": {
-                            "coasting_recall": {
-                                "value": 0.9,
-                                "tolerance": 0.05,
-                                "direction": "lower_is_better",
-                            }
-                        }
-                    },
-                }
+            _one_metric(
+                "coasting_recall", {"value": 0.9, "tolerance": 0.05, "direction": "lower_is_better"}
             ),
             "expected 'higher_is_better'",
         ),
         (json.dumps({"schema": BASELINE_SCHEMA, "method": 5, "logs": {}}), "method is 5"),
         (
-            json.dumps(
+            _one_metric(
+                "coasting_recall",
                 {
-                    "schema": BASELINE_SCHEMA,
-                    "logs": {
-                        "sim/a.csv": {
-                            "coasting_recall": {
-                                "value": 0.9,
-                                "tolerance": 0.05,
-                                "direction": "higher_is_better",
-                                "tolerence": 0.1,
-                            }
-                        }
-                    },
-                }
+                    "value": 0.9,
+                    "tolerance": 0.05,
+                    "direction": "higher_is_better",
+                    "tolerence": 0.1,
+                },
             ),
             "expected {'value', 'tolerance', 'direction'}",
         ),

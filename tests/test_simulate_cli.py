@@ -7,24 +7,19 @@ from pathlib import Path
 
 import pytest
 
-from vahead_cli.cli.main import main
+from _helpers import exit_status
 
 SHORT_TOML = 'base = "short"\nduration_s = 30\n[traffic]\ncut_ins = 0\n'
-
-
-def _run(args: list[str]) -> int:
-    try:
-        main(args)
-    except SystemExit as done:
-        return int(done.code or 0)
-    return 0
 
 
 def test_simulate_writes_log_and_truth(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     scenario = tmp_path / "s.toml"
     scenario.write_text(SHORT_TOML)
     out = tmp_path / "new" / "deeper" / "drive.mcap"
-    assert _run(["simulate", "--scenario", str(scenario), "--seed", "4", "--out", str(out)]) == 0
+    assert (
+        exit_status(["simulate", "--scenario", str(scenario), "--seed", "4", "--out", str(out)])
+        == 0
+    )
     printed = capsys.readouterr().out
     assert out.exists() and out.read_bytes()[:5] == b"\x89MCAP"
     truth_json = tmp_path / "new" / "deeper" / "drive.truth.json"
@@ -41,7 +36,7 @@ def test_simulate_format_option_and_folder(tmp_path: Path) -> None:
     scenario.write_text(SHORT_TOML)
     out = tmp_path / "bag"
     args = ["simulate", "--scenario", str(scenario), "--format", "ros2-mcap", "--out", str(out)]
-    assert _run(args) == 0
+    assert exit_status(args) == 0
     assert (out / "metadata.yaml").exists() and (out / "bag.mcap").exists()
     assert (tmp_path / "bag.truth.json").exists()
 
@@ -59,7 +54,7 @@ def test_bad_scenario_exits_2_with_one_line(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], message: str
 ) -> None:
     out = tmp_path / "x.mcap"
-    code = _run(["simulate", *args, "--out", str(out)])
+    code = exit_status(["simulate", *args, "--out", str(out)])
     assert code == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith(("vahead: error:", "vahead simulate: error:")) and message in err
@@ -68,7 +63,7 @@ def test_bad_scenario_exits_2_with_one_line(
 
 
 def test_an_empty_out_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert _run(["simulate", "--scenario", "short", "--out", ""]) == 2
+    assert exit_status(["simulate", "--scenario", "short", "--out", ""]) == 2
     err = capsys.readouterr().err.strip()
     assert "'--out': empty path" in err and len(err.splitlines()) == 1
 
@@ -76,7 +71,7 @@ def test_an_empty_out_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[s
 def test_unknown_suffix_fails_before_simulating(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    code = _run(["simulate", "--scenario", "thesis", "--out", str(tmp_path / "x.parquet")])
+    code = exit_status(["simulate", "--scenario", "thesis", "--out", str(tmp_path / "x.parquet")])
     assert code == 2
     assert "cannot tell the format from the suffix '.parquet'" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
