@@ -122,6 +122,12 @@ class FileInventory:
         return sum(c for c in counts if c is not None)
 
 
+#: One signal's samples: (log time [ns], sample time [ns], values: float64 or object).
+SampleArrays = tuple[
+    npt.NDArray[np.int64],
+    npt.NDArray[np.int64],
+    npt.NDArray[np.float64] | npt.NDArray[np.object_],
+]
 #: Header stamp of a message that has none (a sample without a time: dropped).
 _NO_STAMP: Final = np.iinfo(np.int64).min
 
@@ -168,13 +174,7 @@ class SignalSamples:
         """Messages of the topic that reached this signal."""
         return len(self.texts) if self.is_text else len(self.numbers)
 
-    def arrays(
-        self,
-    ) -> tuple[
-        npt.NDArray[np.int64],
-        npt.NDArray[np.int64],
-        npt.NDArray[np.float64] | npt.NDArray[np.object_],
-    ]:
+    def arrays(self) -> SampleArrays:
         """(log time [ns], sample time [ns], values) of the samples, in message order.
 
         Sample time is the log time or the header stamp (``time``); messages without a

@@ -34,6 +34,7 @@ from vahead_cli.messages import REFERENCE_TOPICS
 from vahead_cli.readers.collect import (
     FileCollector,
     FileInventory,
+    SampleArrays,
     TopicInfo,
     check_topics,
 )
@@ -83,13 +84,7 @@ class Samples(Protocol):
     def messages(self) -> int:
         """Messages (frames) that reached it."""
 
-    def arrays(
-        self,
-    ) -> tuple[
-        npt.NDArray[np.int64],
-        npt.NDArray[np.int64],
-        npt.NDArray[np.float64] | npt.NDArray[np.object_],
-    ]:
+    def arrays(self) -> SampleArrays:
         """(log time [ns], sample time [ns], values)."""
 
 

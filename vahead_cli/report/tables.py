@@ -14,7 +14,7 @@ import csv
 import io
 import math
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Final
 
@@ -386,65 +386,53 @@ def errors_csv(tables: ErrorTables) -> str:
     def num(value: float | None) -> str:
         return "" if value is None or not math.isfinite(value) else repr(float(value))
 
+    def rows(where: list[Any], metrics: Iterable[tuple[str, float | None, str]]) -> None:
+        """One row per metric; ``where`` fills table, target_id, interval, t_start_s, t_end_s."""
+        for metric, value, unit in metrics:
+            writer.writerow([*where, metric, num(value), unit])
+
     for t in tables.targets:
-        for metric, value, unit in (
-            ("mass_kg_estimated", t.mass_kg_estimated, "kg"),
-            ("mass_kg_true", t.mass_kg_true, "kg"),
-            ("mass_error_pct", t.mass_error_pct, "%"),
-            ("max_power_w_estimated", t.max_power_w_estimated, "W"),
-            ("max_power_w_true", t.max_power_w_true, "W"),
-            ("max_power_error_pct", t.max_power_error_pct, "%"),
-            ("critical_grade_pct_estimated", t.critical_grade_pct_estimated, "%"),
-            ("critical_grade_pct_measured", t.critical_grade_pct_measured, "%"),
-            ("critical_grade_error_pp", t.critical_grade_error_pp, "pp"),
-            ("time_to_first_mass_s", t.time_to_first_mass_s, "s"),
-            ("time_to_first_power_s", t.time_to_first_power_s, "s"),
-        ):
-            writer.writerow(
-                [
-                    "target",
-                    t.target_id,
-                    "",
-                    num(t.t_start_s),
-                    num(t.t_end_s),
-                    metric,
-                    num(value),
-                    unit,
-                ]
-            )
+        where = ["target", t.target_id, "", num(t.t_start_s), num(t.t_end_s)]
+        rows(
+            where,
+            (
+                ("mass_kg_estimated", t.mass_kg_estimated, "kg"),
+                ("mass_kg_true", t.mass_kg_true, "kg"),
+                ("mass_error_pct", t.mass_error_pct, "%"),
+                ("max_power_w_estimated", t.max_power_w_estimated, "W"),
+                ("max_power_w_true", t.max_power_w_true, "W"),
+                ("max_power_error_pct", t.max_power_error_pct, "%"),
+                ("critical_grade_pct_estimated", t.critical_grade_pct_estimated, "%"),
+                ("critical_grade_pct_measured", t.critical_grade_pct_measured, "%"),
+                ("critical_grade_error_pp", t.critical_grade_error_pp, "pp"),
+                ("time_to_first_mass_s", t.time_to_first_mass_s, "s"),
+                ("time_to_first_power_s", t.time_to_first_power_s, "s"),
+            ),
+        )
     for iv in tables.intervals:
-        for metric, value, unit in (
-            ("accepted", float(iv.accepted), "0/1"),
-            ("kappa_mean", iv.kappa_mean, "1/m"),
-            ("mass_kg_estimated", iv.mass_kg_estimated, "kg"),
-            ("mass_kg_true", iv.mass_kg_true, "kg"),
-            ("mass_error_pct", iv.mass_error_pct, "%"),
-        ):
-            writer.writerow(
-                [
-                    "interval",
-                    iv.target_id,
-                    str(iv.index),
-                    num(iv.t_start_s),
-                    num(iv.t_end_s),
-                    metric,
-                    num(value),
-                    unit,
-                ]
-            )
+        where = ["interval", iv.target_id, str(iv.index), num(iv.t_start_s), num(iv.t_end_s)]
+        rows(
+            where,
+            (
+                ("accepted", float(iv.accepted), "0/1"),
+                ("kappa_mean", iv.kappa_mean, "1/m"),
+                ("mass_kg_estimated", iv.mass_kg_estimated, "kg"),
+                ("mass_kg_true", iv.mass_kg_true, "kg"),
+                ("mass_error_pct", iv.mass_error_pct, "%"),
+            ),
+        )
     for d in tables.detectors:
         c = d.confusion
-        for metric, value, unit in (
+        confusion = (
             ("precision", c.precision, "1"),
             ("recall", c.recall, "1"),
             ("tp", float(c.tp), "samples"),
             ("fp", float(c.fp), "samples"),
             ("fn", float(c.fn), "samples"),
             ("tn", None if c.tn is None else float(c.tn), "samples"),
-        ):
-            writer.writerow(["detector", "", "", "", "", f"{d.name}_{metric}", num(value), unit])
-    for key, value in tables.metrics.items():
-        writer.writerow(["summary", "", "", "", "", key, num(value), _metric_unit(key)])
+        )
+        rows(["detector", "", "", "", ""], ((f"{d.name}_{m}", v, u) for m, v, u in confusion))
+    rows(["summary", "", "", "", ""], ((k, v, _metric_unit(k)) for k, v in tables.metrics.items()))
     return buffer.getvalue()
 
 

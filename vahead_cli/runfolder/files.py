@@ -38,20 +38,7 @@ DATA_FILES = (
     "climbs.csv",
 )
 #: The files a run folder holds (analyze, validate, sensitivity and the report write them).
-RUN_FILES = (
-    "results.json",
-    "estimates.csv",
-    "truth_samples.csv",
-    "validation.json",
-    "confusion.csv",
-    "sensitivity.json",
-    "sensitivity.csv",
-    "predictions.csv",
-    "climbs.csv",
-    "report.html",
-    "errors.md",
-    "errors.csv",
-)
+RUN_FILES = (*DATA_FILES, "truth_samples.csv", "report.html", "errors.md", "errors.csv")
 #: The folders a run folder holds.
 RUN_FOLDERS = ("figures",)
 

@@ -25,7 +25,7 @@ from vahead_cli.readers.can.dbc import MessageRef, decode_signal, needed_bytes
 from vahead_cli.readers.can.frames import FrameChunk, SourceInfo, chunk_from_lists
 from vahead_cli.readers.can.j1939 import PGN_TP_CM, PGN_TP_DT, TransportReassembler, pgn_of, pgns_of
 from vahead_cli.readers.can.plan import CanPlan, Parameter, Target
-from vahead_cli.readers.collect import FileInventory, TopicInfo
+from vahead_cli.readers.collect import FileInventory, SampleArrays, TopicInfo
 from vahead_cli.readers.signalmap import SignalSpec
 
 IntArray = npt.NDArray[np.int64]
@@ -63,7 +63,7 @@ class CanSignalSamples:
         """Frames that reached this signal."""
         return self.frames
 
-    def arrays(self) -> tuple[IntArray, IntArray, FloatArray | ObjectArray]:
+    def arrays(self) -> SampleArrays:
         """(log time [ns], sample time [ns], values); CAN frames have one time."""
         return self.t_ns, self.t_ns.copy(), self.values
 
