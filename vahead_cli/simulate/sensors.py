@@ -46,6 +46,30 @@ class TopicData:
         return len(self.t_ns)
 
 
+@dataclass(frozen=True, kw_only=True)
+class SensorClock:
+    """When one sensor samples the simulated drive: its topic and rate, the drive's steps."""
+
+    topic: str
+    rate_hz: float
+    #: The simulation step [s] and the drive's length [s].
+    dt_s: float
+    duration_s: float
+
+    @property
+    def dt_ns(self) -> int:
+        """The simulation step [ns]."""
+        return round(self.dt_s * 1e9)
+
+    def sample_times_ns(self) -> IntArray:
+        """The sensor's sample stamps [ns from the drive start]."""
+        return sample_times_ns(self.duration_s, self.rate_hz)
+
+    def steps(self, t_ns: IntArray, n: int) -> IntArray:
+        """The simulation step each stamp falls in, the last of ``n`` steps at most."""
+        return np.minimum(t_ns // self.dt_ns, n - 1)
+
+
 def sample_times_ns(duration_s: float, rate_hz: float) -> IntArray:
     """Sample stamps [ns] of a sensor at ``rate_hz`` [Hz] within ``[0, duration_s)``."""
     period_ns = round(1e9 / rate_hz)
@@ -72,10 +96,7 @@ def _in_events(t_s: FloatArray, events: list[tuple[float, float]]) -> npt.NDArra
 
 def radar(
     *,
-    topic: str,
-    rate_hz: float,
-    dt_s: float,
-    duration_s: float,
+    clock: SensorClock,
     lead_key: IntArray,
     track_id: ObjectArray,
     range_m: FloatArray,
@@ -89,8 +110,8 @@ def radar(
     track change the earlier step's value is held). During a dropout range and range rate
     are NaN while the track id stays.
     """
-    t_ns = sample_times_ns(duration_s, rate_hz)
-    dt_ns = round(dt_s * 1e9)
+    t_ns = clock.sample_times_ns()
+    dt_ns = clock.dt_ns
     k = t_ns // dt_ns
     frac = (t_ns - k * dt_ns) / dt_ns
     k_next = np.minimum(k + 1, len(lead_key) - 1)
@@ -102,7 +123,7 @@ def radar(
     noise_rr = rng.normal(0.0, params.radar_range_rate_sigma_mps, len(t_ns))
     t_s = t_ns / 1e9
     dropouts = _in_events(
-        t_s, _events(rng, duration_s, params.radar_dropouts_per_min, params.radar_dropout_s)
+        t_s, _events(rng, clock.duration_s, params.radar_dropouts_per_min, params.radar_dropout_s)
     )
     has_target = lead_key[k] != NO_LEAD
     valid = has_target & ~dropouts
@@ -112,7 +133,7 @@ def radar(
     out_rate = np.where(valid, measured_rate, np.nan)
     ids = np.where(has_target, track_id[k], "").astype(object)
     return TopicData(
-        topic=topic,
+        topic=clock.topic,
         t_ns=t_ns,
         fields={"track_id": ids, "range_m": out_range, "range_rate_mps": out_rate},
     )
@@ -120,10 +141,7 @@ def radar(
 
 def camera(
     *,
-    topic: str,
-    rate_hz: float,
-    dt_s: float,
-    duration_s: float,
+    clock: SensorClock,
     lead_key: IntArray,
     track_id: ObjectArray,
     track_start_s: FloatArray,
@@ -136,15 +154,14 @@ def camera(
     ``unknown`` and a car as ``unknown``; a new track is ``unknown`` for its first 0.3 s.
     ``track_start_s`` is the start of the current track per simulation step.
     """
-    t_ns = sample_times_ns(duration_s, rate_hz)
-    dt_ns = round(dt_s * 1e9)
-    k = np.minimum(t_ns // dt_ns, len(lead_key) - 1)
+    t_ns = clock.sample_times_ns()
+    k = clock.steps(t_ns, len(lead_key))
     key = lead_key[k]
     classes = np.where(key == TRUCK_LEAD, "truck", np.where(key == NO_LEAD, "", "car"))
     classes = classes.astype(object)
     t_s = t_ns / 1e9
     for start, end in _events(
-        rng, duration_s, params.camera_misclass_per_min, params.camera_misclass_s
+        rng, clock.duration_s, params.camera_misclass_per_min, params.camera_misclass_s
     ):
         confusion = TRUCK_CONFUSIONS[int(rng.integers(len(TRUCK_CONFUSIONS)))]
         burst = (t_s >= start) & (t_s < end)
@@ -153,15 +170,12 @@ def camera(
     young = (key != NO_LEAD) & (t_s - track_start_s[k] < CAMERA_CLASSIFY_S)
     classes[young] = "unknown"
     ids = np.where(key != NO_LEAD, track_id[k], "").astype(object)
-    return TopicData(topic=topic, t_ns=t_ns, fields={"track_id": ids, "class_name": classes})
+    return TopicData(topic=clock.topic, t_ns=t_ns, fields={"track_id": ids, "class_name": classes})
 
 
 def map_grade(
     *,
-    topic: str,
-    rate_hz: float,
-    dt_s: float,
-    duration_s: float,
+    clock: SensorClock,
     own_position_m: FloatArray,
     road: RoadProfile,
     params: SensorParams,
@@ -174,9 +188,8 @@ def map_grade(
     slower bias along the road (``map_bias_pct``, ``map_bias_length_m``, off by default) from
     ``bias_rng``, so switching it on leaves every other draw as it was.
     """
-    t_ns = sample_times_ns(duration_s, rate_hz)
-    dt_ns = round(dt_s * 1e9)
-    k = np.minimum(t_ns // dt_ns, len(own_position_m) - 1)
+    t_ns = clock.sample_times_ns()
+    k = clock.steps(t_ns, len(own_position_m))
     x = own_position_m[k]
     n_err = int(road.length_m / MAP_ERROR_STEP_M) + 2
     x_err = np.arange(n_err, dtype=np.float64) * MAP_ERROR_STEP_M
@@ -190,7 +203,7 @@ def map_grade(
         bias = map_error_pct(bias_rng, n_err, params.map_bias_pct, params.map_bias_length_m)
         grade = grade + np.interp(x, x_err, bias)
     grade = _quantise(grade, params.map_resolution_pct)
-    return TopicData(topic=topic, t_ns=t_ns, fields={"grade_pct": grade})
+    return TopicData(topic=clock.topic, t_ns=t_ns, fields={"grade_pct": grade})
 
 
 def map_error_pct(rng: np.random.Generator, n: int, sd_pct: float, length_m: float) -> FloatArray:
@@ -202,10 +215,7 @@ def map_error_pct(rng: np.random.Generator, n: int, sd_pct: float, length_m: flo
 
 def own_can(
     *,
-    topic: str,
-    rate_hz: float,
-    dt_s: float,
-    duration_s: float,
+    clock: SensorClock,
     trace: VehicleTrace,
     mass_kg: float,
     torque_quantum_nm: float,
@@ -213,16 +223,15 @@ def own_can(
     rng: np.random.Generator,
 ) -> TopicData:
     """Own CAN: wheel speed (noise, then 1/256 km/h), torques (1 %), engine speed, brake, mass."""
-    t_ns = sample_times_ns(duration_s, rate_hz)
-    dt_ns = round(dt_s * 1e9)
-    k = np.minimum(t_ns // dt_ns, len(trace.speed_mps) - 1)
+    t_ns = clock.sample_times_ns()
+    k = clock.steps(t_ns, len(trace.speed_mps))
     speed_kmh = trace.speed_mps[k] * 3.6 + rng.normal(0.0, params.speed_noise_kmh, len(t_ns))
     speed_mps = _quantise(np.maximum(speed_kmh, 0.0), params.speed_resolution_kmh) / 3.6
     torque = _quantise(trace.engine_torque_nm[k], torque_quantum_nm)
     friction = _quantise(trace.friction_torque_nm[k], torque_quantum_nm)
     rpm = _quantise(trace.engine_speed_rpm[k], params.engine_speed_resolution_rpm)
     return TopicData(
-        topic=topic,
+        topic=clock.topic,
         t_ns=t_ns,
         fields={
             "speed_mps": speed_mps,

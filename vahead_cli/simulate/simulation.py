@@ -18,7 +18,7 @@ import numpy.typing as npt
 import pandas as pd
 
 from vahead_cli.frame.schema import COLUMNS
-from vahead_cli.messages import BUILTIN_FIELDS, CAMERA, EGO, MAP, RADAR
+from vahead_cli.messages import BUILTIN_FIELDS, CAMERA, EGO, MAP, RADAR, ReferenceTopic
 from vahead_cli.simulate import sensors
 from vahead_cli.simulate.driver import DriverParams
 from vahead_cli.simulate.processes import ornstein_uhlenbeck
@@ -207,47 +207,44 @@ def simulate(scenario: Scenario, seed: int = 0) -> SimulatedDrive:
     range_rate = np.where(lead_key != NO_LEAD, lead_speed - own_trace.speed_mps, np.nan)
     range_true = np.where(lead_key != NO_LEAD, range_m, np.nan)
     params = scenario.sensors
-    common = {"dt_s": DT_S, "duration_s": duration_s}
+
+    def clock(topic: ReferenceTopic) -> sensors.SensorClock:
+        return sensors.SensorClock(
+            topic=topic.topic, rate_hz=topic.rate_hz, dt_s=DT_S, duration_s=duration_s
+        )
+
     radar_topic = sensors.radar(
-        topic=RADAR.topic,
-        rate_hz=RADAR.rate_hz,
+        clock=clock(RADAR),
         lead_key=lead_key,
         track_id=track_id,
         range_m=range_true,
         range_rate_mps=range_rate,
         params=params,
         rng=stream(_STREAM_RADAR),
-        **common,
     )
     camera_topic = sensors.camera(
-        topic=CAMERA.topic,
-        rate_hz=CAMERA.rate_hz,
+        clock=clock(CAMERA),
         lead_key=lead_key,
         track_id=track_id,
         track_start_s=track_start_s,
         params=params,
         rng=stream(_STREAM_CAMERA),
-        **common,
     )
     map_topic = sensors.map_grade(
-        topic=MAP.topic,
-        rate_hz=MAP.rate_hz,
+        clock=clock(MAP),
         own_position_m=own_trace.position_m,
         road=road,
         params=params,
         rng=stream(_STREAM_MAP),
         bias_rng=stream(_STREAM_MAP_BIAS),
-        **common,
     )
     ego_topic = sensors.own_can(
-        topic=EGO.topic,
-        rate_hz=EGO.rate_hz,
+        clock=clock(EGO),
         trace=own_trace,
         mass_kg=scenario.own.mass_kg,
         torque_quantum_nm=params.torque_resolution_pct / 100.0 * scenario.own.plateau_torque_nm,
         params=params,
         rng=stream(_STREAM_CAN),
-        **common,
     )
     return SimulatedDrive(
         scenario=scenario,
