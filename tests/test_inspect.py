@@ -11,6 +11,7 @@ from test_readers_logs import (
     T0_NS,
     Sample,
     json_message,
+    with_empty_field,
     write_csv,
     write_drive_as,
     write_mcap_json,
@@ -105,15 +106,7 @@ def test_csv_columns(samples: list[Sample], tmp_path: Path) -> None:
 def test_coverage_reports_map_problems_instead_of_raising(
     samples: list[Sample], tmp_path: Path
 ) -> None:
-    nan_mass = [
-        Sample(
-            topic=s.topic,
-            log_ns=s.log_ns,
-            header_ns=s.header_ns,
-            fields={**s.fields, "mass_kg": None} if s.topic == EGO.topic else s.fields,
-        )
-        for s in samples
-    ]
+    nan_mass = with_empty_field(samples, EGO.topic, "mass_kg")
     path = tmp_path / "d.mcap"
     from mcap.writer import Writer
 

@@ -18,6 +18,7 @@ from test_readers_logs import (
     SEPARATOR,
     T0_NS,
     Sample,
+    with_empty_field,
     write_csv,
     write_drive_as,
     write_mcap_json,
@@ -379,15 +380,7 @@ def test_csv_only_entries_on_a_message_log(ros2_log: Path, tmp_path: Path) -> No
 
 
 def test_mapped_signal_without_samples(samples: list[Sample], tmp_path: Path) -> None:
-    nulls = [
-        Sample(
-            topic=s.topic,
-            log_ns=s.log_ns,
-            header_ns=s.header_ns,
-            fields={**s.fields, "mass_kg": None} if s.topic == EGO.topic else s.fields,
-        )
-        for s in samples
-    ]
+    nulls = with_empty_field(samples, EGO.topic, "mass_kg")
     path = write_mcap_json(tmp_path / "n.mcap", nulls)
     smap = tmp_path / "m.toml"
     smap.write_text(map_text((*ALL_REQUIRED, ("ego_mass_kg", EGO.topic, "mass_kg"))))

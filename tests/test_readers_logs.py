@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -59,6 +59,11 @@ class Sample:
     log_ns: int
     header_ns: int
     fields: dict[str, Any]
+
+
+def with_empty_field(samples: list[Sample], topic: str, name: str) -> list[Sample]:
+    """``samples`` with the field ``name`` of every ``topic`` message empty (None)."""
+    return [replace(s, fields={**s.fields, name: None}) if s.topic == topic else s for s in samples]
 
 
 def drive_samples(duration_s: float = 20.0, *, seed: int = 7) -> list[Sample]:
