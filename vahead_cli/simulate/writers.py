@@ -480,13 +480,7 @@ def _write_ros1(drive: SimulatedDrive, path: Path) -> None:
     store = _typestore(1)
     writer = Writer(path)
     writer.set_compression(Writer.CompressionFormat.LZ4)
-    with writer:
-        conns = [
-            writer.add_connection(ref.topic, ref.msgtype, typestore=store)
-            for ref in REFERENCE_TOPICS
-        ]
-        for i, ns, data in _rosbags_messages(drive, store, 1):
-            writer.write(conns[i], ns, data)
+    _fill_bag(writer, drive, store, 1)
 
 
 def _write_ros2(drive: SimulatedDrive, path: Path, *, storage: str) -> None:
@@ -498,12 +492,18 @@ def _write_ros2(drive: SimulatedDrive, path: Path, *, storage: str) -> None:
     writer = Writer(path, version=ROSBAG2_VERSION, storage_plugin=plugin)
     if storage == "mcap":
         writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+    _fill_bag(writer, drive, store, 2)
+
+
+def _fill_bag(writer: Any, drive: SimulatedDrive, store: Any, ros_version: int) -> None:
+    """Open the rosbags ``writer`` (ROS 1 or 2), one connection per reference topic, write
+    every message of the drive and close it."""
     with writer:
         conns = [
             writer.add_connection(ref.topic, ref.msgtype, typestore=store)
             for ref in REFERENCE_TOPICS
         ]
-        for i, ns, data in _rosbags_messages(drive, store, 2):
+        for i, ns, data in _rosbags_messages(drive, store, ros_version):
             writer.write(conns[i], ns, data)
 
 
