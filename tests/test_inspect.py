@@ -10,8 +10,8 @@ import pytest
 from test_readers_logs import (
     T0_NS,
     Sample,
-    drive_samples,
     json_message,
+    with_empty_field,
     write_csv,
     write_drive_as,
     write_mcap_json,
@@ -23,11 +23,6 @@ from vahead_cli.messages import EGO, REFERENCE_TOPICS
 from vahead_cli.readers import InspectReport, inspect_log
 
 DURATION_S = 10.0
-
-
-@pytest.fixture(scope="module")
-def samples() -> list[Sample]:
-    return drive_samples(DURATION_S)
 
 
 def expected_topics(samples: list[Sample]) -> dict[str, tuple[int, float, float]]:
@@ -111,15 +106,7 @@ def test_csv_columns(samples: list[Sample], tmp_path: Path) -> None:
 def test_coverage_reports_map_problems_instead_of_raising(
     samples: list[Sample], tmp_path: Path
 ) -> None:
-    nan_mass = [
-        Sample(
-            topic=s.topic,
-            log_ns=s.log_ns,
-            header_ns=s.header_ns,
-            fields={**s.fields, "mass_kg": None} if s.topic == EGO.topic else s.fields,
-        )
-        for s in samples
-    ]
+    nan_mass = with_empty_field(samples, EGO.topic, "mass_kg")
     path = tmp_path / "d.mcap"
     from mcap.writer import Writer
 
