@@ -95,6 +95,20 @@ def test_target_errors_by_hand() -> None:
     assert second.max_power_error_pct is None
 
 
+def test_critical_grade_is_scored_against_the_true_grade_where_the_truth_has_it() -> None:
+    targets = parse_targets([_target(), _target(target_id="8")])
+    truth = {"7": TargetTruth(critical_grade_pct=2.1), "8": TargetTruth(mass_kg=25000.0)}
+    first, second = target_errors(targets, truth)
+    # Target 7: estimated 2.0 against the true 2.1, not the measured 2.5 (a lower bound).
+    assert first.critical_grade_reference == "true"
+    assert first.critical_grade_error_pp == pytest.approx(2.0 - 2.1)
+    assert second.critical_grade_reference == "measured"
+    assert second.critical_grade_error_pp == pytest.approx(2.0 - 2.5)
+    m = summary_metrics([first, second], [], {})
+    assert m["critical_grade_error_pp_mae"] == pytest.approx((0.1 + 0.5) / 2)
+    assert (m["critical_grade_scored_true"], m["critical_grade_scored_measured"]) == (1.0, 1.0)
+
+
 def test_target_errors_time_to_first_from_estimates() -> None:
     (target,) = parse_targets([_target(time_to_first_mass_s=None, time_to_first_power_s=None)])
     t = np.arange(0.0, 120.0, 0.5)

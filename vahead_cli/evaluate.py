@@ -10,7 +10,10 @@ Definitions (also in ``docs/report.md``):
 
 - error [%] = 100 · (estimated − true) / true; undefined (``None``) where either is unknown or
   the true value is 0. MAE = mean of |error| over the targets (or intervals) where it is defined.
-- critical-grade error [pp] = estimated − measured critical uphill grade, both in percent.
+- critical-grade error [pp] = estimated − true critical uphill grade, both in percent, where
+  the truth file gives the target's ``critical_grade_pct``; else estimated − measured (the
+  steepest grade climbed at 80 km/h so far, a lower bound of the true one). Each target says
+  which (:attr:`TargetError.critical_grade_reference`).
 - time to first estimate [s] = time of the first sample with an estimate minus the segment start.
 - detector confusion: sample-wise over the samples that have a target (non-empty ``target_id``)
   and a known true state; tp = detected and true, fp = detected and not true, fn = not detected
@@ -53,6 +56,10 @@ class TargetError:
     max_power_error_pct: float | None
     critical_grade_pct_estimated: float | None
     critical_grade_pct_measured: float | None
+    #: The truth file's critical uphill grade [%], when it gives one.
+    critical_grade_pct_true: float | None
+    #: What the critical-grade error is against: ``"true"``, ``"measured"`` or ``None``.
+    critical_grade_reference: str | None
     critical_grade_error_pp: float | None
     time_to_first_mass_s: float | None
     time_to_first_power_s: float | None
@@ -182,6 +189,8 @@ def target_errors(
         mass_true = None if true is None else true.mass_kg
         power_true = None if true is None else true.max_power_w
         est, meas = target.critical_grade_pct_estimated, target.critical_grade_pct_measured
+        grade_true = None if true is None else true.critical_grade_pct
+        reference, grade_error = grade_error_pp(est, meas, grade_true)
         ttf_mass = target.time_to_first_mass_s
         if ttf_mass is None:
             ttf_mass = samples.time_to_first_s(target, "mass_kg")
@@ -199,12 +208,29 @@ def target_errors(
                 max_power_error_pct=error_pct(target.max_power_w, power_true),
                 critical_grade_pct_estimated=est,
                 critical_grade_pct_measured=meas,
-                critical_grade_error_pp=None if est is None or meas is None else est - meas,
+                critical_grade_pct_true=grade_true,
+                critical_grade_reference=reference,
+                critical_grade_error_pp=grade_error,
                 time_to_first_mass_s=ttf_mass,
                 time_to_first_power_s=ttf_power,
             )
         )
     return rows
+
+
+def grade_error_pp(
+    estimated_pct: float | None, measured_pct: float | None, true_pct: float | None
+) -> tuple[str | None, float | None]:
+    """What a critical-grade error is against and the error [pp]: the true grade where known,
+    else the measured one (a lower bound of the true grade); ``(None, None)`` without either
+    or without an estimate."""
+    if estimated_pct is None:
+        return None, None
+    if true_pct is not None and math.isfinite(true_pct):
+        return "true", estimated_pct - true_pct
+    if measured_pct is not None:
+        return "measured", estimated_pct - measured_pct
+    return None, None
 
 
 def _mass_fields(estimated_kg: float | None, true_kg: float | None) -> dict[str, float | None]:
@@ -420,6 +446,8 @@ def summary_metrics(
         ``targets_mass_estimated``, ``targets_power_estimated``, ``mass_error_pct_mae``,
         ``mass_error_pct_mean``, ``mass_error_pct_max_abs``, the same three for
         ``max_power_error_pct``, ``critical_grade_error_pp_mae``, ``critical_grade_error_pp_mean``,
+        ``critical_grade_scored_true`` and ``critical_grade_scored_measured`` (how many
+        targets' grade error is against the true and against the measured grade),
         ``time_to_first_mass_s_mean``, ``time_to_first_power_s_mean``, ``intervals_total``,
         ``intervals_accepted``, ``interval_mass_error_pct_mae`` (accepted intervals),
         ``interval_mass_error_pct_mae_all``, and per detector ``<name>_precision``,
@@ -444,6 +472,12 @@ def summary_metrics(
         "max_power_error_pct_max_abs": _max_abs(power),
         "critical_grade_error_pp_mae": _mean(grade, absolute=True),
         "critical_grade_error_pp_mean": _mean(grade),
+        "critical_grade_scored_true": float(
+            sum(t.critical_grade_reference == "true" for t in targets)
+        ),
+        "critical_grade_scored_measured": float(
+            sum(t.critical_grade_reference == "measured" for t in targets)
+        ),
         "time_to_first_mass_s_mean": _mean([t.time_to_first_mass_s for t in targets]),
         "time_to_first_power_s_mean": _mean([t.time_to_first_power_s for t in targets]),
         "intervals_total": float(len(intervals)),

@@ -149,7 +149,10 @@ TARGET_METRICS: Final[tuple[MetricSpec, ...]] = (
         # decimal of percent on the reference map topic).
         tolerance=0.1,
         unit="pp",
-        meaning="mean |estimated − measured critical uphill grade| over the targets",
+        meaning=(
+            "mean |estimated − true critical uphill grade| over the targets (against the "
+            "measured grade where the truth has none)"
+        ),
     ),
     MetricSpec(
         name="time_to_first_mass_s",

@@ -216,7 +216,9 @@ TARGET_HEADERS: Final = (
     "power error [%]",
     "crit. grade est. [%]",
     "crit. grade meas. [%]",
+    "crit. grade true [%]",
     "crit. grade error [pp]",
+    "grade error against",
     "first mass [s]",
     "first power [s]",
 )
@@ -273,7 +275,9 @@ def target_rows(tables: ErrorTables) -> list[list[str]]:
             fmt(t.max_power_error_pct, 1, signed=True),
             fmt(t.critical_grade_pct_estimated, 2),
             fmt(t.critical_grade_pct_measured, 2),
+            fmt(t.critical_grade_pct_true, 2),
             fmt(t.critical_grade_error_pp, 2, signed=True),
+            t.critical_grade_reference or NA,
             fmt(t.time_to_first_mass_s, 1),
             fmt(t.time_to_first_power_s, 1),
         ]
@@ -315,10 +319,19 @@ def detector_rows(tables: ErrorTables) -> list[list[str]]:
     ]
 
 
+def _summary_label(key: str, label: str, metrics: Mapping[str, float | None]) -> str:
+    """A summary row's label; the critical grade's says what its error is against."""
+    if key != "critical_grade_error_pp_mae":
+        return label
+    n_true = int(metrics.get("critical_grade_scored_true") or 0)
+    n_measured = int(metrics.get("critical_grade_scored_measured") or 0)
+    return f"{label} (against the true grade: {n_true}, the measured one: {n_measured} targets)"
+
+
 def summary_rows(tables: ErrorTables) -> list[list[str]]:
     """The summary metrics as (name, value) strings."""
     m = tables.metrics
-    rows = [[label, fmt(m.get(key), 2)] for key, label in SUMMARY_ROWS]
+    rows = [[_summary_label(key, label, m), fmt(m.get(key), 2)] for key, label in SUMMARY_ROWS]
     rows.insert(
         0,
         [
@@ -358,7 +371,8 @@ def errors_markdown(tables: ErrorTables, *, title: str) -> str:
         parts += ["", f"## {heading}", "", markdown_table(headers, rows)]
     parts += [
         "",
-        "Error = 100·(estimated − true)/true; critical-grade error = estimated − measured [pp]; "
+        "Error = 100·(estimated − true)/true; critical-grade error = estimated − true critical "
+        "grade [pp] where the truth gives it, else estimated − measured (a lower bound); "
         "detectors: sample-wise over samples with a target and a known true state "
         "(see docs/report.md).",
         "",
@@ -396,6 +410,7 @@ def errors_csv(tables: ErrorTables) -> str:
             ("max_power_error_pct", t.max_power_error_pct, "%"),
             ("critical_grade_pct_estimated", t.critical_grade_pct_estimated, "%"),
             ("critical_grade_pct_measured", t.critical_grade_pct_measured, "%"),
+            ("critical_grade_pct_true", t.critical_grade_pct_true, "%"),
             ("critical_grade_error_pp", t.critical_grade_error_pp, "pp"),
             ("time_to_first_mass_s", t.time_to_first_mass_s, "s"),
             ("time_to_first_power_s", t.time_to_first_power_s, "s"),

@@ -38,10 +38,16 @@ class TargetTruth:
     cr: float | None = None
     #: Lumped air drag ρC_dA/(2m) [1/m].
     c_air: float | None = None
+    #: Critical uphill grade [%]: the grade on which the target's maximum force just holds
+    #: 80 km/h (the simulator writes it per target). Not required positive: an overloaded
+    #: truck's may be 0 or less.
+    critical_grade_pct: float | None = None
 
 
-#: Properties that are physically positive (the fields of :class:`TargetTruth`).
-POSITIVE_KEYS: Final = tuple(f.name for f in fields(TargetTruth))
+#: Properties that are physically positive (the fields of :class:`TargetTruth` but the grade).
+POSITIVE_KEYS: Final = tuple(f.name for f in fields(TargetTruth) if f.name != "critical_grade_pct")
+#: The fields of :class:`TargetTruth`.
+TRUTH_KEYS: Final = tuple(f.name for f in fields(TargetTruth))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -107,7 +113,7 @@ def _target_truth(props: Any, where: str, error: ErrorClass) -> TargetTruth:
             raise error(f"{where} {key} must be a number")
         if key in POSITIVE_KEYS and value is not None and not (number and value > 0):
             raise error(f"{where} {key} = {value!r} (expected a number > 0)")
-    return TargetTruth(**{k: obj[k] for k in POSITIVE_KEYS if k in obj})
+    return TargetTruth(**{k: obj[k] for k in TRUTH_KEYS if k in obj})
 
 
 def load_truth(path: Path) -> TruthDocument:
