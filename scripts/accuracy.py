@@ -320,6 +320,7 @@ def evaluate(
                 "has_downhill": bool(tgt["coasting_intervals"]) or _downhill(res, tgt),
                 "trusted_from_s": tgt.get("trusted_from_s"),
                 "first_mass_s": tgt.get("time_to_first_mass_s"),
+                "warnings": [w["code"] for w in tgt.get("warnings") or []],
             }
             for key, truth_key, _ in QUANTITIES:
                 est, true = _estimate(tgt, key, method), float(tr[truth_key])
@@ -411,6 +412,35 @@ def per_drive(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def warnings_table(rows: list[dict[str, Any]]) -> str:
+    """Per method: how many segments carry each warning, and whether every segment with a
+    mass error above 30 % has the truth inside its 90 % interval or carries a warning (issue
+    18), with and without counting ``prior_dominated``."""
+    scored = [r for r in rows if r["has_downhill"]]
+    codes = sorted({c for r in scored for c in r["warnings"]})
+    head = ["method", "segments", *codes, "mass err > 30 %", "of those: warned",
+            "warned but not prior_dominated", "truth in 90 %", "neither"]  # fmt: skip
+    lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    for method in ("thesis", "vahead"):
+        rs = [r for r in scored if r["method"] == method]
+        big = [r for r in rs if math.isfinite(r["mass_kg_err"]) and abs(r["mass_kg_err"]) > 30]
+        specific = [r for r in big if set(r["warnings"]) - {"prior_dominated"}]
+        covered = [r for r in big if r["mass_kg_cov90"]]
+        neither = [r for r in big if not r["warnings"] and not r["mass_kg_cov90"]]
+        cells = [method, str(len(rs))]
+        cells += [str(sum(c in r["warnings"] for r in rs)) for c in codes]
+        cells += [str(len(big)), str(sum(bool(r["warnings"]) for r in big)), str(len(specific)),
+                  str(len(covered)), str(len(neither))]  # fmt: skip
+        lines.append("| " + " | ".join(cells) + " |")
+    gear = [r for r in scored if r["method"] == "vahead"]
+    lines += ["", "| truth coast mode | segments | in_gear_coast raised |", "| --- | --- | --- |"]
+    for mode in sorted({r["coast_mode"] for r in gear}):
+        of_mode = [r for r in gear if r["coast_mode"] == mode]
+        raised = sum("in_gear_coast" in r["warnings"] for r in of_mode)
+        lines.append(f"| {mode} | {len(of_mode)} | {raised} |")
+    return "\n".join(lines)
+
+
 def _settings(overrides: list[str]) -> AnalysisSettings:
     settings = AnalysisSettings()
     for item in overrides:
@@ -457,6 +487,9 @@ def _arguments() -> argparse.Namespace:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--write", action="store_true", help="update docs/accuracy.md")
     ap.add_argument("--detail", action="store_true", help="print the per-segment table too")
+    ap.add_argument(
+        "--warnings", action="store_true", help="print the warnings table (docs/accuracy.md)"
+    )
     ap.add_argument(
         "--set",
         action="append",
@@ -529,6 +562,13 @@ def main() -> None:
     print(overall, classes, sep="\n\n")
     if args.detail:
         print(detail)
+    if args.warnings:
+        print(warnings_table(rows))
+        for r in rows:
+            if r["has_downhill"] and math.isfinite(r["mass_kg_err"]):
+                print(f"  {r['method']:7s} {r['drive']:8s} {r['target']!s:4s} {r['coast_mode']:10s}"
+                      f" mass {r['mass_kg_err']:+6.1f} %  in90 {r['mass_kg_cov90']}  "
+                      f"{','.join(r['warnings']) or '-'}")  # fmt: skip
     if args.write:
         doc = Path(__file__).resolve().parents[1] / "docs" / "accuracy.md"
         text = doc.read_text()

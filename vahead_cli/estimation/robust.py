@@ -44,6 +44,13 @@ from vahead_cli.estimation.detect import (
     intervals,
     measured_critical_grade_pct,
 )
+from vahead_cli.estimation.diagnostics import (
+    CoastEvidence,
+    DiagnosticSettings,
+    FitView,
+    diagnose,
+    no_fit_diagnoses,
+)
 from vahead_cli.estimation.filters import initial_states, kalman_filter_batch, kalman_with_step
 from vahead_cli.estimation.types import (
     AnalysisSettings,
@@ -70,6 +77,8 @@ BoolArray = npt.NDArray[np.bool_]
 
 #: Half-width of a two-sided 95 % normal interval, in standard deviations.
 Z95 = 1.96
+#: Thresholds of the warnings (they change no estimate, so they are not analysis parameters).
+DIAGNOSTICS = DiagnosticSettings()
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -248,6 +257,7 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
     ]
 
     summary |= _final_summary(t, c_air, c_air_sd, cr_t, p_per_m, rs, fits)
+    summary["warnings"] = _warnings(track, cands, fits, settings, dt)
     return TrackResult(
         track=track,
         samples=out,
@@ -315,6 +325,45 @@ def _road_load_fits(
             # The estimate exists from the interval's last sample on.
             fits.append((cand.hi - 1, fit, accepted))
     return fits
+
+
+def _warnings(
+    track: Track,
+    cands: list[_Candidate],
+    fits: list[tuple[int, RoadLoadFit, list[int]]],
+    settings: AnalysisSettings,
+    dt: float,
+) -> list[dict[str, str]]:
+    """The diagnostics' warnings of the final fit (:mod:`~vahead_cli.estimation.diagnostics`)."""
+    if not fits:
+        return [d.to_summary() for d in no_fit_diagnoses(len(cands))]
+    rs = settings.robust
+    _, fit, accepted = fits[-1]
+    idx = np.concatenate([np.arange(cands[j].lo, cands[j].fit_hi) for j in accepted])
+    plausible = [j for j, c in enumerate(cands) if c.plausible]
+    evidence = CoastEvidence(
+        speed_mps=track.speed_mps[idx],
+        accel_mps2=track.accel_mps2[idx],
+        grade_pct=track.grade_pct[idx],
+        coast_durations_s=np.array([(cands[j].fit_hi - cands[j].lo) * dt for j in accepted]),
+        kappa_mean_per_m=np.array([cands[j].kappa_mean for j in plausible]),
+        vote_mps=np.array([cands[j].weight_mps for j in plausible]),
+        accepted=np.array([j in accepted for j in plausible], dtype=bool),
+    )
+    view = FitView(
+        c_air_per_m=fit.c_air_per_m,
+        cr=fit.cr,
+        inertia=fit.inertia,
+        c_air_interval_per_m=_c_air_interval(fit),
+        cr_prior=rs.cr_prior,
+        cr_prior_sd=rs.cr_prior_sd,
+        prior_ratio=(rs.rho_range_kg_m3[1] * rs.cda_range_m2[1])
+        / (rs.rho_range_kg_m3[0] * rs.cda_range_m2[0]),
+        g_mps2=settings.vehicle.g_mps2,
+        noise_correlation_s=rs.noise_correlation_s,
+        sample_time_s=dt,
+    )
+    return [d.to_summary() for d in diagnose(evidence, view, DIAGNOSTICS)]
 
 
 def _speed_trend_mps2(t_s: FloatArray, speed_mps: FloatArray) -> float:
@@ -466,6 +515,12 @@ def _null_summary() -> dict[str, object]:
     }
 
 
+def _c_air_interval(fit: RoadLoadFit) -> tuple[float, float]:
+    """The 95 % interval of C_air [1/m], its lower bound kept above 5 % of C_air."""
+    c, sd = fit.c_air_per_m, fit.c_air_sd_per_m
+    return max(c - Z95 * sd, c * 0.05), c + Z95 * sd
+
+
 def _final_summary(
     t: FloatArray,
     c_air: FloatArray,
@@ -478,8 +533,8 @@ def _final_summary(
     if not fits:
         return _null_summary()
     fit = fits[-1][1]
-    c, sd = fit.c_air_per_m, fit.c_air_sd_per_m
-    c_lo, c_hi = max(c - Z95 * sd, c * 0.05), c + Z95 * sd
+    c = fit.c_air_per_m
+    c_lo, c_hi = _c_air_interval(fit)
     m_lo = 0.5 * rs.rho_range_kg_m3[0] * rs.cda_range_m2[0] / c_hi
     m_hi = 0.5 * rs.rho_range_kg_m3[1] * rs.cda_range_m2[1] / c_lo
     # Within the masses the method considers at all (plausible_mass_kg): a C_air interval

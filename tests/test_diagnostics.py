@@ -1,0 +1,142 @@
+"""The robust method's diagnostics: each warning against drives whose state is known."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from synth import SynthTruck, make_frame
+from vahead_cli.estimation.diagnostics import (
+    CoastEvidence,
+    DiagnosticSettings,
+    FitView,
+    diagnose,
+    residual_speed_slope,
+)
+from vahead_cli.estimation.methods import get_estimator
+from vahead_cli.estimation.pipeline import analyze_frame
+from vahead_cli.estimation.types import AnalysisSettings, TrackResult, known_priors
+from vahead_cli.frame import DriveFrame
+
+ROBUST = get_estimator("robust")
+# As tests/test_robust.py: the synthetic world's ρ = 1.125 for the prior.
+SETTINGS = replace(AnalysisSettings(), robust=replace(AnalysisSettings().robust, rho_kg_m3=1.125))
+BASE = SynthTruck(inertia=0.03, set_speed_mps=76 / 3.6)
+CODES = {"in_gear_coast", "few_coasts", "small_speed_span", "light_throttle", "prior_dominated"}
+
+
+def _codes(frame: DriveFrame, settings: AnalysisSettings = SETTINGS) -> list[str]:
+    res: TrackResult = analyze_frame(frame, settings, estimator=ROBUST).tracks[0]
+    return [w["code"] for w in res.summary["warnings"]]  # type: ignore[attr-defined]
+
+
+def test_a_freewheel_coaster_raises_no_violated_assumption() -> None:
+    codes = _codes(make_frame(BASE, duration_s=1800.0, noise=True)[0])
+    assert not {"in_gear_coast", "few_coasts", "light_throttle"} & set(codes)
+
+
+@pytest.mark.parametrize("drag_n", [1200.0, 1500.0])
+def test_in_gear_engine_drag_raises_in_gear_coast(drag_n: float) -> None:
+    """1.2–1.5 kN of engine drag on a 21 t truck (a 13 l engine in top gear) lifts the
+    effective c_r by 0.006–0.007, beyond two prior σ: flagged."""
+    codes = _codes(make_frame(replace(BASE, coast_drag_n=drag_n), duration_s=1800.0)[0])
+    assert "in_gear_coast" in codes
+
+
+def test_a_light_throttle_on_the_descents_raises_light_throttle() -> None:
+    codes = _codes(make_frame(replace(BASE, downhill="throttle"), duration_s=1800.0)[0])
+    assert "light_throttle" in codes
+
+
+def test_one_short_coast_raises_few_coasts() -> None:
+    codes = _codes(make_frame(BASE, duration_s=400.0)[0])
+    assert "few_coasts" in codes
+    assert "few_coasts" not in _codes(make_frame(BASE, duration_s=1800.0)[0])
+
+
+def test_the_prior_dominates_with_table_7_2s_range() -> None:
+    """With Table 7.2's C_d·A range (×2.3) and ρ's (×1.18) the mass interval is the prior's."""
+    assert "prior_dominated" in _codes(make_frame(BASE, duration_s=1800.0)[0])
+
+
+def test_a_known_vehicle_leaves_the_interval_to_the_fit() -> None:
+    """A vehicle file's C_d·A ± 10 % and ρ ± 3.5 % (×1.31) against a C_air interval of ×1.5:
+    the fit sets the width; Table 7.2's ×2.69 against the same fit: the prior does."""
+    rs = AnalysisSettings().robust
+    known = known_priors(rs, AnalysisSettings().vehicle, {"cd", "front_area_m2", "rho_kg_m3"})
+    ratio = (known.rho_range_kg_m3[1] * known.cda_range_m2[1]) / (
+        known.rho_range_kg_m3[0] * known.cda_range_m2[0]
+    )
+    v = np.linspace(25.0, 16.7, 400)
+    evidence = _evidence(v, -1e-4 * v**2 - 9.81 * 0.0075)
+    fit = replace(_view(1e-4, 0.0075), c_air_interval_per_m=(0.8e-4, 1.2e-4))
+    settings = DiagnosticSettings()
+    assert diagnose(evidence, replace(fit, prior_ratio=ratio), settings) == []
+    wide = 2.69
+    assert [d.code for d in diagnose(evidence, replace(fit, prior_ratio=wide), settings)] == [
+        "prior_dominated"
+    ]
+
+
+def _evidence(speed_mps: np.ndarray, accel_mps2: np.ndarray) -> CoastEvidence:
+    return CoastEvidence(
+        speed_mps=speed_mps,
+        accel_mps2=accel_mps2,
+        grade_pct=np.zeros_like(speed_mps),
+        coast_durations_s=np.array([60.0, 60.0]),
+        kappa_mean_per_m=np.array([-1e-4, -1.05e-4]),
+        vote_mps=np.array([3.0, 3.0]),
+        accepted=np.array([True, True]),
+    )
+
+
+def _view(c_air_per_m: float, cr: float) -> FitView:
+    return FitView(
+        c_air_per_m=c_air_per_m,
+        cr=cr,
+        inertia=0.0,
+        c_air_interval_per_m=(0.9 * c_air_per_m, 1.1 * c_air_per_m),
+        cr_prior=0.0075,
+        cr_prior_sd=0.0015,
+        prior_ratio=1.2,
+        g_mps2=9.81,
+        noise_correlation_s=2.0,
+        sample_time_s=0.05,
+    )
+
+
+def test_a_residual_falling_with_speed_raises_in_gear_coast() -> None:
+    """Coasts from 90 to 60 km/h with a drag of 60 N per m/s (friction rising with engine
+    speed) the fit does not hold: the residual slope is found and flagged; without that drag
+    the same samples raise nothing."""
+    rng = np.random.default_rng(3)
+    v = np.linspace(25.0, 16.7, 1200)
+    c_air, cr, mass = 1e-4, 0.0075, 20_000.0
+    free = -c_air * v**2 - 9.81 * cr + rng.normal(0.0, 0.005, v.size)
+    geared = free - 60.0 * (v - v.mean()) / mass
+    view = _view(c_air, cr)
+    slope, se = residual_speed_slope(_evidence(v, geared), view)
+    assert slope == pytest.approx(-60.0 / mass, rel=0.1)
+    assert se > 0
+    settings = DiagnosticSettings()
+    assert [d.code for d in diagnose(_evidence(v, geared), view, settings)] == ["in_gear_coast"]
+    assert diagnose(_evidence(v, free), view, settings) == []
+
+
+def test_results_json_carries_the_warnings_of_the_robust_method_only(tmp_path: Path) -> None:
+    from vahead_cli.runfolder.results import read_results, write_run
+
+    frame = make_frame(BASE, duration_s=400.0, noise=True)[0]
+    write_run(tmp_path / "r", analyze_frame(frame, SETTINGS, estimator=ROBUST), method="robust")
+    write_run(tmp_path / "t", analyze_frame(frame, SETTINGS), method="thesis")
+    (target,) = read_results(tmp_path / "r" / "results.json").targets
+    assert target.warnings is not None
+    assert {w.code for w in target.warnings} <= CODES
+    assert "few_coasts" in {w.code for w in target.warnings}
+    assert all(w.message.endswith(".") for w in target.warnings)
+    raw = json.loads((tmp_path / "t" / "results.json").read_text())
+    assert "warnings" not in raw["targets"][0]

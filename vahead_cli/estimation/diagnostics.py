@@ -1,0 +1,322 @@
+"""Diagnostics of the robust method: where an assumption looks violated or the answer is set by
+the prior (issue 18 item 4).
+
+Each diagnostic reads what the fit already used — the accepted coasts' samples, the final
+road-load fit, the consensus's candidates and the C_air interval — and returns
+:class:`Diagnosis` records (a stable code and one sentence). They change no estimate.
+
+Codes:
+
+- ``in_gear_coast``: the coasts' fit residual falls with speed, or the effective c_r lies far
+  above its prior: a drag growing with speed besides the air (engine friction of an in-gear
+  coast rises with the engine speed) or a large speed-independent one — the fitted C_air then
+  holds engine drag and the mass comes out low;
+- ``few_coasts``: fewer accepted coasts, or less coasting time, than the fit needs;
+- ``small_speed_span``: the accepted coasts span too small a speed range to separate C_air v²
+  from g c_r;
+- ``light_throttle``: the least-negative-κ consensus decided on a minority of the vote while a
+  more negative cluster holds more (a light throttle makes κ less negative, as a free coast
+  against braking; the mass then comes out high), or the effective c_r lies far below its
+  prior (a propulsive force in the coasts);
+- ``prior_dominated``: the mass interval's width comes more from the C_d·A and ρ ranges than
+  from the fit's C_air interval.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from vahead_cli.physics import sin_cos_grade
+
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+
+
+@dataclass(frozen=True, kw_only=True)
+class DiagnosticSettings:
+    """Thresholds of the robust method's diagnostics.
+
+    Attributes
+    ----------
+    residual_slope_z
+        ``in_gear_coast`` when the least-squares slope of the fit residual against speed is
+        below −this × its standard error: 2.0 (one-sided ≈ 2.3 % false alarms for a fit
+        whose road load is right; the standard error counts samples within the fit's
+        ``noise_correlation_s`` as one, as the fit does).
+    cr_excess_z
+        ``in_gear_coast`` when the fitted effective c_r exceeds the prior mean by more than
+        this many prior standard deviations; ``light_throttle`` when it falls as far below:
+        2.0. An in-gear coast's engine friction (≈ 120–300 N·m, ≈ 1–1.5 kN at the wheels in
+        top gear) adds 0.005–0.0075 to a 20 t truck's c_r, 3–5 prior σ (0.0015); tyre c_r
+        alone stays within ≈ ±1 σ of 0.0075 (0.005–0.009).
+    min_coasts
+        ``few_coasts`` below this many accepted coasts: 2. With one coast nothing checks the
+        consensus's choice (a light-throttle interval alone looks like a coast).
+    min_coast_time_s
+        ``few_coasts`` below this much accepted coasting time [s]: 30. The fit's samples are
+        correlated over ``noise_correlation_s`` (2 s), so 30 s are ≈ 15 independent
+        observations for three parameters; a coast decelerating at 0.1–0.3 m/s² also spans
+        only 3–9 m/s in that time.
+    min_speed_span_mps
+        ``small_speed_span`` when the accepted coasts' speeds (5th to 95th percentile) span
+        less than this [m/s]: 4 (≈ 15 km/h). Around 80 km/h the air term C_air v² changes by
+        2 Δv / v ≈ 36 % over 4 m/s while g c_r stays; over a smaller span the two trade off
+        along C_air v̄² + g c_r = const and only the c_r prior separates them.
+    light_throttle_max_share
+        ``light_throttle`` when the accepted cluster holds less than this share of the
+        plausible candidates' vote while a more negative cluster holds more: 0.5 (the
+        consensus accepts from ``RobustSettings.consensus_min_share`` = 0.35 on; below a
+        majority its choice rests on the assumption that no interval is throttled).
+    prior_share
+        ``prior_dominated`` when the prior's share of the mass interval's log-width exceeds
+        this: 0.5 — the C_d·A and ρ ranges widen the interval more than the fit does.
+    """
+
+    residual_slope_z: float = 2.0
+    cr_excess_z: float = 2.0
+    min_coasts: int = 2
+    min_coast_time_s: float = 30.0
+    min_speed_span_mps: float = 4.0
+    light_throttle_max_share: float = 0.5
+    prior_share: float = 0.5
+
+
+@dataclass(frozen=True, kw_only=True)
+class Diagnosis:
+    """One warning: a stable code for scripts and one sentence for people."""
+
+    code: str
+    message: str
+
+    def to_summary(self) -> dict[str, str]:
+        """The summary's (results.json's) ``{"code", "message"}`` object."""
+        return {"code": self.code, "message": self.message}
+
+
+@dataclass(frozen=True, kw_only=True)
+class CoastEvidence:
+    """What the robust fit used, for the diagnostics.
+
+    Attributes
+    ----------
+    speed_mps, accel_mps2, grade_pct
+        The accepted coasts' samples the fit used.
+    coast_durations_s
+        Duration of each accepted coast [s].
+    kappa_mean_per_m
+        κ̄ [1/m] of each plausible candidate.
+    vote_mps
+        Each plausible candidate's vote in the consensus [m/s].
+    accepted
+        Whether each plausible candidate is accepted.
+    """
+
+    speed_mps: FloatArray
+    accel_mps2: FloatArray
+    grade_pct: FloatArray
+    coast_durations_s: FloatArray
+    kappa_mean_per_m: FloatArray
+    vote_mps: FloatArray
+    accepted: BoolArray
+
+
+@dataclass(frozen=True, kw_only=True)
+class FitView:
+    """The final road-load fit and its context.
+
+    Attributes
+    ----------
+    c_air_per_m, cr, inertia
+        Fitted C_air [1/m], effective c_r [-] and δ [-].
+    c_air_interval_per_m
+        The C_air interval behind the mass interval [1/m].
+    cr_prior, cr_prior_sd
+        The c_r prior [-].
+    prior_ratio
+        Ratio of the largest to the smallest ρ C_d·A of the prior ranges [-].
+    g_mps2
+        Gravity [m/s²].
+    noise_correlation_s, sample_time_s
+        Residual correlation time and sample time [s].
+    """
+
+    c_air_per_m: float
+    cr: float
+    inertia: float
+    c_air_interval_per_m: tuple[float, float]
+    cr_prior: float
+    cr_prior_sd: float
+    prior_ratio: float
+    g_mps2: float
+    noise_correlation_s: float
+    sample_time_s: float
+
+
+def diagnose(
+    evidence: CoastEvidence, fit: FitView, settings: DiagnosticSettings
+) -> list[Diagnosis]:
+    """Every diagnostic's warnings, in the order of the module docstring."""
+    out = _in_gear(evidence, fit, settings)
+    out += _coverage(evidence, settings)
+    out += _light_throttle(evidence, fit, settings)
+    out += _prior_dominated(fit, settings)
+    return out
+
+
+def no_fit_diagnoses(n_candidates: int) -> list[Diagnosis]:
+    """The warning of a target without a usable road-load fit: no mass."""
+    return [
+        Diagnosis(
+            code="few_coasts",
+            message=(
+                f"{n_candidates} coasting candidate(s) and no usable road-load fit: "
+                "the mass is not known"
+            ),
+        )
+    ]
+
+
+def residual_speed_slope(evidence: CoastEvidence, fit: FitView) -> tuple[float, float]:
+    """Least-squares slope of the fit residual against speed [1/s] and its standard error.
+
+    The residual is y − ŷ with y = a + g sin α and ŷ = −C_air v² − g c_r cos α − δ a;
+    samples within ``noise_correlation_s`` count as one. NaN when it cannot be computed.
+    """
+    v = np.asarray(evidence.speed_mps, dtype=np.float64)
+    a = np.asarray(evidence.accel_mps2, dtype=np.float64)
+    sin_a, cos_a = sin_cos_grade(np.asarray(evidence.grade_pct, dtype=np.float64))
+    ok = np.isfinite(v) & np.isfinite(a) & np.isfinite(sin_a)
+    if ok.sum() < 10:
+        return math.nan, math.nan
+    v, a, sin_a, cos_a = v[ok], a[ok], sin_a[ok], cos_a[ok]
+    g = fit.g_mps2
+    resid = a + g * sin_a + fit.c_air_per_m * v**2 + g * fit.cr * cos_a + fit.inertia * a
+    vc = v - v.mean()
+    sxx = float(vc @ vc)
+    if not sxx > 0:
+        return math.nan, math.nan
+    slope = float(vc @ (resid - resid.mean())) / sxx
+    sigma2 = float(np.mean((resid - resid.mean() - slope * vc) ** 2))
+    n_corr = max(fit.noise_correlation_s / fit.sample_time_s, 1.0)
+    return slope, math.sqrt(sigma2 * n_corr / sxx)
+
+
+def _in_gear(evidence: CoastEvidence, fit: FitView, s: DiagnosticSettings) -> list[Diagnosis]:
+    slope, se = residual_speed_slope(evidence, fit)
+    cr_z = (fit.cr - fit.cr_prior) / fit.cr_prior_sd
+    reasons = []
+    if math.isfinite(slope) and se > 0 and slope < -s.residual_slope_z * se:
+        reasons.append(
+            f"the coasts' residual falls with speed ({slope:.2g} ± {se:.1g} m/s² per m/s)"
+        )
+    if cr_z > s.cr_excess_z:
+        reasons.append(
+            f"the effective c_r {fit.cr:.4f} lies {cr_z:.1f} σ above its prior {fit.cr_prior:.4f}"
+        )
+    if not reasons:
+        return []
+    return [
+        Diagnosis(
+            code="in_gear_coast",
+            message=(
+                _sentence(reasons)
+                + ": the coasts may be in gear (engine drag growing with speed mimics air "
+                "drag), so C_air may hold engine drag and the mass may be low."
+            ),
+        )
+    ]
+
+
+def _sentence(reasons: list[str]) -> str:
+    text = "; ".join(reasons)
+    return text[:1].upper() + text[1:]
+
+
+def _coverage(evidence: CoastEvidence, s: DiagnosticSettings) -> list[Diagnosis]:
+    out = []
+    n = int(evidence.coast_durations_s.size)
+    total = float(np.sum(evidence.coast_durations_s))
+    if n < s.min_coasts or total < s.min_coast_time_s:
+        out.append(
+            Diagnosis(
+                code="few_coasts",
+                message=(
+                    f"{n} accepted coast(s), {total:.0f} s in all (the fit needs at least "
+                    f"{s.min_coasts} and {s.min_coast_time_s:.0f} s): nothing checks which "
+                    "intervals are coasts."
+                ),
+            )
+        )
+    v = evidence.speed_mps[np.isfinite(evidence.speed_mps)]
+    if v.size:
+        lo, hi = np.percentile(v, [5.0, 95.0])
+        span = float(hi - lo)
+        if span < s.min_speed_span_mps:
+            out.append(
+                Diagnosis(
+                    code="small_speed_span",
+                    message=(
+                        f"The coasts span {span * 3.6:.0f} km/h ({lo * 3.6:.0f}–"
+                        f"{hi * 3.6:.0f} km/h; needed {s.min_speed_span_mps * 3.6:.0f}): "
+                        "C_air and c_r are separated by the c_r prior, not the data."
+                    ),
+                )
+            )
+    return out
+
+
+def _light_throttle(
+    evidence: CoastEvidence, fit: FitView, s: DiagnosticSettings
+) -> list[Diagnosis]:
+    reasons = []
+    w, acc = evidence.vote_mps, evidence.accepted
+    total = float(w.sum())
+    if total > 0 and acc.any():
+        share = float(w[acc].sum()) / total
+        more_negative = ~acc & (evidence.kappa_mean_per_m < evidence.kappa_mean_per_m[acc].min())
+        if share < s.light_throttle_max_share and w[more_negative].sum() > w[acc].sum():
+            reasons.append(
+                f"the accepted coasts hold {100 * share:.0f} % of the vote and more negative "
+                f"intervals {100 * w[more_negative].sum() / total:.0f} %"
+            )
+    cr_z = (fit.cr - fit.cr_prior) / fit.cr_prior_sd
+    if cr_z < -s.cr_excess_z:
+        reasons.append(
+            f"the effective c_r {fit.cr:.4f} lies {-cr_z:.1f} σ below its prior {fit.cr_prior:.4f}"
+        )
+    if not reasons:
+        return []
+    return [
+        Diagnosis(
+            code="light_throttle",
+            message=(
+                _sentence(reasons)
+                + ": the accepted intervals may be on a light throttle, so the mass may be high."
+            ),
+        )
+    ]
+
+
+def _prior_dominated(fit: FitView, s: DiagnosticSettings) -> list[Diagnosis]:
+    c_lo, c_hi = fit.c_air_interval_per_m
+    if not (c_lo > 0 and c_hi > c_lo and fit.prior_ratio > 1):
+        return []
+    log_prior, log_fit = math.log(fit.prior_ratio), math.log(c_hi / c_lo)
+    share = log_prior / (log_prior + log_fit)
+    if share <= s.prior_share:
+        return []
+    return [
+        Diagnosis(
+            code="prior_dominated",
+            message=(
+                f"The mass interval is set by the C_d·A and ρ prior (×{fit.prior_ratio:.2f}, "
+                f"{100 * share:.0f} % of its width), not by the fit (C_air ×"
+                f"{c_hi / c_lo:.2f}): the lumped C_air and the critical grade are the "
+                "measured quantities."
+            ),
+        )
+    ]
