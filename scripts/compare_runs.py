@@ -93,21 +93,26 @@ def column_scales(rows: list[list[str]]) -> list[float]:
     return scales
 
 
-def json_differences(a: Any, b: Any, rtol: float, where: str = "") -> Iterator[str]:
-    """Every place where two decoded JSON documents differ beyond ``rtol``."""
+def json_differences(
+    a: Any, b: Any, rtol: float, where: str = "", added: frozenset[str] = frozenset()
+) -> Iterator[str]:
+    """Every place where two decoded JSON documents differ beyond ``rtol`` (a key in
+    ``added`` may stand in the new document only: a new output, not a change)."""
     if isinstance(a, dict) and isinstance(b, dict):
         for key in sorted(set(a) | set(b)):
             if key in IGNORED_KEYS:
                 continue
+            if key not in a and key in added:
+                continue
             if key not in a or key not in b:
                 yield f"{where}/{key}: only in {'base' if key in a else 'new'}"
                 continue
-            yield from json_differences(a[key], b[key], rtol, f"{where}/{key}")
+            yield from json_differences(a[key], b[key], rtol, f"{where}/{key}", added)
     elif isinstance(a, list) and isinstance(b, list):
         if len(a) != len(b):
             yield f"{where}: {len(a)} vs {len(b)} items"
         for i, (x, y) in enumerate(zip(a, b, strict=False)):
-            yield from json_differences(x, y, rtol, f"{where}[{i}]")
+            yield from json_differences(x, y, rtol, f"{where}[{i}]", added)
     elif isinstance(a, bool) or isinstance(b, bool) or a is None or b is None:
         if a != b:
             yield f"{where}: {a!r} vs {b!r}"
@@ -146,12 +151,14 @@ def csv_differences(a: Path, b: Path, rtol: float, floor: float) -> Iterator[str
                 break
 
 
-def compare_run(base_dir: Path, new_dir: Path, rtol: float, floor: float) -> list[str]:
+def compare_run(
+    base_dir: Path, new_dir: Path, rtol: float, floor: float, added: frozenset[str] = frozenset()
+) -> list[str]:
     """The differences between two run folders' results.json and estimates.csv."""
     found: list[str] = []
     base_doc = json.loads((base_dir / "results.json").read_text())
     new_doc = json.loads((new_dir / "results.json").read_text())
-    found += [f"results.json{d}" for d in json_differences(base_doc, new_doc, rtol)]
+    found += [f"results.json{d}" for d in json_differences(base_doc, new_doc, rtol, added=added)]
     found += [
         f"estimates.csv {d}"
         for d in csv_differences(base_dir / "estimates.csv", new_dir / "estimates.csv", rtol, floor)
@@ -168,6 +175,13 @@ def main() -> int:
         type=float,
         default=1e-12,
         help="estimates.csv: differences below this share of a column's largest value are equal",
+    )
+    parser.add_argument(
+        "--allow-added",
+        action="append",
+        default=[],
+        metavar="KEY",
+        help="a results.json key that may stand in the new run only (a new output), e.g. warnings",
     )
     parser.add_argument("--keep", type=Path, help="keep the run folders under this folder")
     args = parser.parse_args()
@@ -192,7 +206,13 @@ def main() -> int:
                 if rc_base != 0 or rc_new != 0:
                     diffs = [f"exit {rc_base} vs {rc_new}: {err_base[-200:]} | {err_new[-200:]}"]
                 else:
-                    diffs = compare_run(outs["base"], outs["new"], args.rtol, args.column_floor)
+                    diffs = compare_run(
+                        outs["base"],
+                        outs["new"],
+                        args.rtol,
+                        args.column_floor,
+                        frozenset(args.allow_added),
+                    )
                 compared += 1
                 failed += bool(diffs)
                 print(f"{'DIFF' if diffs else 'same'}  {name}")
