@@ -50,6 +50,7 @@ from vahead_cli.simulate import (
     simulate,
     write_drive,
 )
+from vahead_cli.simulate.truth import truth_frame
 from vahead_cli.simulate.vehicle import FRICTION_13L_NM, CoastMode
 
 HP_W = 745.699872
@@ -301,6 +302,7 @@ def evaluate(
     frame = read_drive([written.path])
     if rates_hz:
         frame = held_at_rates(frame, rates_hz)
+    modes = truth_frame(sim)[["t_s", "target_mode"]]
     rows = []
     for method in ("thesis", "robust"):
         res = analyze_frame(frame, settings, estimator=get_estimator(method))
@@ -321,7 +323,12 @@ def evaluate(
                 "trusted_from_s": tgt.get("trusted_from_s"),
                 "first_mass_s": tgt.get("time_to_first_mass_s"),
                 "warnings": [w["code"] for w in tgt.get("warnings") or []],
-            }
+                "driver": tr.get("driver", "cruise"),
+                "wind_mps": float(tr["wind_mps"]),
+                "prior_err_pct": _err_pct(tr["rho_kg_m3"] * tr["cd"] * tr["front_area_m2"],
+                                          NOMINAL_RHO_CDA_KG_M),
+                "throttle_share": _throttle_share(tgt, modes),
+            }  # fmt: skip
             for key, truth_key, _ in QUANTITIES:
                 est, true = _estimate(tgt, key, method), float(tr[truth_key])
                 if key == "critical_grade_pct":
@@ -333,6 +340,25 @@ def evaluate(
                     row[f"{key}_cov{level}"] = None if iv is None else iv[0] <= true <= iv[1]
             rows.append(row)
     return rows
+
+
+#: The robust method's default ρ C_dA [kg/m³ · m²]: ISA ρ and Table 4.1's 0.7 · 10 m².
+NOMINAL_RHO_CDA_KG_M = 1.225 * 7.0
+#: Simulator modes in which the target's engine drives it (throttle).
+PROPELLED_MODES = ("cruise", "full_power")
+
+
+def _throttle_share(tgt: dict[str, Any], modes: Any) -> float:
+    """The share of the accepted coasting intervals' time in which the target truly drove on
+    the throttle (the simulator's mode); NaN without accepted intervals."""
+    t, mode = modes["t_s"].to_numpy(), modes["target_mode"].to_numpy()
+    inside = np.zeros(t.size, dtype=bool)
+    for c in tgt["coasting_intervals"]:
+        if c["accepted"]:
+            inside |= (t >= c["t_start_s"]) & (t <= c["t_end_s"])
+    if not inside.any():
+        return math.nan
+    return float(np.isin(mode[inside], PROPELLED_MODES).mean())
 
 
 def _downhill(res: Any, tgt: dict[str, Any]) -> bool:
@@ -412,32 +438,82 @@ def per_drive(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+#: The state of the simulator's truth each warning code is scored against: label, predicate.
+KNOWN_STATES: dict[str, tuple[str, Any]] = {
+    "in_gear_coast": ("coasts in gear (truth `coast_mode`)",
+                      lambda r: r["coast_mode"] == "in_gear"),
+    "few_coasts": ("mass error > 30 %", lambda r: _big(r)),
+    "small_speed_span": ("mass > 30 % too high (C_air too low)",
+                         lambda r: math.isfinite(r["mass_kg_err"]) and r["mass_kg_err"] > 30),
+    "light_throttle": ("≥ 20 % of the accepted coasting time on the throttle",
+                       lambda r: r["throttle_share"] >= 0.2),
+    "prior_dominated": ("C_air within ±25 % of the truth (what the warning claims)",
+                        lambda r: math.isfinite(r["c_air_err"]) and abs(r["c_air_err"]) <= 25),
+}  # fmt: skip
+#: Mass error beyond which the issue asks for a warning or the truth in the 90 % interval [%].
+BIG_ERROR_PCT = 30.0
+
+
+def _big(row: dict[str, Any]) -> bool:
+    return math.isfinite(row["mass_kg_err"]) and abs(row["mass_kg_err"]) > BIG_ERROR_PCT
+
+
+def _share(hits: int, total: int) -> str:
+    return f"{hits} / {total}" + (f" ({100 * hits / total:.0f} %)" if total else "")
+
+
 def warnings_table(rows: list[dict[str, Any]]) -> str:
-    """Per method: how many segments carry each warning, and whether every segment with a
-    mass error above 30 % has the truth inside its 90 % interval or carries a warning (issue
-    18), with and without counting ``prior_dominated``."""
-    scored = [r for r in rows if r["has_downhill"]]
-    codes = sorted({c for r in scored for c in r["warnings"]})
-    head = ["method", "segments", *codes, "mass err > 30 %", "of those: warned",
-            "warned but not prior_dominated", "truth in 90 %", "neither"]  # fmt: skip
-    lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
-    for method in ("thesis", "vahead"):
-        rs = [r for r in scored if r["method"] == method]
-        big = [r for r in rs if math.isfinite(r["mass_kg_err"]) and abs(r["mass_kg_err"]) > 30]
-        specific = [r for r in big if set(r["warnings"]) - {"prior_dominated"}]
-        covered = [r for r in big if r["mass_kg_cov90"]]
-        neither = [r for r in big if not r["warnings"] and not r["mass_kg_cov90"]]
-        cells = [method, str(len(rs))]
-        cells += [str(sum(c in r["warnings"] for r in rs)) for c in codes]
-        cells += [str(len(big)), str(sum(bool(r["warnings"]) for r in big)), str(len(specific)),
-                  str(len(covered)), str(len(neither))]  # fmt: skip
+    """The robust method's warnings against the simulator's truth: per code its detection and
+    false-alarm rate for the state it names (:data:`KNOWN_STATES`), per driver and wind, and
+    issue 18's criterion — every segment with a mass error above 30 % has the truth inside
+    its 90 % interval or carries a warning — counted with the warnings alone and with both."""
+    rs = [r for r in rows if r["has_downhill"] and r["method"] == "robust"]
+    lines = [f"{len(rs)} scored segments of the robust method (the thesis method writes no "
+             "per-target warnings).", "",
+             "| code | known state (simulator truth) | raised | detected | false alarms |",
+             "| --- | --- | --- | --- | --- |"]  # fmt: skip
+    for code, (label, state) in KNOWN_STATES.items():
+        pos = [r for r in rs if state(r)]
+        neg = [r for r in rs if not state(r)]
+        raised = sum(code in r["warnings"] for r in rs)
+        tp = sum(code in r["warnings"] for r in pos)
+        fp = sum(code in r["warnings"] for r in neg)
+        cells = [f"`{code}`", label, str(raised), _share(tp, len(pos)), _share(fp, len(neg))]
         lines.append("| " + " | ".join(cells) + " |")
-    gear = [r for r in scored if r["method"] == "vahead"]
-    lines += ["", "| truth coast mode | segments | in_gear_coast raised |", "| --- | --- | --- |"]
-    for mode in sorted({r["coast_mode"] for r in gear}):
-        of_mode = [r for r in gear if r["coast_mode"] == mode]
-        raised = sum("in_gear_coast" in r["warnings"] for r in of_mode)
-        lines.append(f"| {mode} | {len(of_mode)} | {raised} |")
+    lines += [
+        "",
+        "| segments | count | any warning | mass error > 30 % |",
+        "| --- | --- | --- | --- |",
+    ]
+    groups = [
+        (f"driver {d}", lambda r, d=d: r["driver"] == d) for d in sorted({r["driver"] for r in rs})
+    ]
+    groups += [("coasting in gear", lambda r: r["coast_mode"] == "in_gear"),
+               ("wind ≥ 3 m/s either way", lambda r: abs(r["wind_mps"]) >= 3.0),
+               ("mass error < 15 %", lambda r: math.isfinite(r["mass_kg_err"])
+                and abs(r["mass_kg_err"]) < 15), ("all", lambda r: True)]  # fmt: skip
+    for label, member in groups:
+        of = [r for r in rs if member(r)]
+        n_warned = sum(bool(r["warnings"]) for r in of)
+        lines.append(
+            f"| {label} | {len(of)} | {_share(n_warned, len(of))} | {sum(map(_big, of))} |"
+        )
+    big = [r for r in rs if _big(r)]
+    warned = [r for r in big if r["warnings"]]
+    specific = [r for r in big if set(r["warnings"]) - {"prior_dominated"}]
+    inside = [r for r in big if r["mass_kg_cov90"]]
+    silent = [r for r in big if not r["warnings"] and not r["mass_kg_cov90"]]
+    lines += ["", "| mass error > 30 % | warned | warned, not only `prior_dominated` | truth in "
+              "90 % | warned or truth in 90 % | silent by the warnings | silent (neither) |",
+              "| --- | --- | --- | --- | --- | --- | --- |",
+              f"| {len(big)} | {len(warned)} | {len(specific)} | {len(inside)} | "
+              f"{len(big) - len(silent)} | {len(big) - len(warned)} | {len(silent)} |"]  # fmt: skip
+    unwarned = [r for r in big if not r["warnings"]]
+    if unwarned:
+        lines += ["", "Large errors without a warning: " + "; ".join(
+            f"{r['drive']} {r['target']} ({r['coast_mode']}, {r['driver']}, mass "
+            f"{r['mass_kg_err']:+.0f} %, truth {'in' if r['mass_kg_cov90'] else 'outside'} "
+            "the 90 % interval)" for r in unwarned) + "."]  # fmt: skip
     return "\n".join(lines)
 
 

@@ -52,20 +52,24 @@ def test_a_light_throttle_on_the_descents_raises_light_throttle() -> None:
     assert "light_throttle" in codes
 
 
-def test_one_short_coast_raises_few_coasts() -> None:
-    codes = _codes(make_frame(BASE, duration_s=400.0)[0])
-    assert "few_coasts" in codes
-    assert "few_coasts" not in _codes(make_frame(BASE, duration_s=1800.0)[0])
+def test_a_short_coast_raises_few_coasts() -> None:
+    """A drive that ends 10 s into its first coast (≈ 5 independent samples) is flagged; the
+    same drive with that coast complete (48 s) is not."""
+    assert "few_coasts" in _codes(make_frame(BASE, duration_s=118.0)[0])
+    assert "few_coasts" not in _codes(make_frame(BASE, duration_s=400.0)[0])
 
 
 def test_the_prior_dominates_with_table_7_2s_range() -> None:
-    """With Table 7.2's C_d·A range (×2.3) and ρ's (×1.18) the mass interval is the prior's."""
-    assert "prior_dominated" in _codes(make_frame(BASE, duration_s=1800.0)[0])
+    """With Table 7.2's C_d·A range (×2.3) and ρ's (×1.18) the mass interval of a well
+    measured C_air is the prior's: the warning says a vehicle file would narrow it."""
+    codes = _codes(make_frame(BASE, duration_s=1800.0)[0])
+    assert "prior_dominated" in codes
 
 
 def test_a_known_vehicle_leaves_the_interval_to_the_fit() -> None:
     """A vehicle file's C_d·A ± 10 % and ρ ± 3.5 % (×1.31) against a C_air interval of ×1.5:
-    the fit sets the width; Table 7.2's ×2.69 against the same fit: the prior does."""
+    the fit sets the width; Table 7.2's ×2.69 against the same fit: the prior does. A fit
+    whose own C_air interval is wider than ±25 % is not the prior's fault: no warning."""
     rs = AnalysisSettings().robust
     known = known_priors(rs, AnalysisSettings().vehicle, {"cd", "front_area_m2", "rho_kg_m3"})
     ratio = (known.rho_range_kg_m3[1] * known.cda_range_m2[1]) / (
@@ -80,6 +84,27 @@ def test_a_known_vehicle_leaves_the_interval_to_the_fit() -> None:
     assert [d.code for d in diagnose(evidence, replace(fit, prior_ratio=wide), settings)] == [
         "prior_dominated"
     ]
+    loose = replace(fit, prior_ratio=wide, c_air_interval_per_m=(0.6e-4, 1.6e-4))
+    assert diagnose(evidence, loose, settings) == []
+
+
+def test_the_c_r_prior_deciding_the_split_raises_small_speed_span() -> None:
+    """A C_air whose 1 σ is 40 % of it, nearly all through its correlation with c_r (ρ −0.98):
+    the c_r prior alone moves it by ±64 % at 90 % — flagged; at 20 % (±32 %) not."""
+    v = np.linspace(23.0, 22.0, 400)
+    evidence = _evidence(v, -1e-4 * v**2 - 9.81 * 0.0075)
+    settings = DiagnosticSettings()
+
+    def view(rel_sd: float) -> FitView:
+        sd_c, sd_r = rel_sd * 1e-4, 0.0015
+        cov = np.diag([sd_c**2, sd_r**2, 0.015**2])
+        cov[0, 1] = cov[1, 0] = -0.98 * sd_c * sd_r
+        return replace(_view(1e-4, 0.0075), covariance=cov)
+
+    flagged = diagnose(evidence, view(0.4), settings)
+    assert [d.code for d in flagged] == ["small_speed_span"]
+    assert "±64 %" in flagged[0].message
+    assert diagnose(evidence, view(0.2), settings) == []
 
 
 def _evidence(speed_mps: np.ndarray, accel_mps2: np.ndarray) -> CoastEvidence:
@@ -99,6 +124,7 @@ def _view(c_air_per_m: float, cr: float) -> FitView:
         c_air_per_m=c_air_per_m,
         cr=cr,
         inertia=0.0,
+        covariance=np.diag([(0.05 * c_air_per_m) ** 2, 0.0015**2, 0.015**2]),
         c_air_interval_per_m=(0.9 * c_air_per_m, 1.1 * c_air_per_m),
         cr_prior=0.0075,
         cr_prior_sd=0.0015,
@@ -130,7 +156,7 @@ def test_a_residual_falling_with_speed_raises_in_gear_coast() -> None:
 def test_results_json_carries_the_warnings_of_the_robust_method_only(tmp_path: Path) -> None:
     from vahead_cli.runfolder.results import read_results, write_run
 
-    frame = make_frame(BASE, duration_s=400.0, noise=True)[0]
+    frame = make_frame(BASE, duration_s=118.0, noise=True)[0]
     write_run(tmp_path / "r", analyze_frame(frame, SETTINGS, estimator=ROBUST), method="robust")
     write_run(tmp_path / "t", analyze_frame(frame, SETTINGS), method="thesis")
     (target,) = read_results(tmp_path / "r" / "results.json").targets

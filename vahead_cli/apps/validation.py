@@ -47,7 +47,7 @@ from vahead_cli.estimation.types import AnalysisSettings, DriveResult
 from vahead_cli.evaluate import Confusion, detector_confusion, error_pct
 from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.physics import own_net_wheel_power_w
-from vahead_cli.runfolder.files import check_run_dir
+from vahead_cli.runfolder.files import check_run_dir, jsonable
 from vahead_cli.runfolder.parse import finite_or_none
 from vahead_cli.runfolder.results import warnings_for
 from vahead_cli.runfolder.schemas import VALIDATION_SCHEMA
@@ -451,20 +451,30 @@ def validate_frame(
     own = result.tracks[0]
     grade_est = finite_or_none(own.final("critical_grade_pct_estimated"))
     grade_meas = finite_or_none(own.final("critical_grade_pct_measured"))
+    estimate = {k: jsonable(v) for k, v in own.summary.items() if k in ESTIMATE_KEYS}
     document: dict[str, Any] = {
         "schema": VALIDATION_SCHEMA,
         "input": list(frame.meta.source),
         "method": method,
         "detector": detector_of(method),
         "vehicle_file": vehicle.source,
-        "mass_kg": _compare(own.final("mass_kg"), truth.mass_kg),
-        "max_power_w": _compare(own.final("max_power_w"), truth.max_power_w),
+        "mass_kg": _compare(own.final("mass_kg"), truth.mass_kg, _interval90(estimate, "mass_kg")),
+        "max_power_w": _compare(
+            own.final("max_power_w"), truth.max_power_w, _interval90(estimate, "max_power_w")
+        ),
         "critical_grade_pct": {
             "estimated": grade_est,
             "measured": grade_meas,
             "error_pp": None if grade_est is None or grade_meas is None else grade_est - grade_meas,
         },
         "detectors": scores,
+        "estimate": estimate,
+        "accepted_coasts": accepted_coast_states(
+            detected["coasting"],
+            table["target_speed_mps"].to_numpy(dtype=np.float64),
+            truth,
+            truth_settings or TruthSettings(),
+        ),
         "truth": _truth_summary(truth, truth_settings or TruthSettings()),
         "params": settings.flat(),
         "warnings": [*warnings_for(result), *truth.warnings],
@@ -478,9 +488,66 @@ def validate_frame(
     )
 
 
-def _compare(estimated: float, true: float) -> dict[str, float | None]:
+#: The keys of the own target's method summary validation.json repeats under ``estimate``:
+#: the same names and values as results.json's target record of ``analyze`` (how sure the
+#: estimate is: the fit, its intervals, ``trusted_from_s`` and the warnings).
+ESTIMATE_KEYS: Final = (
+    "c_air",
+    "c_r",
+    "inertia_factor",
+    "c_air_interval",
+    "mass_kg_interval",
+    "max_power_w_interval",
+    "intervals",
+    "trusted_from_s",
+    "accepted_coasts",
+    "warnings",
+)
+
+
+def _interval90(estimate: Mapping[str, Any], key: str) -> list[float] | None:
+    """The estimate's central 90 % interval of ``key``: ``intervals[key]["90"]`` where the
+    method gives it, else ``<key>_interval`` (results.json's keys); None without one."""
+    given = (estimate.get("intervals") or {}).get(key) or {}
+    interval = given.get("90") or estimate.get(f"{key}_interval")
+    return None if interval is None else [float(x) for x in interval]
+
+
+def _compare(estimated: float, true: float, interval: list[float] | None = None) -> dict[str, Any]:
     est, tru = finite_or_none(estimated), finite_or_none(true)
-    return {"estimated": est, "true": tru, "error_pct": error_pct(est, tru)}
+    out: dict[str, Any] = {"estimated": est, "true": tru, "error_pct": error_pct(est, tru)}
+    if interval is not None:
+        out["interval_90"] = interval
+        out["truth_in_interval"] = None if tru is None else interval[0] <= tru <= interval[1]
+    return out
+
+
+def accepted_coast_states(
+    coasting: FloatArray, speed_mps: FloatArray, truth: OwnTruth, cfg: TruthSettings
+) -> dict[str, Any]:
+    """What the own CAN says of the samples the method used as coasts.
+
+    Shares of the detected coasting samples with the brake on, with a net engine torque
+    above ``coast_margin_pct`` of the peak (throttle), below minus it (the engine dragged in
+    gear: no fuel, its friction torque on the wheels) or within it (freewheel: clutch open,
+    the engine idling on its own), and their speed range (5th–95th percentile) [km/h].
+    """
+    used = coasting > 0.5
+    n = int(used.sum())
+    curve = truth.full_load
+    if n == 0 or curve is None:
+        return {"samples": n}
+    margin = cfg.coast_margin_pct / 100.0 * curve.peak_torque_nm
+    net, brake = truth.net_torque_nm[used], truth.brake_active[used] > 0.5
+    lo, hi = np.nanpercentile(speed_mps[used], [5.0, 95.0])
+    return {
+        "samples": n,
+        "brake_share": float(np.mean(brake)),
+        "throttle_share": float(np.mean(~brake & (net > margin))),
+        "in_gear_share": float(np.mean(~brake & (net < -margin))),
+        "freewheel_share": float(np.mean(~brake & (np.abs(net) <= margin))),
+        "speed_span_kmh": [float(lo) * 3.6, float(hi) * 3.6],
+    }
 
 
 def _truth_summary(truth: OwnTruth, cfg: TruthSettings) -> dict[str, Any]:
@@ -605,6 +672,30 @@ def _num(value: Any, spec: str, scale: float = 1.0) -> str:
     return "—" if value is None else f"{float(value) * scale:{spec}}"
 
 
+def _interval_row(documents: Sequence[Mapping[str, Any]], key: str, scale: float) -> list[str]:
+    """The table row of a quantity's 90 % interval and whether it holds the truth."""
+    row = ["  90 % interval"]
+    for doc in documents:
+        item = doc.get(key) or {}
+        interval = item.get("interval_90")
+        holds = item.get("truth_in_interval")
+        row += [
+            "—" if interval is None else f"{interval[0] * scale:.3g}–{interval[1] * scale:.3g}",
+            "",
+            "—" if holds is None else ("holds the truth" if holds else "misses the truth"),
+        ]
+    return row
+
+
+def estimate_warnings(documents: Sequence[Mapping[str, Any]]) -> list[str]:
+    """The lines of the estimate's warnings (code and sentence) of each run, for the terminal."""
+    return [
+        f"{doc.get('method', '?')} warning [{w['code']}]: {w['message']}"
+        for doc in documents
+        for w in (doc.get("estimate") or {}).get("warnings") or []
+    ]
+
+
 def validation_table(documents: Sequence[Mapping[str, Any]]) -> str:
     """The validation table for the terminal, one column pair per detector side by side."""
     heads = ["quantity"]
@@ -626,6 +717,7 @@ def validation_table(documents: Sequence[Mapping[str, Any]]) -> str:
                 "—" if err is None else f"{err:+.1f} {unit}",
             ]
         rows.append(row)
+        rows.append(_interval_row(documents, key, scale))
     row = ["critical grade [%]"]
     for doc in documents:
         cg = doc.get("critical_grade_pct") or {}

@@ -29,12 +29,14 @@ def command(logs: tuple[Path, ...], job: JobArgs) -> None:
     --method both runs thesis and baseline side by side (section 6.2.1), all the three
     methods; each run after the first goes to OUT/<method>.
     """
-    from vahead_cli.apps.validation import validate_log, validation_table
+    from vahead_cli.apps.validation import estimate_warnings, validate_log, validation_table
 
     out = validate_log(list(logs), job.out_dir, job.options)
     click.echo(f"validated the own vehicle of {', '.join(str(p) for p in logs)}")
     click.echo(validation_table(out.documents))
     for warning in dict.fromkeys(w for doc in out.documents for w in doc["warnings"]):
         click.echo(f"warning: {warning}")
+    for line in estimate_warnings(out.documents):
+        click.echo(line)
     for folder in out.out_dirs:
         click.echo(f"results in {folder}/")

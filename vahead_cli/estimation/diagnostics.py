@@ -11,15 +11,16 @@ Codes:
   above its prior: a drag growing with speed besides the air (engine friction of an in-gear
   coast rises with the engine speed) or a large speed-independent one — the fitted C_air then
   holds engine drag and the mass comes out low;
-- ``few_coasts``: fewer accepted coasts, or less coasting time, than the fit needs;
+- ``few_coasts``: too little accepted coasting time for the fit to check itself;
 - ``small_speed_span``: the accepted coasts span too small a speed range to separate C_air v²
-  from g c_r;
+  from g c_r, and the fit's covariance says the c_r prior alone moves C_air (and the mass)
+  by more than the issue's ±35 %;
 - ``light_throttle``: the least-negative-κ consensus decided on a minority of the vote while a
   more negative cluster holds more (a light throttle makes κ less negative, as a free coast
   against braking; the mass then comes out high), or the effective c_r lies far below its
   prior (a propulsive force in the coasts);
-- ``prior_dominated``: the mass interval's width comes more from the C_d·A and ρ ranges than
-  from the fit's C_air interval.
+- ``prior_dominated``: the fit measured C_air well, but the mass interval's width comes
+  from the C_d·A and ρ ranges: a vehicle file would narrow it.
 """
 
 from __future__ import annotations
@@ -38,34 +39,45 @@ BoolArray = npt.NDArray[np.bool_]
 
 @dataclass(frozen=True, kw_only=True)
 class DiagnosticSettings:
-    """Thresholds of the robust method's diagnostics.
+    """Thresholds of the robust method's diagnostics (measured on the varied set of
+    scripts/accuracy.py: docs/accuracy.md, "Warnings").
 
     Attributes
     ----------
     residual_slope_z
         ``in_gear_coast`` when the least-squares slope of the fit residual against speed is
-        below −this × its standard error: 2.0 (one-sided ≈ 2.3 % false alarms for a fit
-        whose road load is right; the standard error counts samples within the fit's
-        ``noise_correlation_s`` as one, as the fit does).
+        below −this × its standard error: 3.0. At 2.0 it fired on 10 of 75 segments of the
+        varied set, 6 of 29 in gear and 4 of 46 freewheel: the slope's z lies within ±2.8 on
+        freewheel and in-gear segments alike (the map grade's error, correlated over hundreds
+        of metres, is larger than the 2 s correlation the standard error assumes). Over the
+        1–5 km/h a coast spans, a drag ∝ v that C_air v² + g c_r absorb leaves a residual of
+        ≈ 2·10⁻⁴ m/s² (a 40 t truck's 1.2 kN of engine drag), thirty times below the map's
+        grade noise: one-sided 3 σ keeps the test for long coasts over a wide speed range.
     cr_excess_z
         ``in_gear_coast`` when the fitted effective c_r exceeds the prior mean by more than
         this many prior standard deviations; ``light_throttle`` when it falls as far below:
         2.0. An in-gear coast's engine friction (≈ 120–300 N·m, ≈ 1–1.5 kN at the wheels in
         top gear) adds 0.005–0.0075 to a 20 t truck's c_r, 3–5 prior σ (0.0015); tyre c_r
         alone stays within ≈ ±1 σ of 0.0075 (0.005–0.009).
-    min_coasts
-        ``few_coasts`` below this many accepted coasts: 2. With one coast nothing checks the
-        consensus's choice (a light-throttle interval alone looks like a coast).
     min_coast_time_s
-        ``few_coasts`` below this much accepted coasting time [s]: 30. The fit's samples are
-        correlated over ``noise_correlation_s`` (2 s), so 30 s are ≈ 15 independent
-        observations for three parameters; a coast decelerating at 0.1–0.3 m/s² also spans
-        only 3–9 m/s in that time.
-    min_speed_span_mps
-        ``small_speed_span`` when the accepted coasts' speeds (5th to 95th percentile) span
-        less than this [m/s]: 4 (≈ 15 km/h). Around 80 km/h the air term C_air v² changes by
-        2 Δv / v ≈ 36 % over 4 m/s while g c_r stays; over a smaller span the two trade off
-        along C_air v̄² + g c_r = const and only the c_r prior separates them.
+        ``few_coasts`` below this much accepted coasting time [s]: 15. The fit's samples are
+        correlated over ``noise_correlation_s`` (2 s), so 15 s are ≈ 7 independent
+        observations for three parameters and the noise — the fewest that leave a check of
+        the fit and of which intervals are coasts. Measured on the varied set at seeds 1
+        and 2 (150 segments): 10 s flags 22 of the 53 mass errors beyond 30 % at 27 false
+        alarms of 97, 15 s 27 at 35, 20 s 30 at 40; the first rule (fewer than 2 coasts or
+        less than 30 s) fired on 42 of 75 segments.
+    split_halfwidth
+        ``small_speed_span`` when the c_r prior alone moves C_air by more than this share
+        at 90 %: 0.5 — its lower bound then halves C_air and so doubles the mass: the mass
+        is not known. Measured from the fit's covariance: the part of C_air's posterior
+        standard deviation that is its correlation with c_r, |ρ(C_air, c_r)| σ(C_air) / C_air,
+        × 1.645. The accepted coasts span 1–5 km/h on most segments, so ρ ≈ −0.95…−0.99
+        nearly everywhere (the c_r prior separates them); what singles a segment out is how
+        far that moves its C_air (a heavy truck's or a tail wind's small air term against
+        g c_r). The error it predicts is a mass too high (C_air too low): on the varied set at
+        seeds 1 and 2, 0.35 (the issue's median half-width) flags 19 of the 20 masses more
+        than 30 % high at 49 false alarms of 120, 0.5 14 at 17, 0.7 6 at 1.
     light_throttle_max_share
         ``light_throttle`` when the accepted cluster holds less than this share of the
         plausible candidates' vote while a more negative cluster holds more: 0.5 (the
@@ -73,16 +85,25 @@ class DiagnosticSettings:
         majority its choice rests on the assumption that no interval is throttled).
     prior_share
         ``prior_dominated`` when the prior's share of the mass interval's log-width exceeds
-        this: 0.5 — the C_d·A and ρ ranges widen the interval more than the fit does.
+        this: 0.5 — the C_d·A and ρ ranges widen the interval more than the fit does …
+    actionable_fit_halfwidth
+        … and the fit's own 95 % C_air interval is within ± this share of C_air: 0.25. Only
+        then can the user act on it (a vehicle file's C_d, A and ρ, ×1.31 instead of
+        Table 7.2's ×2.69, would bring the mass interval near the issue's ±35 %); a fit
+        wider than that is not the prior's fault and the other warnings say why.
     """
 
-    residual_slope_z: float = 2.0
+    residual_slope_z: float = 3.0
     cr_excess_z: float = 2.0
-    min_coasts: int = 2
-    min_coast_time_s: float = 30.0
-    min_speed_span_mps: float = 4.0
+    min_coast_time_s: float = 15.0
+    split_halfwidth: float = 0.5
     light_throttle_max_share: float = 0.5
     prior_share: float = 0.5
+    actionable_fit_halfwidth: float = 0.25
+
+
+#: Two-sided 90 % normal quantile.
+Z90 = 1.645
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -132,6 +153,8 @@ class FitView:
     ----------
     c_air_per_m, cr, inertia
         Fitted C_air [1/m], effective c_r [-] and δ [-].
+    covariance
+        Posterior covariance of (C_air, c_r, δ) [1/m, -, -].
     c_air_interval_per_m
         The C_air interval behind the mass interval [1/m].
     cr_prior, cr_prior_sd
@@ -147,6 +170,7 @@ class FitView:
     c_air_per_m: float
     cr: float
     inertia: float
+    covariance: FloatArray
     c_air_interval_per_m: tuple[float, float]
     cr_prior: float
     cr_prior_sd: float
@@ -161,7 +185,8 @@ def diagnose(
 ) -> list[Diagnosis]:
     """Every diagnostic's warnings, in the order of the module docstring."""
     out = _in_gear(evidence, fit, settings)
-    out += _coverage(evidence, settings)
+    out += _few_coasts(evidence, settings)
+    out += _speed_span(evidence, fit, settings)
     out += _light_throttle(evidence, fit, settings)
     out += _prior_dominated(fit, settings)
     return out
@@ -236,37 +261,55 @@ def _sentence(reasons: list[str]) -> str:
     return text[:1].upper() + text[1:]
 
 
-def _coverage(evidence: CoastEvidence, s: DiagnosticSettings) -> list[Diagnosis]:
-    out = []
+def _few_coasts(evidence: CoastEvidence, s: DiagnosticSettings) -> list[Diagnosis]:
     n = int(evidence.coast_durations_s.size)
     total = float(np.sum(evidence.coast_durations_s))
-    if n < s.min_coasts or total < s.min_coast_time_s:
-        out.append(
-            Diagnosis(
-                code="few_coasts",
-                message=(
-                    f"{n} accepted coast(s), {total:.0f} s in all (the fit needs at least "
-                    f"{s.min_coasts} and {s.min_coast_time_s:.0f} s): nothing checks which "
-                    "intervals are coasts."
-                ),
-            )
+    if total >= s.min_coast_time_s:
+        return []
+    return [
+        Diagnosis(
+            code="few_coasts",
+            message=(
+                f"{n} accepted coast(s), {total:.0f} s in all (at least "
+                f"{s.min_coast_time_s:.0f} s needed): the fit rests on a few independent "
+                "samples and nothing checks which intervals are coasts."
+            ),
         )
+    ]
+
+
+def cr_split_share(fit: FitView) -> tuple[float, float]:
+    """How much the c_r prior moves C_air: (|ρ(C_air, c_r)| σ(C_air) / C_air, ρ).
+
+    From the fit's posterior covariance: the part of C_air's relative standard deviation
+    that is its correlation with c_r (NaN when it cannot be computed).
+    """
+    cov = np.asarray(fit.covariance, dtype=np.float64)
+    var_c, var_r = float(cov[0, 0]), float(cov[1, 1])
+    if not (var_c > 0 and var_r > 0 and fit.c_air_per_m > 0):
+        return math.nan, math.nan
+    rho = float(cov[0, 1]) / math.sqrt(var_c * var_r)
+    return abs(rho) * math.sqrt(var_c) / fit.c_air_per_m, rho
+
+
+def _speed_span(evidence: CoastEvidence, fit: FitView, s: DiagnosticSettings) -> list[Diagnosis]:
+    rel_sd, rho = cr_split_share(fit)
+    if not (math.isfinite(rel_sd) and Z90 * rel_sd > s.split_halfwidth):
+        return []
     v = evidence.speed_mps[np.isfinite(evidence.speed_mps)]
-    if v.size:
-        lo, hi = np.percentile(v, [5.0, 95.0])
-        span = float(hi - lo)
-        if span < s.min_speed_span_mps:
-            out.append(
-                Diagnosis(
-                    code="small_speed_span",
-                    message=(
-                        f"The coasts span {span * 3.6:.0f} km/h ({lo * 3.6:.0f}–"
-                        f"{hi * 3.6:.0f} km/h; needed {s.min_speed_span_mps * 3.6:.0f}): "
-                        "C_air and c_r are separated by the c_r prior, not the data."
-                    ),
-                )
-            )
-    return out
+    lo, hi = np.percentile(v, [5.0, 95.0]) if v.size else (math.nan, math.nan)
+    return [
+        Diagnosis(
+            code="small_speed_span",
+            message=(
+                f"The coasts span {(hi - lo) * 3.6:.0f} km/h ({lo * 3.6:.0f}–{hi * 3.6:.0f} "
+                f"km/h), too little to separate C_air from c_r (correlation {rho:.2f}): the "
+                f"c_r prior alone (±{fit.cr_prior_sd:.4f}) moves C_air and the mass by "
+                f"±{100 * Z90 * rel_sd:.0f} % at 90 %, and an in-gear coast's engine drag "
+                "or a tail wind would move them further."
+            ),
+        )
+    ]
 
 
 def _light_throttle(
@@ -303,20 +346,22 @@ def _light_throttle(
 
 def _prior_dominated(fit: FitView, s: DiagnosticSettings) -> list[Diagnosis]:
     c_lo, c_hi = fit.c_air_interval_per_m
-    if not (c_lo > 0 and c_hi > c_lo and fit.prior_ratio > 1):
+    if not (c_lo > 0 and c_hi > c_lo and fit.prior_ratio > 1 and fit.c_air_per_m > 0):
         return []
     log_prior, log_fit = math.log(fit.prior_ratio), math.log(c_hi / c_lo)
     share = log_prior / (log_prior + log_fit)
-    if share <= s.prior_share:
+    halfwidth = 0.5 * (c_hi - c_lo) / fit.c_air_per_m
+    if share <= s.prior_share or halfwidth > s.actionable_fit_halfwidth:
         return []
     return [
         Diagnosis(
             code="prior_dominated",
             message=(
-                f"The mass interval is set by the C_d·A and ρ prior (×{fit.prior_ratio:.2f}, "
-                f"{100 * share:.0f} % of its width), not by the fit (C_air ×"
-                f"{c_hi / c_lo:.2f}): the lumped C_air and the critical grade are the "
-                "measured quantities."
+                f"The coasts measured C_air to ±{100 * halfwidth:.0f} %, but the mass interval "
+                f"is set by the C_d·A and ρ prior (×{fit.prior_ratio:.2f}, {100 * share:.0f} % "
+                "of its width): a vehicle file with the truck's C_d, front area and air "
+                "density would narrow it; the lumped C_air and the critical grade are what "
+                "the log measured."
             ),
         )
     ]

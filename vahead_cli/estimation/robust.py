@@ -354,6 +354,7 @@ def _warnings(
         c_air_per_m=fit.c_air_per_m,
         cr=fit.cr,
         inertia=fit.inertia,
+        covariance=fit.covariance,
         c_air_interval_per_m=_c_air_interval(fit),
         cr_prior=rs.cr_prior,
         cr_prior_sd=rs.cr_prior_sd,
