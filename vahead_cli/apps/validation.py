@@ -469,7 +469,7 @@ def validate_frame(
         },
         "detectors": scores,
         "estimate": estimate,
-        "accepted_coasts": accepted_coast_states(
+        "coast_states": accepted_coast_states(
             detected["coasting"],
             table["target_speed_mps"].to_numpy(dtype=np.float64),
             truth,

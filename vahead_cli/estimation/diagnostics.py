@@ -303,10 +303,10 @@ def _speed_span(evidence: CoastEvidence, fit: FitView, s: DiagnosticSettings) ->
             code="small_speed_span",
             message=(
                 f"The coasts span {(hi - lo) * 3.6:.0f} km/h ({lo * 3.6:.0f}–{hi * 3.6:.0f} "
-                f"km/h), too little to separate C_air from c_r (correlation {rho:.2f}): the "
-                f"c_r prior alone (±{fit.cr_prior_sd:.4f}) moves C_air and the mass by "
-                f"±{100 * Z90 * rel_sd:.0f} % at 90 %, and an in-gear coast's engine drag "
-                "or a tail wind would move them further."
+                f"km/h), too little to separate C_air from c_r (correlation {rho:.2f}): the c_r "
+                "prior and map-grade errors of a few 0.01 % decide the split, and the c_r "
+                f"prior alone (±{fit.cr_prior_sd:.4f}) moves C_air and the mass by "
+                f"±{100 * Z90 * rel_sd:.0f} % at 90 %; the mass may be far too high."
             ),
         )
     ]
