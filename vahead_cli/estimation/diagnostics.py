@@ -357,11 +357,11 @@ def _prior_dominated(fit: FitView, s: DiagnosticSettings) -> list[Diagnosis]:
         Diagnosis(
             code="prior_dominated",
             message=(
-                f"The coasts measured C_air to ±{100 * halfwidth:.0f} %, but the mass interval "
+                f"The fit's C_air interval is ±{100 * halfwidth:.0f} %, but the mass interval "
                 f"is set by the C_d·A and ρ prior (×{fit.prior_ratio:.2f}, {100 * share:.0f} % "
                 "of its width): a vehicle file with the truck's C_d, front area and air "
-                "density would narrow it; the lumped C_air and the critical grade are what "
-                "the log measured."
+                "density would narrow it (an in-gear coast's engine drag would still bias "
+                "C_air, and the mass low)."
             ),
         )
     ]
