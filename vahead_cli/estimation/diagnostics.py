@@ -199,7 +199,7 @@ def no_fit_diagnoses(n_candidates: int) -> list[Diagnosis]:
             code="few_coasts",
             message=(
                 f"{n_candidates} coasting candidate(s) and no usable road-load fit: "
-                "the mass is not known"
+                "the mass is not known."
             ),
         )
     ]
