@@ -191,7 +191,7 @@ def test_new_optional_keys_are_written_only_when_given() -> None:
         ({"mass_kg_interval": [1.0]}, "mass_kg_interval is [1.0]"),
         ({"intervals": {"mass_kg": {"95": [1, 2]}}}, "intervals.mass_kg has level '95'"),
         ({"warnings": ["odd"]}, "warnings[0] is str, expected an object"),
-        ({"warnings": [{"code": "x"}]}, "warnings[0] is {'code': 'x'}, expected code and"),
+        ({"warnings": [{"code": "x"}]}, "warnings[0] is {'code': 'x'}, expected {code, message}"),
     ],
 )
 def test_a_target_of_the_wrong_shape_is_refused(changes: dict[str, Any], fragment: str) -> None:

@@ -128,7 +128,7 @@ def read_extras(run_dir: Path) -> RunExtras:
     ResultsError
         A file cannot be read, or a prediction table lacks a column of docs/DESIGN.md.
     """
-    doc = read_results(run_dir / "results.json").to_json()
+    doc = read_results(run_dir / "results.json")
     if not all((run_dir / name).is_file() for name in (PREDICTIONS_FILE, CLIMBS_FILE)):
         return run_extras(doc)
     prediction = read_predictions(run_dir)

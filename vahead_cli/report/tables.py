@@ -33,7 +33,14 @@ from vahead_cli.evaluate import (
     target_errors,
 )
 from vahead_cli.report.load import RunData
-from vahead_cli.runfolder.parse import parse_number
+from vahead_cli.runfolder.document import (
+    METHOD_FIELDS,
+    ResultsDocument,
+    TargetRecord,
+    WarningRecord,
+)
+from vahead_cli.runfolder.document import Interval as DocumentInterval
+from vahead_cli.runfolder.parse import finite_or_none
 from vahead_cli.runfolder.truth import ANY_TARGET
 
 #: Shown for every value that is unknown or not estimable.
@@ -566,16 +573,8 @@ Interval = tuple[float, float]
 
 
 @dataclass(frozen=True, kw_only=True)
-class TargetWarning:
-    """A per-target warning of results.json: a violated assumption or a prior-dominated answer."""
-
-    code: str
-    message: str
-
-
-@dataclass(frozen=True, kw_only=True)
 class TargetCard:
-    """What a reader asks first about one target, from its results.json entry.
+    """What a reader asks first about one target, from its results.json record.
 
     ``None`` marks a value that is unknown (not estimable or not in the file).
     """
@@ -595,43 +594,63 @@ class TargetCard:
     intervals: dict[str, dict[str, Interval]]
     #: First time [s] the 90 % mass interval is within ±25 %; ``None`` = not yet / unknown.
     trusted_from_s: float | None
-    warnings: tuple[TargetWarning, ...]
+    warnings: tuple[WarningRecord, ...]
+
+    @classmethod
+    def of(cls, target: TargetRecord, where: str) -> TargetCard:
+        """The card of one typed target record (``where`` names it in messages)."""
+        return cls(
+            target_id=target.target_id,
+            vehicle_class=target.vehicle_class,
+            heavy=target.estimated,
+            t_start_s=finite_or_none(target.t_start_s),
+            t_end_s=finite_or_none(target.t_end_s),
+            mass_kg=target.mass_kg,
+            max_power_w=target.max_power_w,
+            critical_grade_pct=target.critical_grade_pct_estimated,
+            critical_grade_pct_measured=target.critical_grade_pct_measured,
+            intervals=_intervals(target, where),
+            trusted_from_s=target.trusted_from_s,
+            warnings=target.warnings or (),
+        )
 
     def interval(self, quantity: str, level: str) -> Interval | None:
         """The (low, high) interval of ``quantity`` at ``level`` (``"50"``/``"90"``), or None."""
         return self.intervals.get(quantity, {}).get(level)
 
 
-def _pair(value: Any, where: str) -> Interval | None:
-    if value is None:
+def _pair(interval: DocumentInterval | None, where: str) -> Interval | None:
+    """(low, high) of an interval of the document; low above high is a broken file."""
+    if interval is None:
         return None
-    if not isinstance(value, list | tuple) or len(value) != 2:
-        raise ResultsError(f"{where} is {value!r}, expected [low, high] or null")
-    low, high = parse_number(value[0], f"{where}[0]"), parse_number(value[1], f"{where}[1]")
-    if low is None or high is None:
-        return None
-    if low > high:
-        raise ResultsError(f"{where} is {value!r}: low above high")
-    return (low, high)
+    if interval.low > interval.high:
+        raise ResultsError(f"{where} is {interval.to_json()!r}: low above high")
+    return (interval.low, interval.high)
 
 
-def _intervals(entry: Mapping[str, Any], where: str) -> dict[str, dict[str, Interval]]:
-    raw = entry.get("intervals")
-    if raw is not None and not isinstance(raw, Mapping):
-        raise ResultsError(f"{where}.intervals is {raw!r}, expected an object or null")
+def _legacy_interval(target: TargetRecord, key: str, where: str) -> Interval | None:
+    """A method's older interval key: a typed field, else one of its other keys."""
+    if key in METHOD_FIELDS:
+        return _pair(getattr(target, key), f"{where}.{key}")
+    at = f"{where}.{key}"
+    return _pair(DocumentInterval.from_json(target.extra.get(key), at), at)
+
+
+def _intervals(target: TargetRecord, where: str) -> dict[str, dict[str, Interval]]:
+    """The intervals of :data:`INTERVAL_QUANTITIES`; a legacy key stands for a missing 90 %."""
+    given = target.intervals or {}
     out: dict[str, dict[str, Interval]] = {}
     for quantity in INTERVAL_QUANTITIES:
-        levels = (raw or {}).get(quantity) or {}
-        if not isinstance(levels, Mapping):
-            raise ResultsError(f"{where}.intervals.{quantity} is {levels!r}, expected an object")
+        levels = given.get(quantity) or {}
+        at = f"{where}.intervals.{quantity}"
         found = {
             level: pair
             for level in INTERVAL_LEVELS
-            if (pair := _pair(levels.get(level), f"{where}.intervals.{quantity}.{level}"))
+            if (pair := _pair(levels.get(level), f"{at}.{level}"))
         }
         legacy = LEGACY_INTERVAL_KEYS.get(quantity)
         if "90" not in found and legacy is not None:
-            pair = _pair(entry.get(legacy), f"{where}.{legacy}")
+            pair = _legacy_interval(target, legacy, where)
             if pair is not None:
                 found["90"] = pair
         if found:
@@ -639,53 +658,14 @@ def _intervals(entry: Mapping[str, Any], where: str) -> dict[str, dict[str, Inte
     return out
 
 
-def _target_warnings(entry: Mapping[str, Any], where: str) -> tuple[TargetWarning, ...]:
-    raw = entry.get("warnings") or []
-    if not isinstance(raw, list):
-        raise ResultsError(f"{where}.warnings is {raw!r}, expected a list of {{code, message}}")
-    out = []
-    for k, item in enumerate(raw):
-        if isinstance(item, str):
-            out.append(TargetWarning(code="", message=item))
-            continue
-        if not isinstance(item, Mapping) or not isinstance(item.get("message"), str):
-            raise ResultsError(f"{where}.warnings[{k}] is {item!r}, expected {{code, message}}")
-        out.append(TargetWarning(code=str(item.get("code") or ""), message=item["message"]))
-    return tuple(out)
-
-
-def _card(entry: Any, where: str) -> TargetCard:
-    if not isinstance(entry, Mapping):
-        raise ResultsError(f"{where} is {entry!r}, expected an object")
-    grade = entry.get("critical_grade_pct")
-    if not isinstance(grade, Mapping):
-        grade = {"estimated": grade, "measured": None}
-    vehicle = entry.get("vehicle_class")
-    return TargetCard(
-        target_id=str(entry.get("target_id")),
-        vehicle_class=None if vehicle is None else str(vehicle),
-        heavy=bool(entry.get("estimated", True)),
-        t_start_s=parse_number(entry.get("t_start_s"), f"{where}.t_start_s"),
-        t_end_s=parse_number(entry.get("t_end_s"), f"{where}.t_end_s"),
-        mass_kg=parse_number(entry.get("mass_kg"), f"{where}.mass_kg"),
-        max_power_w=parse_number(entry.get("max_power_w"), f"{where}.max_power_w"),
-        critical_grade_pct=parse_number(grade.get("estimated"), f"{where}.critical_grade_pct"),
-        critical_grade_pct_measured=parse_number(
-            grade.get("measured"), f"{where}.critical_grade_pct.measured"
-        ),
-        intervals=_intervals(entry, where),
-        trusted_from_s=parse_number(entry.get("trusted_from_s"), f"{where}.trusted_from_s"),
-        warnings=_target_warnings(entry, where),
-    )
-
-
-def target_cards(doc: Mapping[str, Any]) -> list[TargetCard]:
-    """One card per target of a results.json document, in file (time) order.
+def target_cards(doc: ResultsDocument | Mapping[str, Any]) -> list[TargetCard]:
+    """One card per target of a results document, in file (time) order.
 
     Parameters
     ----------
     doc
-        A ``vahead.results/1`` document as :func:`json.loads` gives it.
+        The typed document, or a ``vahead.results/1`` document as :func:`json.loads` gives
+        it (then checked by :meth:`ResultsDocument.from_json`).
 
     Returns
     -------
@@ -695,12 +675,11 @@ def target_cards(doc: Mapping[str, Any]) -> list[TargetCard]:
     Raises
     ------
     ResultsError
-        ``targets`` is not a list, or a field read here has the wrong type.
+        A decoded document that breaks the schema.
     """
-    targets = doc.get("targets") or []
-    if not isinstance(targets, list):
-        raise ResultsError(f"results.json: targets is {type(targets).__name__}, expected a list")
-    return [_card(entry, f"results.json: targets[{k}]") for k, entry in enumerate(targets)]
+    if not isinstance(doc, ResultsDocument):
+        doc = ResultsDocument.from_json(doc)
+    return [TargetCard.of(t, f"results.json: targets[{k}]") for k, t in enumerate(doc.targets)]
 
 
 def warnings_naming(target_id: str, warnings: Sequence[str]) -> list[str]:
@@ -744,42 +723,28 @@ class RunExtras:
     climbs: pd.DataFrame | None = None
 
 
-def _truth_quantity(doc: Mapping[str, Any], name: str) -> dict[str, float]:
-    truth = doc.get("truth")
-    targets = truth.get("targets") if isinstance(truth, Mapping) else None
-    if not isinstance(targets, Mapping):
-        return {}
-    out = {}
-    for key, entry in targets.items():
-        value = entry.get(name) if isinstance(entry, Mapping) else None
-        number = parse_number(value, f"results.json: truth.targets[{key!r}].{name}")
-        if number is not None:
-            out[str(key)] = number
-    return out
+def _truth_quantity(doc: ResultsDocument, name: str) -> dict[str, float]:
+    """Target id (or ``"*"``) -> the truth's ``name`` where given."""
+    truth = {} if doc.truth is None else doc.truth.targets
+    values = {tid: getattr(t, name) for tid, t in truth.items()}
+    return {tid: float(v) for tid, v in values.items() if v is not None}
 
 
 def run_extras(
-    doc: Mapping[str, Any],
+    doc: ResultsDocument,
     *,
     predictions: pd.DataFrame | None = None,
     climbs: pd.DataFrame | None = None,
 ) -> RunExtras:
-    """The :class:`RunExtras` of a decoded results.json (and the prediction tables, if any).
-
-    Raises
-    ------
-    ResultsError
-        A field read here has the wrong type.
-    """
-    truth = doc.get("truth")
-    named = doc.get("truth_file")
-    if named is None and isinstance(truth, Mapping):
-        named = truth.get("source")
+    """The :class:`RunExtras` of a results document (and the prediction tables, if any)."""
+    named = doc.truth_file
+    if named is None and doc.truth is not None:
+        named = doc.truth.source
     return RunExtras(
         cards={c.target_id: c for c in target_cards(doc)},
         true_critical_grade_pct=_truth_quantity(doc, "critical_grade_pct"),
         true_max_force_n=_truth_quantity(doc, "max_force_n"),
-        truth_file=None if named is None else str(named),
+        truth_file=named,
         predictions=predictions,
         climbs=climbs,
     )

@@ -83,7 +83,7 @@ class WarningRecord:
         obj = as_object(value, where)
         code, message = obj.get("code"), obj.get("message")
         if not isinstance(code, str) or not isinstance(message, str):
-            raise ResultsError(f"{where} is {value!r}, expected code and message texts")
+            raise ResultsError(f"{where} is {value!r}, expected {{code, message}} as texts")
         return cls(code=code, message=message)
 
 

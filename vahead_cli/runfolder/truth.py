@@ -38,6 +38,8 @@ class TargetTruth:
     cr: float | None = None
     #: Lumped air drag ρC_dA/(2m) [1/m].
     c_air: float | None = None
+    #: Largest net wheel force over all gears [N] (the simulator writes it per target).
+    max_force_n: float | None = None
     #: Critical uphill grade [%]: the grade on which the target's maximum force just holds
     #: 80 km/h (the simulator writes it per target). Not required positive: an overloaded
     #: truck's may be 0 or less.
@@ -67,6 +69,12 @@ class TruthDocument:
             for tid, truth in targets.items()
         }
         return cls(targets=dict(targets), document={"schema": TRUTH_SCHEMA, "targets": entries})
+
+    @property
+    def source(self) -> str | None:
+        """Where the truth came from, when the document says (its ``source`` key)."""
+        value = self.document.get("source")
+        return None if value is None else str(value)
 
     def to_json(self) -> dict[str, Any]:
         """The JSON document."""
