@@ -54,8 +54,9 @@ from vahead_cli.apps.executor import (
     require_extra,
 )
 from vahead_cli.apps.logs import group_drives, is_log_folder, walk_logs
-from vahead_cli.apps.options import METHOD_ALIASES, JobOptions, detector_of, method_name
+from vahead_cli.apps.options import JobOptions, detector_of
 from vahead_cli.errors import InputFileError, ResultsError, VaheadError
+from vahead_cli.estimation.names import ALIASES, method_name
 from vahead_cli.runfolder.document import ResultsDocument
 from vahead_cli.runfolder.files import check_run_dir, write_bytes_atomic
 from vahead_cli.runfolder.results import read_results
@@ -610,7 +611,7 @@ def _resumed_record(
         return None
     # A manifest of an older version names the robust method by its old name.
     method = str(entry.get("method"))
-    entry = {**entry, "method": METHOD_ALIASES.get(method, method)}
+    entry = {**entry, "method": ALIASES.get(method, method)}
     compared = ("method", "detector", "signal_map_sha256", "dbc_sha256", "vehicle_sha256")
     for key in (*compared, "truth_beside", "recover"):
         if entry.get(key) != options_key[key]:

@@ -25,10 +25,11 @@ from typing import Any, Protocol
 import numpy.typing as npt
 import pandas as pd
 
-from vahead_cli.apps.options import DEFAULT_OPTIONS, JobOptions, detector_of, method_name
+from vahead_cli.apps.options import DEFAULT_OPTIONS, JobOptions, detector_of
 from vahead_cli.apps.vehicle import with_vehicle
 from vahead_cli.errors import InputFileError, OutputError
 from vahead_cli.estimation.methods import get_estimator
+from vahead_cli.estimation.names import method_name
 from vahead_cli.estimation.pipeline import analyze_frame
 from vahead_cli.estimation.types import AnalysisSettings, DriveResult, TrackEstimator
 from vahead_cli.frame.drive import DriveFrame
@@ -43,7 +44,7 @@ from vahead_cli.runfolder.vehicle import OwnVehicle, load_vehicle_file
 
 
 def estimator_of(method: str) -> TrackEstimator:
-    """The track estimator of a method (:data:`~vahead_cli.apps.options.METHODS`)."""
+    """The track estimator of a method (:data:`~vahead_cli.estimation.names.METHOD_NAMES`)."""
     return get_estimator(method)
 
 
@@ -52,7 +53,7 @@ class RunFolder:
     """One run folder a job computed, ready to be written by :func:`write_folder`."""
 
     result: DriveResult
-    #: Method that ran (:data:`METHODS`).
+    #: Method that ran (:data:`~vahead_cli.estimation.names.METHOD_NAMES`).
     method: str
     #: Sub-folder of the job's output folder; "" = the output folder itself.
     name: str = ""

@@ -1,10 +1,11 @@
-"""The options every job shares and the names of the estimation methods.
+"""The options every job shares.
 
 Light on purpose (no numerics imported): the command-line modules build their options from it.
 
 Methods (``--method``): ``robust`` (the default; ``vahead`` is its old name and still
 accepted), ``thesis`` (Felixson 2014 exactly) and ``slettengren`` (the fixed-limit baseline of
-Slettengren 2006, with its own situation detector).
+Slettengren 2006, with its own situation detector); their names and aliases live in
+:mod:`vahead_cli.estimation.names`.
 """
 
 from __future__ import annotations
@@ -13,14 +14,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Final
 
-from vahead_cli.estimation.names import ALIASES, METHOD_NAMES, method_name
+from vahead_cli.estimation.names import METHOD_NAMES, method_name
 
 if TYPE_CHECKING:
     from vahead_cli.estimation.types import AnalysisSettings
 
-#: The estimation methods of ``--method``, the default first, and their former names.
+#: The estimation methods of ``--method`` (:data:`vahead_cli.estimation.names.METHOD_NAMES`),
+#: for apps/validation.py until it imports the names module itself.
 METHODS: Final = METHOD_NAMES
-METHOD_ALIASES: Final = ALIASES
 
 
 def detector_of(method: str) -> str:
@@ -40,7 +41,7 @@ class JobOptions:
     #: Vehicle file (``--vehicle``): the targets' parameters (analyze, sensitivity) or the
     #: own truck's (validate).
     vehicle_file: Path | None = None
-    #: Estimation method (``--method``, :data:`METHODS` or an alias).
+    #: Estimation method (``--method``, a method name or an alias).
     method: str = "robust"
     #: Read the intact part of a truncated log (``--recover``).
     recover: bool = False
@@ -61,7 +62,6 @@ DEFAULT_OPTIONS: Final = JobOptions()
 __all__ = [
     "DEFAULT_OPTIONS",
     "METHODS",
-    "METHOD_ALIASES",
     "JobOptions",
     "detector_of",
     "method_name",

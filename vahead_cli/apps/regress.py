@@ -51,11 +51,12 @@ from vahead_cli import __version__
 from vahead_cli.apps.executor import DEFAULT_EXECUTOR, ExecutorSettings, execute, one_line
 from vahead_cli.apps.jobs import analyze_log
 from vahead_cli.apps.logs import truth_beside, walk_logs, walk_truths
-from vahead_cli.apps.options import METHOD_ALIASES, JobOptions, detector_of, method_name
+from vahead_cli.apps.options import JobOptions, detector_of
 from vahead_cli.apps.regress_junit import junit_bytes
 from vahead_cli.apps.text import metric_text, text_table
 from vahead_cli.apps.validation import validate_log
 from vahead_cli.errors import InputFileError, ResultsError, VaheadError
+from vahead_cli.estimation.names import ALIASES, method_name
 from vahead_cli.estimation.types import AnalysisSettings
 from vahead_cli.evaluate import (
     Confusion,
@@ -332,7 +333,8 @@ def log_key(log: Path, baseline_dir: Path) -> str:
 class RunSpec:
     """How every log is analysed (passed to the worker processes, so it pickles)."""
 
-    #: Estimation method of analyze and validate (:data:`~vahead_cli.apps.options.METHODS`).
+    #: Estimation method of analyze and validate
+    #: (:data:`~vahead_cli.estimation.names.METHOD_NAMES`).
     method: str = "robust"
     #: None = the defaults of :class:`~vahead_cli.estimation.pipeline.AnalysisSettings`.
     settings: AnalysisSettings | None = None
@@ -1120,7 +1122,7 @@ def _method_notes(old: Baseline | None, method: str) -> tuple[str, ...]:
     """A note when the baseline was made with another method than this run's."""
     if old is None or old.method is None:
         return ()
-    made_with = METHOD_ALIASES.get(old.method, old.method)
+    made_with = ALIASES.get(old.method, old.method)
     if made_with == method:
         return ()
     return (f"the baseline was made with method {old.method!r}; this run used {method!r}",)

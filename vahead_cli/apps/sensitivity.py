@@ -35,9 +35,10 @@ import numpy.typing as npt
 import pandas as pd
 
 from vahead_cli.apps.jobs import JobOutput, RunFolder, estimator_of, run_job
-from vahead_cli.apps.options import DEFAULT_OPTIONS, JobOptions, detector_of, method_name
+from vahead_cli.apps.options import DEFAULT_OPTIONS, JobOptions, detector_of
 from vahead_cli.apps.text import text_table
 from vahead_cli.errors import MissingSignalError, VaheadError
+from vahead_cli.estimation.names import method_name
 from vahead_cli.estimation.pipeline import analyze_frame, analyze_own
 from vahead_cli.estimation.types import AnalysisSettings, DriveResult, TrackResult, known_priors
 from vahead_cli.frame.drive import DriveFrame

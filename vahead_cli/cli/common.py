@@ -11,8 +11,9 @@ from typing import Any, TypeVar
 
 import click
 
-from vahead_cli.apps.options import METHOD_ALIASES, METHODS, JobOptions
+from vahead_cli.apps.options import JobOptions
 from vahead_cli.errors import InputFileError
+from vahead_cli.estimation.names import ALIASES, METHOD_NAMES
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -130,10 +131,10 @@ class MethodChoice(click.Choice):  # type: ignore[type-arg]
     mapped (``vahead`` → ``robust``) but not listed."""
 
     def __init__(self, extra: Sequence[str] = ()) -> None:
-        super().__init__([*METHODS, *extra])
+        super().__init__([*METHOD_NAMES, *extra])
 
     def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
-        return super().convert(METHOD_ALIASES.get(value, value), param, ctx)
+        return super().convert(ALIASES.get(value, value), param, ctx)
 
 
 def method_option(
