@@ -8,7 +8,6 @@ PNG and builds ``fleet.html`` (inline CSS, images as data URIs, every text escap
 
 from __future__ import annotations
 
-import base64
 from dataclasses import dataclass
 from typing import Any, Final
 
@@ -20,7 +19,13 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from vahead_cli.report.figures import DPI, ESTIMATE_COLOR, HP_W, PALETTE, WIDTH_IN, figure_bytes
-from vahead_cli.report.html import STYLE, escape, html_table
+from vahead_cli.report.html import (
+    EmbeddedFigure,
+    escape,
+    figure_html,
+    html_document,
+    html_table,
+)
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -112,13 +117,21 @@ def _histogram(ax: Axes, values: FloatArray, color: str, unit: str) -> None:
     ax.legend(loc="best")
 
 
+def _distribution_axes(
+    ax: Axes | None, values: FloatArray, title: str, xlabel: str
+) -> tuple[Figure, Axes]:
+    """The panel of a histogram over the targets: ``title`` with the count of ``values``."""
+    fig, ax = _axes(ax)
+    ax.set_title(f"{title} ({values.size} estimates)")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("targets")
+    return fig, ax
+
+
 def mass_distribution_figure(targets: pd.DataFrame, *, ax: Axes | None = None) -> Figure:
     """Histogram of the final mass estimates [t] of the estimated targets."""
-    fig, ax = _axes(ax)
     mass_t = _values(_estimated(targets), "mass_kg") / 1000.0
-    ax.set_title(f"Mass of the vehicles ahead ({mass_t.size} estimates)")
-    ax.set_xlabel("mass [t]")
-    ax.set_ylabel("targets")
+    fig, ax = _distribution_axes(ax, mass_t, "Mass of the vehicles ahead", "mass [t]")
     if mass_t.size:
         _histogram(ax, mass_t, ESTIMATE_COLOR, "t")
     else:
@@ -128,11 +141,9 @@ def mass_distribution_figure(targets: pd.DataFrame, *, ax: Axes | None = None) -
 
 def power_distribution_figure(targets: pd.DataFrame, *, ax: Axes | None = None) -> Figure:
     """Histogram of the final maximum-power estimates [kW], with a metric-hp axis on top."""
-    fig, ax = _axes(ax)
     power_kw = _values(_estimated(targets), "max_power_w") / 1000.0
-    ax.set_title(f"Maximum engine power of the vehicles ahead ({power_kw.size} estimates)")
-    ax.set_xlabel("max power [kW]")
-    ax.set_ylabel("targets")
+    title = "Maximum engine power of the vehicles ahead"
+    fig, ax = _distribution_axes(ax, power_kw, title, "max power [kW]")
     if power_kw.size:
         _histogram(ax, power_kw, POWER_COLOR, "kW")
         top = ax.secondary_xaxis(
@@ -343,15 +354,15 @@ def render_fleet_html(
     else:
         body.append('<p class="muted">no target in the fleet</p>')
     body.append("<h2>Figures</h2>")
-    for name, fig_title, caption in FIGURES:
-        if name not in figures:
-            continue
-        data = base64.b64encode(figures[name]).decode("ascii")
-        body.append(
-            f'<figure id="fig-{escape(name)}"><img alt="{escape(fig_title)}" '
-            f'src="data:image/png;base64,{data}">'
-            f"<figcaption><b>{escape(fig_title)}.</b> {escape(caption)}</figcaption></figure>"
+    body += [
+        figure_html(
+            EmbeddedFigure(
+                name=name, title=fig_title, caption=caption, mime="image/png", data=figures[name]
+            )
         )
+        for name, fig_title, caption in FIGURES
+        if name in figures
+    ]
     body.append(f"<h2>Failures ({len(failures)})</h2>")
     if failures.empty:
         body.append('<p class="muted">none</p>')
@@ -362,11 +373,7 @@ def render_fleet_html(
                 f'<p class="muted">first {MAX_FAILURE_ROWS} of {len(failures)}; all are in '
                 "failures.csv</p>"
             )
-    return (
-        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
-        f"<title>{escape(head)}</title><style>{STYLE}</style></head>"
-        f"<body>{''.join(body)}</body></html>\n"
-    )
+    return html_document(head, body, viewport=False)
 
 
 def render_fleet(

@@ -112,6 +112,20 @@ def html_table(headers: Sequence[str], rows: Sequence[Sequence[Any]], css: str =
     return f'<div class="scroll">{table}</div>'
 
 
+def html_document(title: str, body: Sequence[str], *, viewport: bool) -> str:
+    """A complete HTML5 page: ``title``, the inline :data:`STYLE` and the ``body`` parts.
+
+    ``viewport``: with the meta tag that makes phones show the page at their width.
+    """
+    wide = '<meta name="viewport" content="width=device-width, initial-scale=1">'
+    meta = wide if viewport else ""
+    return (
+        f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">{meta}'
+        f"<title>{escape(title)}</title><style>{STYLE}</style></head>"
+        f"<body>{''.join(body)}</body></html>\n"
+    )
+
+
 def _value(value: Any) -> str:
     if value is None:
         return NA
@@ -234,7 +248,8 @@ def _sensitivity(run: RunData) -> str:
     return "<h2>Sensitivity runs</h2>" + html_table(headers, rows)
 
 
-def _figure(fig: EmbeddedFigure) -> str:
+def figure_html(fig: EmbeddedFigure) -> str:
+    """A ``<figure>`` with the image as a data URI, its title and caption (all escaped)."""
     data = base64.b64encode(fig.data).decode("ascii")
     return (
         f'<figure id="fig-{escape(fig.name)}"><img alt="{escape(fig.title)}" '
@@ -375,7 +390,7 @@ def render_html(
         body.append("<h2>Errors against truth</h2>" + _errors(tables, extras))
     body.append(_sensitivity(run))
     body.append("<h2>Figures</h2>")
-    body += [_figure(f) for f in figures]
+    body += [figure_html(f) for f in figures]
     body.append("<h2>Inputs and parameters</h2>")
     body.append(f"<details><summary>Inputs</summary>{_inputs(run, extras)}</details>")
     body.append(f"<details><summary>Parameters</summary>{_params(run)}</details>")
@@ -385,9 +400,4 @@ def render_html(
             + html_table(SUMMARY_HEADERS, summary_table_rows(run))
             + "</details>"
         )
-    return (
-        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
-        '<meta name="viewport" content="width=device-width, initial-scale=1">'
-        f"<title>{escape(title)}</title><style>{STYLE}</style></head>"
-        f"<body>{''.join(body)}</body></html>\n"
-    )
+    return html_document(title, body, viewport=True)
