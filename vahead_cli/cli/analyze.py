@@ -9,16 +9,15 @@ from typing import Any
 
 import click
 
-from vahead_cli.cli.common import JobArgs, fmt, job_options, sample_drive
+from vahead_cli.cli.common import JobArgs, file_option, fmt, job_options, sample_drive
 
 
 @click.command("analyze")
 @click.argument("logs", nargs=-1, type=click.Path(path_type=Path))
-@click.option(
+@file_option(
     "--truth",
-    type=click.Path(path_type=Path, dir_okay=False),
-    default=None,
-    help="Truth file (vahead.truth/1) for the error tables. Default for the bundled sample: "
+    "truth",
+    "Truth file (vahead.truth/1) for the error tables. Default for the bundled sample: "
     "its own truth file.",
 )
 @click.option(

@@ -6,24 +6,20 @@ from pathlib import Path
 
 import click
 
-from vahead_cli.cli.common import chosen_method, jobs_option, method_option, progress_enabled
+from vahead_cli.cli.common import (
+    chosen_method,
+    file_option,
+    jobs_option,
+    method_option,
+    progress_enabled,
+)
 
 
 @click.command("regress")
 @click.argument("dirs", nargs=-1, type=click.Path(path_type=Path))
-@click.option(
-    "--baseline",
-    type=click.Path(path_type=Path, dir_okay=False),
-    default=None,
-    help="Baseline file (JSON). Default: <first DIR>/baseline.json.",
-)
+@file_option("--baseline", "baseline", "Baseline file (JSON). Default: <first DIR>/baseline.json.")
 @jobs_option("Logs analysed in parallel (worker processes).")
-@click.option(
-    "--junit",
-    type=click.Path(path_type=Path, dir_okay=False),
-    default=None,
-    help="Also write a JUnit XML file (one testcase per log and metric).",
-)
+@file_option("--junit", "junit", "Also write a JUnit XML file (one testcase per log and metric).")
 @click.option(
     "--update-baseline",
     is_flag=True,
