@@ -58,40 +58,23 @@ class J1939Parameter:
         return f"{self.group}.{self.signal} (PGN {self.pgn} SPN {self.spn})"
 
 
-WHEEL_SPEED: Final = J1939Parameter(
-    group="CCVS1", pgn=65265, spn=84, signal="WheelBasedVehicleSpeed", unit="km/h"
-)
-BRAKE_SWITCH: Final = J1939Parameter(
-    group="CCVS1", pgn=65265, spn=597, signal="BrakeSwitch", unit=""
-)
-ENGINE_SPEED: Final = J1939Parameter(
-    group="EEC1", pgn=61444, spn=190, signal="EngineSpeed", unit="rpm"
-)
-ACTUAL_TORQUE: Final = J1939Parameter(
-    group="EEC1", pgn=61444, spn=513, signal="ActualEnginePercentTorque", unit="%"
-)
-FRICTION_TORQUE: Final = J1939Parameter(
-    group="EEC3", pgn=65247, spn=514, signal="NominalFrictionPercentTorque", unit="%"
-)
-REFERENCE_TORQUE: Final = J1939Parameter(
-    group="EC1", pgn=65251, spn=544, signal="EngineReferenceTorque", unit="Nm"
-)
-EBS_BRAKE_SWITCH: Final = J1939Parameter(
-    group="EBC1", pgn=61441, spn=1121, signal="EBSBrakeSwitch", unit=""
-)
-RETARDER_TORQUE: Final = J1939Parameter(
-    group="ERC1", pgn=61440, spn=520, signal="ActualRetarderPercentTorque", unit="%"
-)
-COMBINATION_WEIGHT: Final = J1939Parameter(
-    group="CVW", pgn=65136, spn=1760, signal="GrossCombinationVehicleWeight", unit="kg"
-)
+def _parameter(group: str, pgn: int, spn: int, signal: str, unit: str) -> J1939Parameter:
+    """One row of the table below: group, PGN, SPN, DBC signal name, DBC unit."""
+    return J1939Parameter(group=group, pgn=pgn, spn=spn, signal=signal, unit=unit)
 
-AMBIENT_TEMPERATURE: Final = J1939Parameter(
-    group="AMB", pgn=65269, spn=171, signal="AmbientAirTemperature", unit="°C"
-)
-BAROMETRIC_PRESSURE: Final = J1939Parameter(
-    group="AMB", pgn=65269, spn=108, signal="BarometricPressure", unit="kPa"
-)
+
+WHEEL_SPEED: Final = _parameter("CCVS1", 65265, 84, "WheelBasedVehicleSpeed", "km/h")
+BRAKE_SWITCH: Final = _parameter("CCVS1", 65265, 597, "BrakeSwitch", "")
+ENGINE_SPEED: Final = _parameter("EEC1", 61444, 190, "EngineSpeed", "rpm")
+ACTUAL_TORQUE: Final = _parameter("EEC1", 61444, 513, "ActualEnginePercentTorque", "%")
+FRICTION_TORQUE: Final = _parameter("EEC3", 65247, 514, "NominalFrictionPercentTorque", "%")
+REFERENCE_TORQUE: Final = _parameter("EC1", 65251, 544, "EngineReferenceTorque", "Nm")
+EBS_BRAKE_SWITCH: Final = _parameter("EBC1", 61441, 1121, "EBSBrakeSwitch", "")
+RETARDER_TORQUE: Final = _parameter("ERC1", 61440, 520, "ActualRetarderPercentTorque", "%")
+COMBINATION_WEIGHT: Final = _parameter("CVW", 65136, 1760, "GrossCombinationVehicleWeight", "kg")
+
+AMBIENT_TEMPERATURE: Final = _parameter("AMB", 65269, 171, "AmbientAirTemperature", "°C")
+BAROMETRIC_PRESSURE: Final = _parameter("AMB", 65269, 108, "BarometricPressure", "kPa")
 
 
 @dataclass(frozen=True, kw_only=True)

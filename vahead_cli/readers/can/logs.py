@@ -82,15 +82,21 @@ _ASC_FORMATS: Final = (
 )
 
 
+def _python_can(info: SourceInfo, reader: str, profile: str) -> Any:
+    """python-can, with ``info`` naming its ``reader`` class and the file's ``profile``."""
+    can = import_python_can()
+    info.library = f"python-can {can.__version__} {reader}"
+    info.profile = profile
+    return can
+
+
 def read_blf_frames(
     path: Path, where: str, info: SourceInfo, *, recover: bool
 ) -> Iterator[FrameChunk]:
     """Yield the data frames of a Vector BLF file in chunks (clock: module docstring)."""
-    can = import_python_can()
+    can = _python_can(info, "BLFReader", "BLF")
     from can.io.blf import BLFParseError
 
-    info.library = f"python-can {can.__version__} BLFReader"
-    info.profile = "BLF"
     try:
         # a damaged object size then reads short instead of allocating gigabytes
         reader = can.BLFReader(bounded_stream(path.open("rb")))
@@ -143,9 +149,7 @@ def read_asc_frames(
     path: Path, where: str, info: SourceInfo, *, recover: bool
 ) -> Iterator[FrameChunk]:
     """Yield the data frames of a Vector ASC file in chunks (clock: module docstring)."""
-    can = import_python_can()
-    info.library = f"python-can {can.__version__} ASCReader"
-    info.profile = "ASC"
+    can = _python_can(info, "ASCReader", "ASC")
     start_ns, deltas = _asc_header(path, where, info)
     info.relative = start_ns is None
     info.header_start_ns = start_ns
@@ -160,16 +164,7 @@ def read_asc_frames(
         return base + round(seconds * 1e9)
 
     reader = can.ASCReader(str(path), relative_timestamp=True)
-    try:
-        yield from _chunks(
-            _guarded(reader, where, (ValueError, IndexError), info, recover),
-            stamp,
-            info,
-            one_based=True,
-            where=where,
-        )
-    finally:
-        reader.stop()
+    yield from _text_log_chunks(reader, stamp, info, where=where, recover=recover, one_based=True)
 
 
 def read_candump_frames(
@@ -191,9 +186,7 @@ def read_candump_frames(
             where=where,
         )
         return
-    can = import_python_can()
-    info.library = f"python-can {can.__version__} CanutilsLogReader"
-    info.profile = "candump -l"
+    can = _python_can(info, "CanutilsLogReader", "candump -l")
     reader = can.CanutilsLogReader(str(path))
     first: list[bool] = []
 
@@ -204,12 +197,20 @@ def read_candump_frames(
             info.relative = ns < EARLIEST_CLOCK_NS
         return ns
 
+    yield from _text_log_chunks(reader, stamp, info, where=where, recover=recover, one_based=False)
+
+
+def _text_log_chunks(
+    reader: Any, stamp: Any, info: SourceInfo, *, where: str, recover: bool, one_based: bool
+) -> Iterator[FrameChunk]:
+    """The frames of a python-can text-log reader (ASC, candump -l) in chunks; its parse
+    errors (ValueError, IndexError) are damage; the reader is stopped at the end."""
     try:
         yield from _chunks(
             _guarded(reader, where, (ValueError, IndexError), info, recover),
             stamp,
             info,
-            one_based=False,
+            one_based=one_based,
             where=where,
         )
     finally:
