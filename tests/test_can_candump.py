@@ -4,7 +4,6 @@ recognised by content, read to the same frames (readers/detect.py, readers/can/l
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from datetime import datetime
 from pathlib import Path
@@ -17,19 +16,11 @@ from vahead_cli.errors import CorruptLogError
 from vahead_cli.readers.can import CanFileRead, load_databases, plan_signals, read_can_file
 from vahead_cli.readers.detect import detect_format
 from vahead_cli.readers.signalmap import builtin_signal_map
-from vahead_cli.simulate import SimulatedDrive, load_scenario, simulate
-from vahead_cli.simulate.can import CanFrames, own_can_frames
+from vahead_cli.simulate import SimulatedDrive
+from vahead_cli.simulate.can import CanFrames
 
-
-@pytest.fixture(scope="module")
-def drive() -> SimulatedDrive:
-    scenario = dataclasses.replace(load_scenario("short"), duration_s=12.0)
-    return simulate(scenario, seed=5)
-
-
-@pytest.fixture(scope="module")
-def frames(drive: SimulatedDrive) -> CanFrames:
-    return own_can_frames(drive)
+#: The simulated drive of the ``drive`` and ``frames`` fixtures (conftest.py): [s], seed.
+CAN_DRIVE = (12.0, 5)
 
 
 def _log_l(path: Path, frames: CanFrames, start_ns: int) -> Path:

@@ -3,7 +3,6 @@ clock rules; damaged files; CAN entries of the signal map (readers/can, readers/
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import re
 import struct
@@ -25,8 +24,8 @@ from vahead_cli.readers.can import CanFileRead, load_databases, plan_signals, re
 from vahead_cli.readers.detect import detect_format
 from vahead_cli.readers.read import read_signals
 from vahead_cli.readers.signalmap import builtin_signal_map, load_signal_map
-from vahead_cli.simulate import SimulatedDrive, load_scenario, simulate, write_drive
-from vahead_cli.simulate.can import CanFrames, own_can_frames
+from vahead_cli.simulate import SimulatedDrive, write_drive
+from vahead_cli.simulate.can import CanFrames
 
 EGO = (
     "ego_speed_mps",
@@ -39,15 +38,8 @@ EGO = (
 )
 
 
-@pytest.fixture(scope="module")
-def drive() -> SimulatedDrive:
-    scenario = dataclasses.replace(load_scenario("short"), duration_s=20.0)
-    return simulate(scenario, seed=3)
-
-
-@pytest.fixture(scope="module")
-def frames(drive: SimulatedDrive) -> CanFrames:
-    return own_can_frames(drive)
+#: The simulated drive of the ``drive`` and ``frames`` fixtures (conftest.py): [s], seed.
+CAN_DRIVE = (20.0, 3)
 
 
 def _messages(frames: CanFrames, start_s: float) -> list[can.Message]:

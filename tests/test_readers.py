@@ -8,10 +8,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 import pytest
 from mcap.writer import Writer as McapWriter
 
+from _helpers import assert_same_frame
 from test_readers_logs import (
     FORMATS,
     LATENCY_NS,
@@ -36,10 +36,6 @@ from vahead_cli.readers.progress import Progress, ProgressSettings
 from vahead_cli.readers.signalmap import load_signal_map
 
 DURATION_S = 12.0
-
-
-def assert_same_frame(a: DriveFrame, b: DriveFrame) -> None:
-    pd.testing.assert_frame_equal(a.data, b.data, check_exact=False, rtol=1e-12, atol=1e-9)
 
 
 @pytest.mark.parametrize("fmt", FORMATS)

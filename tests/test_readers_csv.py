@@ -114,21 +114,23 @@ def test_missing_column_lists_the_columns(canonical: Path, tmp_path: Path) -> No
         read_drive([canonical], signal_map=smap)
 
 
-def test_no_time_column(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("time,ego_speed_mps\n0,1\n", r"no time column 't_s' \(columns: time, ego_speed_mps\)"),
+        (
+            "t_s,ego_speed_mps\n0.0,1.0\n0.05,fast\n0.1,1.2\n",
+            r"column 'ego_speed_mps', data row 2: 'fast' is not a number",
+        ),
+    ],
+    ids=["no time column", "text in a number column names row and value"],
+)
+def test_a_broken_table_is_one_error_naming_what_is_wrong(
+    text: str, message: str, tmp_path: Path
+) -> None:
     path = tmp_path / "d.csv"
-    path.write_text("time,ego_speed_mps\n0,1\n")
-    with pytest.raises(
-        InputFileError, match=r"no time column 't_s' \(columns: time, ego_speed_mps\)"
-    ):
-        read_drive([path])
-
-
-def test_text_in_a_number_column_names_row_and_value(tmp_path: Path) -> None:
-    path = tmp_path / "d.csv"
-    path.write_text("t_s,ego_speed_mps\n0.0,1.0\n0.05,fast\n0.1,1.2\n")
-    with pytest.raises(
-        InputFileError, match=r"column 'ego_speed_mps', data row 2: 'fast' is not a number"
-    ):
+    path.write_text(text)
+    with pytest.raises(InputFileError, match=message):
         read_drive([path])
 
 

@@ -395,24 +395,29 @@ def write_unindexed_mcap(path: Path, samples: list[Sample]) -> Path:
 # --- bags ----------------------------------------------------------------------------------
 
 
+def _write_bag_messages(writer: Any, samples: list[Sample], *, ros1: bool) -> None:
+    """Every sample through an open rosbags writer, serialised as ROS 1 or as CDR (ROS 2)."""
+    store = typestore(ros1=ros1)
+    refs = _refs()
+    serialize = store.serialize_ros1 if ros1 else store.serialize_cdr
+    connections = {
+        r.topic: writer.add_connection(r.topic, r.msgtype, typestore=store) for r in refs.values()
+    }
+    for s in samples:
+        ref = refs[s.topic]
+        data = serialize(rosbags_message(store, s, ref, ros1=ros1), ref.msgtype)
+        writer.write(connections[s.topic], s.log_ns, data)
+
+
 def write_ros1_bag(path: Path, samples: list[Sample], compression: str | None = None) -> Path:
     """Write the drive as a ROS 1 bag with the rosbags rosbag1 Writer."""
     from rosbags.rosbag1 import Writer
 
-    store = typestore(ros1=True)
-    refs = _refs()
     writer = Writer(path)
     if compression is not None:
         writer.set_compression(getattr(Writer.CompressionFormat, compression.upper()))
     with writer:
-        connections = {
-            r.topic: writer.add_connection(r.topic, r.msgtype, typestore=store)
-            for r in refs.values()
-        }
-        for s in samples:
-            ref = refs[s.topic]
-            data = store.serialize_ros1(rosbags_message(store, s, ref, ros1=True), ref.msgtype)
-            writer.write(connections[s.topic], s.log_ns, data)
+        _write_bag_messages(writer, samples, ros1=True)
     return path
 
 
@@ -420,18 +425,9 @@ def write_ros2_bag(path: Path, samples: list[Sample], storage: str = "sqlite3") 
     """Write the drive as a ROS 2 bag folder with the rosbags rosbag2 Writer."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    store = typestore(ros1=False)
-    refs = _refs()
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     with Writer(path, version=9, storage_plugin=plugin) as writer:
-        connections = {
-            r.topic: writer.add_connection(r.topic, r.msgtype, typestore=store)
-            for r in refs.values()
-        }
-        for s in samples:
-            ref = refs[s.topic]
-            data = store.serialize_cdr(rosbags_message(store, s, ref, ros1=False), ref.msgtype)
-            writer.write(connections[s.topic], s.log_ns, data)
+        _write_bag_messages(writer, samples, ros1=False)
     return path
 
 

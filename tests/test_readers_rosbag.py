@@ -7,9 +7,9 @@ import sqlite3
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import pytest
 
+from _helpers import assert_same_frame
 from test_readers_logs import (
     Sample,
     typestore,
@@ -25,16 +25,12 @@ from vahead_cli.readers import inspect_log, read_drive
 DURATION_S = 8.0
 
 
-def same(a: DriveFrame, b: DriveFrame) -> None:
-    pd.testing.assert_frame_equal(a.data, b.data, rtol=1e-12, atol=1e-9)
-
-
 @pytest.mark.parametrize("compression", ["bz2", "lz4"])
 def test_compressed_ros1_bags(
     compression: str, samples: list[Sample], reference: DriveFrame, tmp_path: Path
 ) -> None:
     path = write_ros1_bag(tmp_path / f"{compression}.bag", samples, compression)
-    same(read_drive([path]), reference)
+    assert_same_frame(read_drive([path]), reference)
     assert inspect_log(path).compression == compression
 
 
@@ -63,10 +59,10 @@ def test_ros2_bag_as_folder_metadata_or_storage_file(
     storage: str, samples: list[Sample], reference: DriveFrame, tmp_path: Path
 ) -> None:
     folder = write_drive_as(f"ros2-{storage}", tmp_path, samples)
-    same(read_drive([folder / "metadata.yaml"]), reference)
+    assert_same_frame(read_drive([folder / "metadata.yaml"]), reference)
     storage_file = next(folder.glob("*.db3" if storage == "sqlite3" else "*.mcap"))
     frame = read_drive([storage_file])
-    same(frame, reference)
+    assert_same_frame(frame, reference)
     expected = "ros2-sqlite3" if storage == "sqlite3" else "mcap-ros2"
     assert frame.meta.format == expected
 
@@ -96,7 +92,7 @@ def test_metadata_qos_that_differs_from_the_storage(
         assert radar_conns[0].msgcount > 0
         assert sum(1 for _ in reader.messages(connections=radar_conns)) == 0
     frame = read_drive([folder])
-    same(frame, reference)
+    assert_same_frame(frame, reference)
     report = inspect_log(folder)
     radar_row = next(t for t in report.topics if t.name == RADAR.topic)
     assert radar_row.count == sum(1 for s in samples if s.topic == RADAR.topic)
@@ -131,7 +127,7 @@ def test_a_definition_that_does_not_parse(
             writer.write(conns[s.topic], s.log_ns, data)
             if i % 100 == 0:
                 writer.write(svc, s.log_ns, b"\x00\x01\x00\x00" + bytes(24))
-    same(read_drive([path]), reference)
+    assert_same_frame(read_drive([path]), reference)
     report = inspect_log(path)
     row = next(t for t in report.topics if t.name == "/add/_service_event")
     assert row.count == len(range(0, len(samples), 100))
