@@ -8,6 +8,13 @@ Library errors are wrapped with ``raise ... from err`` so ``--debug`` still show
 from __future__ import annotations
 
 
+def first_line(err: BaseException) -> str:
+    """The first line of an exception's text, or its type name when it has none: what a
+    one-line message quotes of a library's error."""
+    text = str(err).strip()
+    return text.splitlines()[0] if text else type(err).__name__
+
+
 class VaheadError(Exception):
     """Base class of every error vahead raises on bad input or configuration."""
 

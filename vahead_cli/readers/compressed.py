@@ -21,7 +21,7 @@ from typing import IO, TYPE_CHECKING, Any, Final
 
 import zstandard
 
-from vahead_cli.errors import CorruptLogError
+from vahead_cli.errors import CorruptLogError, first_line
 
 if TYPE_CHECKING:
     from vahead_cli.readers.detect import Compression
@@ -72,9 +72,7 @@ def damage_error(path: str | Path, compression: Compression, err: BaseException)
             f"{path}: damaged {compression} file: truncated {compression} stream (the "
             "compressed data ends early)"
         )
-    text = str(err).strip()
-    detail = text.splitlines()[0] if text else type(err).__name__
-    return CorruptLogError(f"{path}: damaged {compression} file: {detail}")
+    return CorruptLogError(f"{path}: damaged {compression} file: {first_line(err)}")
 
 
 class _ZstdStream(io.RawIOBase):

@@ -29,7 +29,7 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from vahead_cli.errors import CorruptLogError, InputFileError, SignalMapError
+from vahead_cli.errors import CorruptLogError, InputFileError, SignalMapError, first_line
 from vahead_cli.frame.schema import STRING_COLUMNS
 from vahead_cli.readers.collect import FileInventory, TopicInfo
 from vahead_cli.readers.compressed import DAMAGE, damage_error, open_decompressed
@@ -467,7 +467,7 @@ def _header(path: str, sep: str, compression: Compression | None) -> list[str]:
         with _reading(path, compression), _open_binary(path, compression) as f:
             frame = pd.read_csv(f, sep=sep, nrows=0, encoding="utf-8-sig")
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, ValueError) as err:
-        raise InputFileError(f"{path}: not a readable CSV file: {_first_line(err)}") from err
+        raise InputFileError(f"{path}: not a readable CSV file: {first_line(err)}") from err
     return [str(c) for c in frame.columns]
 
 
@@ -512,7 +512,7 @@ def _chunks(
                     yield chunk
                 _check_end(path, sep, fields, stream.last, lambda: stream.lines)
     except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as err:
-        raise InputFileError(f"{path}: not a readable CSV file: {_first_line(err)}") from err
+        raise InputFileError(f"{path}: not a readable CSV file: {first_line(err)}") from err
 
 
 def _renamed(reader: Iterable[pd.DataFrame]) -> Iterator[pd.DataFrame]:
@@ -628,8 +628,3 @@ def _numbers(column: pd.Series, path: str, name: str, row0: int) -> npt.NDArray[
                 "not a number"
             )
     return converted
-
-
-def _first_line(err: BaseException) -> str:
-    text = str(err).strip()
-    return text.splitlines()[0] if text else type(err).__name__

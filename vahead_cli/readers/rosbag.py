@@ -37,7 +37,7 @@ from rosbags.rosbag2 import ReaderError as Reader2Error
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from vahead_cli.errors import CorruptLogError, InputFileError
+from vahead_cli.errors import CorruptLogError, InputFileError, first_line
 from vahead_cli.readers.collect import FileCollector, FileInventory
 from vahead_cli.readers.detect import MCAP_MAGIC, ROS1_MAGIC
 from vahead_cli.readers.lengths import check_mcap_framing, check_ros1_framing
@@ -141,8 +141,8 @@ class _Bag:
             try:
                 typs.update(_parse_definition(conn))
             except Exception as err:  # rosbags' parser raises several error types
-                first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-                self.undecodable_types[conn.msgtype] = f"definition does not parse: {first}"
+                why = f"definition does not parse: {first_line(err)}"
+                self.undecodable_types[conn.msgtype] = why
         store = get_typestore(Stores.EMPTY)
         try:
             store.register(typs)

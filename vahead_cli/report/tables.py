@@ -630,9 +630,9 @@ def _pair(interval: DocumentInterval | None, where: str) -> Interval | None:
 
 def _legacy_interval(target: TargetRecord, key: str, where: str) -> Interval | None:
     """A method's older interval key: a typed field, else one of its other keys."""
-    if key in METHOD_FIELDS:
-        return _pair(getattr(target, key), f"{where}.{key}")
     at = f"{where}.{key}"
+    if key in METHOD_FIELDS:
+        return _pair(getattr(target, key), at)
     return _pair(DocumentInterval.from_json(target.extra.get(key), at), at)
 
 

@@ -15,7 +15,7 @@ from typing import IO, Any, Final
 import numpy as np
 import pandas as pd
 
-from vahead_cli.errors import ResultsError
+from vahead_cli.errors import ResultsError, first_line
 from vahead_cli.estimation.types import SAMPLE_COLUMNS
 
 #: estimates.csv columns every run has (DESIGN.md): the time, the target and the pipeline's
@@ -70,7 +70,7 @@ def read_csv_table(
     except pd.errors.EmptyDataError as err:
         raise ResultsError(f"{path}: empty file, expected a header row and samples") from err
     except (OSError, UnicodeDecodeError, pd.errors.ParserError, ValueError) as err:
-        raise ResultsError(f"{path}: cannot be read as CSV ({_first_line(err)})") from err
+        raise ResultsError(f"{path}: cannot be read as CSV ({first_line(err)})") from err
     frame = chunks[0] if len(chunks) == 1 else pd.concat(chunks, ignore_index=True)
     del chunks  # the concatenated copy alone stays
     frame.columns = [str(c).strip() for c in frame.columns]
@@ -102,10 +102,6 @@ def _check_complete(path: Path) -> None:
 _TAIL_BYTES = 1 << 16
 
 
-def _first_line(err: Exception) -> str:
-    return str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-
-
 def numeric_columns(frame: pd.DataFrame, path: Path, skip: tuple[str, ...]) -> pd.DataFrame:
     """Every column but ``skip`` as float64 (float64 columns as they are, not copied)."""
     columns: dict[int, Any] = {}
@@ -118,7 +114,7 @@ def numeric_columns(frame: pd.DataFrame, path: Path, skip: tuple[str, ...]) -> p
             columns[i] = pd.to_numeric(column, errors="raise").astype(np.float64)
         except (ValueError, TypeError) as err:
             raise ResultsError(
-                f"{path}: column {name!r} holds non-numeric values ({_first_line(err)})"
+                f"{path}: column {name!r} holds non-numeric values ({first_line(err)})"
             ) from err
     out = pd.DataFrame(columns, copy=False)
     out.columns = frame.columns

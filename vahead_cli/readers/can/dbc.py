@@ -41,7 +41,7 @@ from typing import Any, Final
 import numpy as np
 import numpy.typing as npt
 
-from vahead_cli.errors import InputFileError, MissingExtraError
+from vahead_cli.errors import InputFileError, MissingExtraError, first_line
 from vahead_cli.readers.can.j1939 import is_proprietary, not_available, pgn_of
 
 FloatArray = npt.NDArray[np.float64]
@@ -213,7 +213,7 @@ def load_dbc(path: str | Path, *, shipped: bool = False) -> Dbc:
     try:
         database = cantools.database.load_file(str(p), strict=False)
     except (cantools.database.Error, OSError, UnicodeDecodeError, ValueError) as err:
-        raise InputFileError(f"{where}: cannot read the CAN database: {_first_line(err)}") from err
+        raise InputFileError(f"{where}: cannot read the CAN database: {first_line(err)}") from err
     if not isinstance(database, cantools.database.can.Database):
         raise InputFileError(f"{where}: not a CAN database (a {type(database).__name__})")
     if not database.messages:
@@ -226,11 +226,6 @@ def load_dbc(path: str | Path, *, shipped: bool = False) -> Dbc:
         if extended:
             by_pgn.setdefault(pgn_of(int(message.frame_id)), []).append(message)
     return Dbc(path=where, database=database, shipped=shipped, by_id=by_id, by_pgn=by_pgn)
-
-
-def _first_line(err: BaseException) -> str:
-    text = str(err).strip()
-    return text.splitlines()[0] if text else type(err).__name__
 
 
 # ------------------------------------------------------------------------------ decoding

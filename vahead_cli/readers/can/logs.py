@@ -40,7 +40,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Final
 
-from vahead_cli.errors import CorruptLogError
+from vahead_cli.errors import CorruptLogError, first_line
 from vahead_cli.readers.can import candump
 from vahead_cli.readers.can.candump import is_candump_log
 from vahead_cli.readers.can.frames import (
@@ -101,7 +101,7 @@ def read_blf_frames(
         # a damaged object size then reads short instead of allocating gigabytes
         reader = can.BLFReader(bounded_stream(path.open("rb")))
     except (BLFParseError, struct.error, OSError) as err:
-        raise CorruptLogError(f"{where}: not a readable BLF file: {_first_line(err)}") from err
+        raise CorruptLogError(f"{where}: not a readable BLF file: {first_line(err)}") from err
     try:
         start_s = float(reader.start_timestamp or 0.0)
         info.declared_frames = int(reader.object_count) or None
@@ -237,7 +237,7 @@ def _guarded(
         except StopIteration:
             return
         except damage as err:
-            text = f"{where}: damaged after {count} frames: {_first_line(err)}"
+            text = f"{where}: damaged after {count} frames: {first_line(err)}"
             if not recover:
                 raise CorruptLogError(
                     f"{text}; --recover reads the {count} frames before it"
@@ -370,8 +370,3 @@ def _asc_time_ns(text: str) -> int | None:
         seconds = delta.days * 86400 + delta.seconds
         return seconds * 1_000_000_000 + delta.microseconds * 1000
     return None
-
-
-def _first_line(err: BaseException) -> str:
-    text = str(err).strip()
-    return text.splitlines()[0] if text else type(err).__name__

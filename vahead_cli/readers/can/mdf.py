@@ -36,7 +36,7 @@ from typing import Any, Final
 
 import numpy as np
 
-from vahead_cli.errors import CorruptLogError, InputFileError
+from vahead_cli.errors import CorruptLogError, InputFileError, first_line
 from vahead_cli.readers.can.frames import (
     CHUNK_FRAMES,
     EARLIEST_CLOCK_NS,
@@ -200,7 +200,7 @@ def _group_chunks(mdf: Any, index: int, base_ns: int, where: str) -> Iterator[Fr
             raise
         except Exception as err:  # asammdf has no error base class for damaged data blocks
             raise CorruptLogError(
-                f"{where}: cannot read CAN group {index}: {_first_line(err)}"
+                f"{where}: cannot read CAN group {index}: {first_line(err)}"
             ) from err
         if chunk is None:
             return
@@ -280,11 +280,6 @@ def _payloads(samples: Any, n: int) -> np.ndarray[Any, Any]:
     return out
 
 
-def _first_line(err: BaseException) -> str:
-    text = str(err).strip()
-    return text.splitlines()[0] if text else type(err).__name__
-
-
 def _open(asammdf: Any, path: Path, where: str) -> Any:
     with quiet_libraries(stdout=True):  # also its failing MDF4.__del__ while gc runs
         try:
@@ -294,5 +289,5 @@ def _open(asammdf: Any, path: Path, where: str) -> Any:
             traceback.clear_frames(err.__traceback__)
             gc.collect()
             raise CorruptLogError(
-                f"{where}: asammdf cannot open the MDF file: {_first_line(err)}"
+                f"{where}: asammdf cannot open the MDF file: {first_line(err)}"
             ) from err
