@@ -21,7 +21,6 @@ from matplotlib.ticker import MaxNLocator
 from vahead_cli.report.figures import DPI, ESTIMATE_COLOR, HP_W, PALETTE, WIDTH_IN, figure_bytes
 from vahead_cli.report.html import (
     EmbeddedFigure,
-    escape,
     figure_html,
     html_document,
     html_table,
@@ -327,12 +326,11 @@ def render_fleet_html(
         A complete HTML5 document.
     """
     head = f"vahead fleet summary — {title}"
-    body = [f"<h1>{escape(head)}</h1>"]
-    body.append(
+    body = [
         '<p class="muted">Tables: <a href="targets.csv">targets.csv</a> (also targets.parquet), '
         '<a href="failures.csv">failures.csv</a>, <a href="logs.csv">logs.csv</a>; one run '
         "folder per log under runs/.</p>"
-    )
+    ]
     body.append("<h2>Overview</h2>" + _overview(targets, logs, failures))
     body.append("<h2>By vehicle class</h2>")
     classes = _class_rows(targets)

@@ -113,7 +113,8 @@ def html_table(headers: Sequence[str], rows: Sequence[Sequence[Any]], css: str =
 
 
 def html_document(title: str, body: Sequence[str], *, viewport: bool) -> str:
-    """A complete HTML5 page: ``title``, the inline :data:`STYLE` and the ``body`` parts.
+    """A complete HTML5 page: ``title`` (also its heading), the inline :data:`STYLE` and the
+    ``body`` parts after the heading.
 
     ``viewport``: with the meta tag that makes phones show the page at their width.
     """
@@ -122,7 +123,7 @@ def html_document(title: str, body: Sequence[str], *, viewport: bool) -> str:
     return (
         f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">{meta}'
         f"<title>{escape(title)}</title><style>{STYLE}</style></head>"
-        f"<body>{''.join(body)}</body></html>\n"
+        f"<body><h1>{escape(title)}</h1>{''.join(body)}</body></html>\n"
     )
 
 
@@ -375,12 +376,11 @@ def render_html(
         A complete HTML5 document.
     """
     title = f"vahead report — {run.info.input or run.run_dir.name}"
-    body = [f"<h1>{escape(title)}</h1>"]
-    body.append(
+    body = [
         f'<p class="muted">{len(run.targets)} target segment(s); method '
         f"{escape(run.info.method or NA)}; vahead {escape(run.info.vahead_version or NA)}. "
         "Intervals are central 50 % / 90 %; — = unknown.</p>"
-    )
+    ]
     cards, rest = _cards(run, extras, warnings)
     body.append(cards)
     if rest:
