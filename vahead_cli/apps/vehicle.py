@@ -9,7 +9,12 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from vahead_cli.estimation.types import AnalysisSettings, RobustSettings, known_priors
+from vahead_cli.estimation.types import (
+    AnalysisSettings,
+    RobustSettings,
+    known_posterior,
+    known_priors,
+)
 from vahead_cli.runfolder.vehicle import OwnVehicle
 
 
@@ -23,7 +28,9 @@ def with_vehicle(settings: AnalysisSettings, vehicle: OwnVehicle) -> AnalysisSet
     """``settings`` estimating a vehicle whose parameters a vehicle file gives.
 
     The file's parameters become the nominal ones (both methods) and, through
-    :func:`known_road_load`, the robust method's density and c_r prior.
+    :func:`known_road_load`, the robust method's density and c_r prior, and the posterior's
+    ρ and C_d·A (:func:`~vahead_cli.estimation.types.known_posterior`).
     """
     settings = replace(settings, vehicle=vehicle.params)
-    return replace(settings, robust=known_road_load(vehicle, settings.robust))
+    posterior = known_posterior(settings.posterior, vehicle.params, vehicle.given)
+    return replace(settings, robust=known_road_load(vehicle, settings.robust), posterior=posterior)

@@ -52,6 +52,13 @@ from vahead_cli.estimation.diagnostics import (
     no_fit_diagnoses,
 )
 from vahead_cli.estimation.filters import initial_states, kalman_filter_batch, kalman_with_step
+from vahead_cli.estimation.posterior import (
+    FitMoments,
+    PowerMoments,
+    central_intervals,
+    posterior_draws,
+    within_rel,
+)
 from vahead_cli.estimation.types import (
     AnalysisSettings,
     CoastingInterval,
@@ -210,20 +217,27 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
         )
 
     c_air = np.full(n, np.nan)
-    c_air_sd = np.full(n, np.nan)
     p_per_m = np.full(n, np.nan)
     cr_t = np.full(n, np.nan)
     fp_intervals: list[FullPowerInterval] = []
     full_mask_final = np.zeros(n, dtype=bool)
-    for e, (start, fit, _) in enumerate(fits):
+    events: list[_PosteriorEvent] = []
+    power: PowerMoments | None = None
+    for e, (start, fit, accepted) in enumerate(fits):
         stop = fits[e + 1][0] if e + 1 < len(fits) else n
         span = slice(start, stop)
-        c_air[span], c_air_sd[span], cr_t[span] = fit.c_air_per_m, fit.c_air_sd_per_m, fit.cr
+        c_air[span], cr_t[span] = fit.c_air_per_m, fit.cr
         p, enabled = _full_power(track, fit, settings)
         p_per_m[span], fp_mask = _envelope_power(p, enabled, start, stop, rs, dt)
         if fp_mask.any():
             # The full-power samples behind the last reported P/m.
             full_mask_final = fp_mask
+            power = _power_moments(track, fit, p, fp_mask, veh.g_mps2)
+        events.append(
+            _PosteriorEvent(
+                start=start, fit=_fit_moments(track, cands, fit, accepted, rs), power=power
+            )
+        )
     # A refit whose envelope has no full power yet keeps the last P/m found (with the road
     # load of its time): the power then follows the current mass, as the thesis's RLS holds.
     p_per_m = with_last_finite_held(p_per_m)
@@ -256,7 +270,7 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
         for f in fp_intervals
     ]
 
-    summary |= _final_summary(t, c_air, c_air_sd, cr_t, p_per_m, rs, fits)
+    summary |= _final_summary(t, p_per_m, settings, half_rho_cda, fits, events)
     summary["warnings"] = _warnings(track, cands, fits, settings, dt)
     return TrackResult(
         track=track,
@@ -511,6 +525,7 @@ def _null_summary() -> dict[str, object]:
         "force_per_mass_max_mps2": None,
         "mass_kg_interval": None,
         "max_power_w_interval": None,
+        "intervals": None,
         "trusted_from_s": None,
     }
 
@@ -521,40 +536,92 @@ def _c_air_interval(fit: RoadLoadFit) -> tuple[float, float]:
     return max(c - Z95 * sd, c * 0.05), c + Z95 * sd
 
 
+@dataclass(frozen=True, kw_only=True)
+class _PosteriorEvent:
+    """What the posterior needs at one refit: the fit from sample ``start`` on and the full
+    power found so far (None before the first)."""
+
+    start: int
+    fit: FitMoments
+    power: PowerMoments | None
+
+
+def _fit_moments(
+    track: Track, cands: list[_Candidate], fit: RoadLoadFit, accepted: list[int], rs: RobustSettings
+) -> FitMoments:
+    """The fit's mean, covariance and prior precision, and its coasts' mean speed."""
+    idx = np.concatenate([np.arange(cands[j].lo, cands[j].fit_hi) for j in accepted])
+    v = track.speed_mps[idx]
+    return FitMoments(
+        theta=np.array([fit.c_air_per_m, fit.cr, fit.inertia]),
+        covariance=fit.covariance,
+        prior_precision=np.array([0.0, rs.cr_prior_sd**-2, rs.inertia_prior_sd**-2]),
+        coast_speed_mps=float(np.nanmean(v)),
+    )
+
+
+def _power_moments(
+    track: Track, fit: RoadLoadFit, p: FloatArray, mask: BoolArray, g_mps2: float
+) -> PowerMoments:
+    """P/m of the full-power samples ``mask`` (their median p, as :func:`_full_power_mask`),
+    its spread and its derivatives by (C_air, c_r, δ) (from p's formula in :func:`_full_power`)."""
+    v, a = track.speed_mps[mask], track.accel_mps2[mask]
+    _, cos_a = sin_cos_grade(track.grade_pct[mask])
+    return PowerMoments(
+        power_per_mass_w_kg=float(np.median(p[mask])),
+        sd_w_kg=float(np.std(p[mask])),
+        theta=np.array([fit.c_air_per_m, fit.cr, fit.inertia]),
+        sensitivity=np.array(
+            [np.mean(v**3), g_mps2 * np.mean(v * cos_a), np.mean(v * a)], dtype=np.float64
+        ),
+        speed_mps=float(np.mean(v)),
+    )
+
+
+def _trusted_from_s(
+    t: FloatArray,
+    settings: AnalysisSettings,
+    half_rho_cda_kg_m: float,
+    events: list[_PosteriorEvent],
+) -> float | None:
+    """Seconds from the track start to the first refit whose 90 % mass interval lies within
+    the mass estimate of the time ± ``PosteriorSettings.trusted_rel_halfwidth``."""
+    ps, rs = settings.posterior, settings.robust
+    for ev in events:
+        draws = posterior_draws(ev.fit, None, ps, settings.vehicle.g_mps2, rs.plausible_mass_kg)
+        mass_90 = central_intervals({"mass_kg": draws["mass_kg"]}, ("90",))["mass_kg"]["90"]
+        if within_rel(mass_90, half_rho_cda_kg_m / ev.fit.theta[0], ps.trusted_rel_halfwidth):
+            return float(t[ev.start] - t[0])
+    return None
+
+
 def _final_summary(
     t: FloatArray,
-    c_air: FloatArray,
-    c_air_sd: FloatArray,
-    cr: FloatArray,
     p_per_m: FloatArray,
-    rs: RobustSettings,
+    settings: AnalysisSettings,
+    half_rho_cda_kg_m: float,
     fits: list[tuple[int, RoadLoadFit, list[int]]],
+    events: list[_PosteriorEvent],
 ) -> dict[str, object]:
     if not fits:
         return _null_summary()
-    fit = fits[-1][1]
-    c = fit.c_air_per_m
-    c_lo, c_hi = _c_air_interval(fit)
-    m_lo = 0.5 * rs.rho_range_kg_m3[0] * rs.cda_range_m2[0] / c_hi
-    m_hi = 0.5 * rs.rho_range_kg_m3[1] * rs.cda_range_m2[1] / c_lo
-    # Within the masses the method considers at all (plausible_mass_kg): a C_air interval
-    # reaching towards 0 would otherwise give an upper bound of a thousand tonnes.
-    m_hi = min(m_hi, max(rs.plausible_mass_kg[1], m_lo))
-    m_lo = max(m_lo, min(rs.plausible_mass_kg[0], m_hi))
+    fit, last, ps = fits[-1][1], events[-1], settings.posterior
     finite_p = p_per_m[np.isfinite(p_per_m)]
     p_m = float(finite_p[-1]) if finite_p.size else float("nan")
-    with np.errstate(invalid="ignore"):
-        rel = Z95 * c_air_sd / c_air
-    trusted = np.flatnonzero(np.isfinite(rel) & (rel <= rs.trusted_rel_halfwidth))
+    draws = posterior_draws(
+        last.fit, last.power, ps, settings.vehicle.g_mps2, settings.robust.plausible_mass_kg
+    )
+    intervals = central_intervals(draws, ps.levels_pct)
     return {
-        "c_air": c,
+        "c_air": fit.c_air_per_m,
         "c_r": fit.cr,
         "inertia_factor": fit.inertia,
-        "c_air_interval": [c_lo, c_hi],
+        "c_air_interval": list(_c_air_interval(fit)),
         "force_per_mass_max_mps2": p_m / HIGHWAY_SPEED_MPS if np.isfinite(p_m) else None,
         "power_per_mass_max_w_kg": p_m if np.isfinite(p_m) else None,
-        "mass_kg_interval": [m_lo, m_hi],
-        "max_power_w_interval": [m_lo * p_m, m_hi * p_m] if np.isfinite(p_m) else None,
-        "trusted_from_s": float(t[trusted[0]] - t[0]) if trusted.size else None,
+        "mass_kg_interval": intervals["mass_kg"].get("90"),
+        "max_power_w_interval": intervals.get("max_power_w", {}).get("90"),
+        "intervals": intervals,
+        "trusted_from_s": _trusted_from_s(t, settings, half_rho_cda_kg_m, events),
         "accepted_coasts": len(fits[-1][2]),
     }

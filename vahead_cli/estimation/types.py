@@ -229,9 +229,6 @@ class RobustSettings:
     noise_correlation_s
         Residuals within this time [s] count as one observation in the covariance: 2 s, half
         the acceleration smoothing window (its noise is correlated over that time).
-    trusted_rel_halfwidth
-        ``trusted_from_s`` is the first time the 95 % interval of C_air is within this
-        fraction of it: 0.15 (the prior's C_dA spread is added to mass and power on top).
     full_power_min_grade_pct, full_power_min_speed_mps
         Full-power search only uphill (> 0.4 %, thesis 5.1) and above 60 km/h: the specific
         power envelope does not depend on the gear, so slower pulls count too.
@@ -262,7 +259,6 @@ class RobustSettings:
     inertia_prior_sd: float = 0.015
     fit_tail_trim_s: float = 3.0
     noise_correlation_s: float = 2.0
-    trusted_rel_halfwidth: float = 0.15
     full_power_min_grade_pct: float = 0.4
     full_power_min_speed_mps: float = 60.0 / 3.6
     full_power_rel_tol: float = 0.08
@@ -290,6 +286,110 @@ def known_priors(
     if "cr_light" in known:
         robust = replace(robust, cr_prior=params.cr_light, cr_prior_sd=robust.known_cr_prior_sd)
     return robust
+
+
+@dataclass(frozen=True, kw_only=True)
+class PosteriorSettings:
+    """The posterior behind the robust fit (:mod:`~vahead_cli.estimation.posterior`): the
+    distributions of what the log cannot show, each from physics or the literature — none is
+    fitted to the simulated drives (docs/accuracy.md, "Calibrated intervals").
+
+    Attributes
+    ----------
+    cda_median_m2, cda_log_sd
+        C_d·A of tractor-semitrailers, lognormal: median 7.0 m², log-sd 0.15. The median is
+        Table 4.1's 0.7 · 10 m² (the EPA GHG rule's average conventional high-roof tractor-
+        trailer has C_d 0.69, NRC 2010 "Technologies and Approaches to Reducing the Fuel
+        Consumption of Medium- and Heavy-Duty Vehicles", Table G-1). The spread: Table G-1's
+        C_d of current tractor-trailers runs from 0.55 (advanced SmartWay) to 0.77 (a classic
+        conventional without aero features), ln(0.77/0.55)/2 = 0.17 as the 90 % half-range
+        (σ 0.10); frontal areas of 9–12 m² (Table 7.2) as a uniform log spread (σ 0.08):
+        together σ 0.13, rounded up to 0.15 for crosswind yaw (+5–15 % C_d at 5–10°). Table
+        7.2's C_d 0.64–1.1 (Wong 2008) includes rigid trucks with drawbar trailers and older
+        cab-overs: its upper end lies at +2.3 σ.
+    known_cda_log_sd
+        Log-sd of C_d·A when a vehicle file gives C_d and A: 0.06 (a zero-yaw data-sheet value;
+        crosswind yaw of 5–10° adds 5–15 %, RobustSettings.known_cda_rel_tol).
+    rho_kg_m3, rho_sd_kg_m3
+        Road air density, normal: 1.225 ± 0.055 kg/m³ — ISA sea level at 15 °C; road air at
+        −10…+35 °C and 0–500 m spans 1.14–1.34 (RobustSettings.rho_range_kg_m3), a uniform
+        spread over it has σ 0.058.
+    known_rho_rel_sd
+        Relative sd of ρ when a vehicle file gives it: 0.02, a temperature known within ±6 K
+        (6 K / 288 K) at 1σ.
+    wind_sd_mps
+        Wind along the road (head wind positive), normal: sd 2.0 m/s. Mean 10 m wind speed over
+        European land is 3–5 m/s; at a truck's 2–3 m height the log profile (z0 ≈ 0.1 m) keeps
+        ≈ 0.75 of it, and the along-road component of a wind of random direction has the rms
+        U/√2: 1.6–2.6 m/s.
+    grade_bias_sd_pct
+        Bias of the map grade over the coasts and pulls, normal: sd 0.2 % — GPS/map road-grade
+        profiles of heavy-vehicle studies agree with surveyed grades to ≈ 0.1–0.3 % rms (the
+        map-bias class of docs/accuracy.md uses 0.15 and 0.30 %).
+    in_gear_probability
+        Probability that the target coasts in gear rather than freewheeling: 0.5. Eco-roll /
+        freewheel functions come with most new European long-haul trucks since 2012 (Volvo
+        I-Roll, Scania Eco-roll, Mercedes EcoRoll), older trucks and drivers who keep the gear
+        coast with the engine's drag: no fleet share is known, so even odds.
+    friction_torque_nm, friction_speed_rpm
+        Engine friction torque of a 13 l diesel, linear in engine speed: 120 N·m at 600 rpm to
+        300 N·m at 1900 rpm (measured friction maps, issue 18).
+    top_gear_rpm_at_80kmh
+        Engine speed in top gear at 80 km/h: 1200 rpm (a 2.7 axle on 0.5 m wheels with a direct
+        top gear: 22.2 m/s / 0.5 m · 2.7 = 120 rad/s). With the friction map that is ≈ 1.15 kN
+        at the wheels at 80 km/h, growing ≈ 42 N per m/s.
+    friction_scale_range
+        The friction of an in-gear coast relative to the 13 l map, uniform: 0.7–1.3 (engines of
+        9–16 l; friction mean effective pressure is roughly the same, friction torque scales
+        with the displacement).
+    fit_covariance_scale
+        Factor on the fit's covariance: 1.0. The fit already counts samples within
+        RobustSettings.noise_correlation_s as one; the calibration (docs/accuracy.md) checks
+        that this is neither too narrow nor too wide.
+    draws_log2, sobol_seed
+        2**12 = 4096 quasi-random draws (scrambled Sobol, fixed seed 18): the 5 % quantile
+        then rests on ≈ 200 draws; fixed, so the same input gives the same interval.
+    levels_pct
+        Central interval levels [%] of the summary's ``intervals``: 50 and 90 (DESIGN.md).
+    trusted_rel_halfwidth
+        ``trusted_from_s`` is the first time the 90 % mass interval lies within the mass
+        estimate ± this fraction: 0.25 (issue 18).
+    """
+
+    cda_median_m2: float = 7.0
+    cda_log_sd: float = 0.15
+    known_cda_log_sd: float = 0.06
+    rho_kg_m3: float = 1.225
+    rho_sd_kg_m3: float = 0.055
+    known_rho_rel_sd: float = 0.02
+    wind_sd_mps: float = 2.0
+    grade_bias_sd_pct: float = 0.2
+    in_gear_probability: float = 0.5
+    friction_torque_nm: tuple[float, float] = (120.0, 300.0)
+    friction_speed_rpm: tuple[float, float] = (600.0, 1900.0)
+    top_gear_rpm_at_80kmh: float = 1200.0
+    friction_scale_range: tuple[float, float] = (0.7, 1.3)
+    fit_covariance_scale: float = 1.0
+    draws_log2: int = 12
+    sobol_seed: int = 18
+    levels_pct: tuple[str, ...] = ("50", "90")
+    trusted_rel_halfwidth: float = 0.25
+
+
+def known_posterior(
+    posterior: PosteriorSettings, params: VehicleParams, known: AbstractSet[str]
+) -> PosteriorSettings:
+    """The posterior's priors where the vehicle's parameters ``known`` are given (as
+    :func:`known_priors`): ``rho_kg_m3`` centres ρ with ``known_rho_rel_sd``, ``cd`` with
+    ``front_area_m2`` centre C_d·A on ``params.drag_area_m2`` with ``known_cda_log_sd``."""
+    if "rho_kg_m3" in known:
+        rho = params.rho_kg_m3
+        posterior = replace(posterior, rho_kg_m3=rho, rho_sd_kg_m3=rho * posterior.known_rho_rel_sd)
+    if {"cd", "front_area_m2"} <= known:
+        posterior = replace(
+            posterior, cda_median_m2=params.drag_area_m2, cda_log_sd=posterior.known_cda_log_sd
+        )
+    return posterior
 
 
 #: Per-sample columns of estimates.csv after t_s and target_id (DESIGN.md order).
@@ -322,6 +422,7 @@ class AnalysisSettings:
     estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
     normalise: NormaliseSettings = field(default_factory=NormaliseSettings)
     robust: RobustSettings = field(default_factory=RobustSettings)
+    posterior: PosteriorSettings = field(default_factory=PosteriorSettings)
 
     def flat(self) -> dict[str, float | str]:
         """All parameters as one flat ``section.name -> value`` dict (results.json "params")."""
@@ -334,6 +435,7 @@ class AnalysisSettings:
             "estimator",
             "normalise",
             "robust",
+            "posterior",
         )
         for section in sections:
             obj = getattr(self, section)
