@@ -35,9 +35,10 @@ import numpy as np
 
 from vahead_cli.estimation.methods import get_estimator
 from vahead_cli.estimation.pipeline import analyze_frame
-from vahead_cli.estimation.types import AnalysisSettings
+from vahead_cli.estimation.types import AnalysisSettings, DriveResult
 from vahead_cli.frame import DriveFrame
 from vahead_cli.readers import read_drive
+from vahead_cli.report.figures import figure_bytes, reliability_figure
 from vahead_cli.runfolder.results import results_document
 from vahead_cli.simulate import (
     DriverParams,
@@ -264,6 +265,8 @@ QUANTITIES = (
 )
 #: Interval levels [%] of results.json's ``intervals``; 90 % falls back to ``<key>_interval``.
 LEVELS = ("50", "90")
+#: Levels [%] of the reliability study (``--reliability``): the posterior is asked for these.
+RELIABILITY_LEVELS = tuple(str(level) for level in range(10, 100, 10))
 
 
 def _interval(tgt: dict[str, Any], key: str, level: str) -> list[float] | None:
@@ -304,7 +307,8 @@ def evaluate(
     rows = []
     for method in ("thesis", "robust"):
         res = analyze_frame(frame, settings, estimator=get_estimator(method))
-        doc = results_document(res, method=method).to_json()
+        given = {str(r.track.target_id): r.summary.get("intervals") or {} for r in res.tracks}
+        doc = results_document(_documented_levels(res), method=method).to_json()
         for tgt in doc["targets"]:
             tr = truth.get(str(tgt["target_id"]))
             if tr is None:
@@ -331,8 +335,58 @@ def evaluate(
                 for level in LEVELS:
                     iv = _interval(tgt, key, level)
                     row[f"{key}_cov{level}"] = None if iv is None else iv[0] <= true <= iv[1]
+                for level in RELIABILITY_LEVELS:
+                    iv = given.get(str(tgt["target_id"]), {}).get(key, {}).get(level)
+                    row[f"{key}_rel{level}"] = None if iv is None else iv[0] <= true <= iv[1]
+            mass_90 = _interval(tgt, "mass_kg", "90")
+            row["mass_halfwidth90_pct"] = (
+                50.0 * (mass_90[1] - mass_90[0]) / tgt["mass_kg"]
+                if mass_90 is not None and tgt["mass_kg"]
+                else math.nan
+            )
             rows.append(row)
     return rows
+
+
+def _documented_levels(res: DriveResult) -> DriveResult:
+    """``res`` with each summary's ``intervals`` cut to results.json's levels (LEVELS): the
+    reliability study asks the posterior for more (``--reliability``)."""
+    tracks = []
+    for r in res.tracks:
+        given = r.summary.get("intervals")
+        if isinstance(given, dict):
+            kept = {q: {k: v for k, v in lv.items() if k in LEVELS} for q, lv in given.items()}
+            r = replace(r, summary={**r.summary, "intervals": kept})
+        tracks.append(r)
+    return replace(res, tracks=tuple(tracks))
+
+
+def reliability(rows: list[dict[str, Any]]) -> dict[str, list[tuple[float, float]]]:
+    """Per quantity label: (nominal level, observed coverage) [%] of the robust method's
+    intervals over the scored segments that have them."""
+    scored = [r for r in rows if r["has_downhill"] and r["method"] == "robust"]
+    out: dict[str, list[tuple[float, float]]] = {}
+    for key, _, label in QUANTITIES:
+        pairs = []
+        for level in RELIABILITY_LEVELS:
+            hits = [r[f"{key}_rel{level}"] for r in scored if r[f"{key}_rel{level}"] is not None]
+            if hits:
+                pairs.append((float(level), 100.0 * float(np.mean(hits))))
+        out[label] = pairs
+    return out
+
+
+def reliability_table(curves: dict[str, list[tuple[float, float]]]) -> str:
+    """The reliability curves as a Markdown table: nominal level against observed coverage."""
+    head = ["nominal level %", *curves]
+    lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    for level in RELIABILITY_LEVELS:
+        cells = [level]
+        for pairs in curves.values():
+            found = [obs for lv, obs in pairs if lv == float(level)]
+            cells.append(f"{found[0]:.0f}" if found else "—")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def _downhill(res: Any, tgt: dict[str, Any]) -> bool:
@@ -371,6 +425,7 @@ def table(rows: list[dict[str, Any]], by_class: bool) -> str:
     head += [f"{label} MAE {'pp' if k == 'critical_grade_pct' else '%'}" for k, _, label in
              QUANTITIES]  # fmt: skip
     head += [f"{label} coverage 50 / 90 %" for label in labels]
+    head += ["median 90 % mass half-width %"]
     head += ["median time to first estimate s", "median time to trusted s"]
     lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     for group in groups:
@@ -386,6 +441,10 @@ def table(rows: list[dict[str, Any]], by_class: bool) -> str:
                 digits = 2 if key == "critical_grade_pct" else 1
                 cells.append(_fmt(_mae([r[f"{key}_err"] for r in rs]), digits))
             cells += [_coverage(rs, key) for key, _, _ in QUANTITIES]
+            widths = [
+                r["mass_halfwidth90_pct"] for r in rs if math.isfinite(r["mass_halfwidth90_pct"])
+            ]
+            cells.append(_fmt(float(np.median(widths))) if widths else "—")
             cells.append(_fmt(float(np.median(first))) if first else "—")
             cells.append(_fmt(float(np.median(trusted))) if trusted else "—")
             lines.append("| " + " | ".join(cells) + " |")
@@ -486,6 +545,13 @@ def _arguments() -> argparse.Namespace:
     ap.add_argument("--classes", default=None, metavar="CLASS,...", help=", ".join(CLASSES))
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--write", action="store_true", help="update docs/accuracy.md")
+    ap.add_argument(
+        "--reliability",
+        type=Path,
+        default=None,
+        metavar="PATH",
+        help="write the reliability figure of the robust method's intervals (levels 10-90 %%)",
+    )
     ap.add_argument("--detail", action="store_true", help="print the per-segment table too")
     ap.add_argument(
         "--warnings", action="store_true", help="print the warnings table (docs/accuracy.md)"
@@ -537,6 +603,9 @@ def _arguments() -> argparse.Namespace:
 def main() -> None:
     args = _arguments()
     settings = _settings(args.set)
+    if args.reliability is not None:
+        posterior = replace(settings.posterior, levels_pct=RELIABILITY_LEVELS)
+        settings = replace(settings, posterior=posterior)
     givens = set(args.given)
     rates_hz = {k: float(v) for k, _, v in (r.partition("=") for r in args.rate)}
     cruise_rng = np.random.default_rng(7)  # its own draws: the drives stay the same otherwise
@@ -569,6 +638,12 @@ def main() -> None:
                 print(f"  {r['method']:7s} {r['drive']:8s} {r['target']!s:4s} {r['coast_mode']:10s}"
                       f" mass {r['mass_kg_err']:+6.1f} %  in90 {r['mass_kg_cov90']}  "
                       f"{','.join(r['warnings']) or '-'}")  # fmt: skip
+    if args.reliability is not None:
+        curves = reliability(rows)
+        print(reliability_table(curves))
+        fig = reliability_figure(curves)
+        fig.suptitle(f"Robust method, {len(drives)} simulated drives, seed {args.seed}")
+        args.reliability.write_bytes(figure_bytes(fig, "png"))
     if args.write:
         doc = Path(__file__).resolve().parents[1] / "docs" / "accuracy.md"
         text = doc.read_text()

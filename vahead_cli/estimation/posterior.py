@@ -161,7 +161,7 @@ def posterior_draws(
     per_c[:, 1] = (wind * v + wind**2 + friction * (f0 + 0.5 * f1 * v) / half_rho_cda) / g_mps2
     absolute = np.zeros((u.shape[0], 3))
     absolute[:, 1] = -bias
-    gain = np.eye(3) - cov @ np.diag(fit.prior_precision) / settings.fit_covariance_scale
+    gain = np.eye(3) - np.asarray(fit.covariance) @ np.diag(fit.prior_precision)
     shift_c, shift_abs = per_c @ gain.T, absolute @ gain.T
     theta = np.asarray(fit.theta, dtype=np.float64)
     c_true = (theta[0] - shift_abs[:, 0] + noise[:, 0]) / (1.0 + shift_c[:, 0])

@@ -1087,6 +1087,29 @@ def sensitivity_figure(run: RunData, *, fig: Figure | None = None) -> Figure:
 KMH_PER_MPS: Final = 3.6
 
 
+def reliability_figure(
+    coverage: Mapping[str, Sequence[tuple[float, float]]], *, ax: Axes | None = None
+) -> Figure:
+    """Reliability of central intervals: nominal level [%] against the observed share [%] of
+    segments whose truth lies inside, one line per quantity (``coverage``: label → pairs of
+    (level, observed)); the diagonal is perfect calibration."""
+    fig, ax = _axes_figure(ax)
+    ax.plot([0, 100], [0, 100], color="0.6", linestyle="--", linewidth=1, label="calibrated")
+    for label, pairs in coverage.items():
+        if not pairs:
+            continue
+        level, observed = zip(*sorted(pairs), strict=True)
+        ax.plot(level, observed, marker="o", label=label)
+    ax.set_xlim(0, 100)
+    ax.set_ylim(0, 100)
+    ax.set_aspect("equal")
+    ax.set_xlabel("nominal level of the central interval [%]")
+    ax.set_ylabel("truth inside [% of segments]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper left")
+    return fig
+
+
 def _climb_axes(ax: Axes, run: RunData, climb: pd.Series, predictions: pd.DataFrame) -> None:
     """One climb: the target's speed after the prediction was issued, against the prediction
     at each horizon with its 90 % band and the predicted and actual minimum speeds [km/h]."""
