@@ -81,7 +81,7 @@ class PowerMoments:
     power_per_mass_w_kg
         P/m [W/kg] computed with the road load ``theta``.
     sd_w_kg
-        Spread (standard deviation) of p over the full-power samples [W/kg].
+        Standard error of P/m from the spread of p over the full-power samples [W/kg].
     theta
         The (C_air, c_r, δ) the envelope's p was computed with.
     sensitivity

@@ -232,7 +232,7 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
         if fp_mask.any():
             # The full-power samples behind the last reported P/m.
             full_mask_final = fp_mask
-            power = _power_moments(track, fit, p, fp_mask, veh.g_mps2)
+            power = _power_moments(track, fit, p, fp_mask, veh.g_mps2, rs.noise_correlation_s)
         events.append(
             _PosteriorEvent(
                 start=start, fit=_fit_moments(track, cands, fit, accepted, rs), power=power
@@ -561,15 +561,26 @@ def _fit_moments(
 
 
 def _power_moments(
-    track: Track, fit: RoadLoadFit, p: FloatArray, mask: BoolArray, g_mps2: float
+    track: Track,
+    fit: RoadLoadFit,
+    p: FloatArray,
+    mask: BoolArray,
+    g_mps2: float,
+    noise_correlation_s: float,
 ) -> PowerMoments:
     """P/m of the full-power samples ``mask`` (their median p, as :func:`_full_power_mask`),
-    its spread and its derivatives by (C_air, c_r, δ) (from p's formula in :func:`_full_power`)."""
+    its standard error and its derivatives by (C_air, c_r, δ) (from p's formula in
+    :func:`_full_power`).
+
+    The standard error of a median is ≈ 1.25 σ/√n (normal samples); samples within
+    ``noise_correlation_s`` count as one, as in :func:`fit_road_load`.
+    """
     v, a = track.speed_mps[mask], track.accel_mps2[mask]
     _, cos_a = sin_cos_grade(track.grade_pct[mask])
+    n_eff = max(float(mask.sum()) * track.sample_time_s / noise_correlation_s, 1.0)
     return PowerMoments(
         power_per_mass_w_kg=float(np.median(p[mask])),
-        sd_w_kg=float(np.std(p[mask])),
+        sd_w_kg=1.2533 * float(np.std(p[mask])) / np.sqrt(n_eff),
         theta=np.array([fit.c_air_per_m, fit.cr, fit.inertia]),
         sensitivity=np.array(
             [np.mean(v**3), g_mps2 * np.mean(v * cos_a), np.mean(v * a)], dtype=np.float64

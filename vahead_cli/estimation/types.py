@@ -323,9 +323,12 @@ class PosteriorSettings:
         ≈ 0.75 of it, and the along-road component of a wind of random direction has the rms
         U/√2: 1.6–2.6 m/s.
     grade_bias_sd_pct
-        Bias of the map grade over the coasts and pulls, normal: sd 0.2 % — GPS/map road-grade
-        profiles of heavy-vehicle studies agree with surveyed grades to ≈ 0.1–0.3 % rms (the
-        map-bias class of docs/accuracy.md uses 0.15 and 0.30 %).
+        Bias of the map grade over the coasts and pulls, normal: sd 0.15 %. GPS/map road-grade
+        profiles of heavy-vehicle studies agree with surveyed grades to ≈ 0.2–0.3 % rms, with
+        errors correlated over 1–3 km (the map-bias class of docs/accuracy.md: 0.15 and 0.30 %
+        over 3 and 2 km); the full-power pulls of a drive, which set the critical grade, span
+        ≥ 3 such stretches: 0.25 / √3 ≈ 0.15. It cannot be a constant offset of the whole map:
+        over 10 km a 0.15 % offset is a 15 m height error.
     in_gear_probability
         Probability that the target coasts in gear rather than freewheeling: 0.5. Eco-roll /
         freewheel functions come with most new European long-haul trucks since 2012 (Volvo
@@ -363,7 +366,7 @@ class PosteriorSettings:
     rho_sd_kg_m3: float = 0.055
     known_rho_rel_sd: float = 0.02
     wind_sd_mps: float = 2.0
-    grade_bias_sd_pct: float = 0.2
+    grade_bias_sd_pct: float = 0.15
     in_gear_probability: float = 0.5
     friction_torque_nm: tuple[float, float] = (120.0, 300.0)
     friction_speed_rpm: tuple[float, float] = (600.0, 1900.0)
