@@ -99,13 +99,16 @@ class PowerMoments:
 
 
 @lru_cache(maxsize=4)
-def _unit_draws(log2_n: int, seed: int) -> FloatArray:
-    """2**log2_n scrambled Sobol points in (0, 1)^_DIMENSIONS (fixed for a seed)."""
+def _unit_draws(log2_n: int, seed: int) -> tuple[FloatArray, FloatArray]:
+    """2**log2_n scrambled Sobol points u in (0, 1)^_DIMENSIONS (fixed for a seed) and their
+    standard normal quantiles z (both read-only, computed once)."""
     points = qmc.Sobol(d=_DIMENSIONS, scramble=True, seed=seed).random_base2(log2_n)
     eps = 0.5 / points.shape[0]
-    out: FloatArray = np.clip(points, eps, 1.0 - eps)
-    out.setflags(write=False)
-    return out
+    u: FloatArray = np.clip(points, eps, 1.0 - eps)
+    z: FloatArray = ndtri(u)
+    u.setflags(write=False)
+    z.setflags(write=False)
+    return u, z
 
 
 def _sqrt_covariance(cov: FloatArray) -> FloatArray:
@@ -142,8 +145,7 @@ def posterior_draws(
     Without ``power`` the power and critical-grade draws are NaN. Masses are kept within
     ``mass_range_kg`` (the masses the method considers at all).
     """
-    u = _unit_draws(settings.draws_log2, settings.sobol_seed)
-    z = ndtri(u)
+    u, z = _unit_draws(settings.draws_log2, settings.sobol_seed)
     cov = settings.fit_covariance_scale * np.asarray(fit.covariance, dtype=np.float64)
     noise = z[:, :3] @ _sqrt_covariance(cov).T
     cda = settings.cda_median_m2 * np.exp(settings.cda_log_sd * z[:, 4])
