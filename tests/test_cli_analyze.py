@@ -271,7 +271,8 @@ def test_vehicle_file_gives_the_targets_road_load(tmp_path: Path, method: str) -
         assert params["robust.cr_prior"] == 0.005 and params["robust.rho_kg_m3"] == 1.125
         lo, hi = known["mass_kg_interval"]
         wide_lo, wide_hi = nominal["mass_kg_interval"]
-        assert lo < 21_120 < hi and hi - lo < 0.5 * (wide_hi - wide_lo)
+        # the file narrows C_d·A and ρ; wind, coast type and map bias stay (docs/accuracy.md)
+        assert lo < 21_120 < hi and hi - lo < 0.9 * (wide_hi - wide_lo)
 
 
 @pytest.mark.parametrize(
