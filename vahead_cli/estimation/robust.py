@@ -24,7 +24,9 @@ The pass, per target:
 4. joint Bayesian fit of (C_air, c_r, δ) on the accepted coasts' samples;
 5. full power on the specific-power envelope p = v (a (1+δ) + g sin α + g c_r cos α + C_air v²),
    P/m the median of p over the samples near its running maximum;
-6. critical grade from the lumped values; mass and power through the prior, with intervals.
+6. critical grade from the lumped values; mass and power through the prior; central 50 / 90 %
+   intervals of all of them from the posterior (:mod:`~vahead_cli.estimation.posterior`),
+   evaluated at every refit for ``trusted_from_s``.
 
 Every estimate at time t uses only data up to t.
 """
