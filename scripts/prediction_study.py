@@ -81,7 +81,7 @@ def mae_table(samples: dict[str, pd.DataFrame], reference: str) -> str:
         for h in horizons:
             for subset in ("all", "climb"):
                 row = tab[(tab.predictor == name) & (tab.horizon_s == h) & (tab.samples == subset)]
-                cells.append(_fmt(float(row["mae_kmh"].iloc[0])) if len(row) else "—")
+                cells.append(_fmt(KMH_PER_MPS * float(row["mae_mps"].iloc[0])) if len(row) else "—")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     robust = tab[tab.predictor == "vahead (robust)"].set_index(["horizon_s", "samples"])
     keys = [(h, subset) for h in horizons for subset in ("all", "climb")]
@@ -100,8 +100,9 @@ def climb_table(climbs: dict[str, pd.DataFrame]) -> str:
     ]
     for name, df in climbs.items():
         e = climb_errors(df)
+        mae_kmh = KMH_PER_MPS * e["min_speed_mae_mps"]
         lines.append(
-            f"| {name} | {e['climbs']:.0f} of {len(df)} | {_fmt(e['min_speed_mae_kmh'])} "
+            f"| {name} | {e['climbs']:.0f} of {len(df)} | {_fmt(mae_kmh)} "
             f"| {_fmt(e['place_median_m'], 0)} |"
         )
     return "\n".join(lines)
@@ -128,23 +129,27 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--drives", type=int, default=10)
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument(
+        "--only", type=int, nargs="+", default=None, help="drive numbers (0-based) to run"
+    )
     parser.add_argument("--write", action="store_true", help="update docs/prediction.md")
     args = parser.parse_args()
+    drives = range(args.drives) if args.only is None else args.only
     all_samples: dict[str, list[pd.DataFrame]] = {m: [] for m in METHODS}
     all_climbs: dict[str, list[pd.DataFrame]] = {m: [] for m in METHODS}
     with tempfile.TemporaryDirectory() as tmp:
-        for k in range(args.drives):
+        for k in drives:
             samples, climbs = run_drive(Path(tmp), k, args.drives, args.seed)
             for m in METHODS:
                 all_samples[m].append(samples[m])
                 all_climbs[m].append(climbs[m])
-            print(f"drive {k + 1}/{args.drives} done", file=sys.stderr)
+            print(f"drive {k + 1} of {args.drives} done", file=sys.stderr)
     samples = {m: pd.concat(v, ignore_index=True) for m, v in all_samples.items()}
     climbs = {m: pd.concat(v, ignore_index=True) for m, v in all_climbs.items()}
     text = "\n\n".join(
         [
-            f"{args.drives} drives of scripts/accuracy.py's varied set, seed {args.seed}; "
-            "MAE in km/h.",
+            f"{len(drives)} of {args.drives} drives of scripts/accuracy.py's varied set, "
+            f"seed {args.seed}; MAE in km/h.",
             "Against the true target speed (simulator truth):",
             mae_table(samples, "true_speed_mps"),
             "Against the measured target speed (hindsight, no truth):",

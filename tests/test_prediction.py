@@ -23,10 +23,11 @@ from vahead_cli.prediction.predict import (
 )
 from vahead_cli.prediction.score import (
     ERROR_COLUMNS,
+    SCORE_COLUMNS,
     climb_errors,
     error_table,
     hindsight_samples,
-    hindsight_tables,
+    hindsight_scores,
 )
 from vahead_cli.readers import read_drive
 from vahead_cli.simulate import (
@@ -120,8 +121,8 @@ def test_prediction_beats_constant_speed_on_climbs(
     table = error_table({"vahead": samples}, "true_speed_mps")
     at = table.set_index(["predictor", "horizon_s", "samples"])
     assert at.loc[("vahead", 60.0, "climb"), "n"] > 50
-    ours = at.loc[("vahead", 60.0, "climb"), "mae_kmh"]
-    const = at.loc[("constant speed", 60.0, "climb"), "mae_kmh"]
+    ours = at.loc[("vahead", 60.0, "climb"), "mae_mps"]
+    const = at.loc[("constant speed", 60.0, "climb"), "mae_mps"]
     assert ours < 0.5 * const
     # Band calibration is measured, not exact: it must hold most samples at every horizon.
     for h in (10.0, 30.0, 60.0, 120.0):
@@ -179,6 +180,16 @@ def test_a_drive_without_predictions_gives_empty_tables(
     empty = predict_drive(blind)
     assert tuple(empty.predictions.columns) == PREDICTION_COLUMNS
     assert len(empty.predictions) == 0 and len(empty.climbs) == 0
-    tables = hindsight_tables(result, empty)
-    assert tuple(tables["measured"].columns) == ERROR_COLUMNS
-    assert np.isnan(tables["climbs"]["min_speed_mae_kmh"].iloc[0])
+    scores = hindsight_scores(result, empty)
+    assert tuple(scores.columns) == SCORE_COLUMNS
+    assert set(scores["reference"]) == {"measured"}
+    assert scores["n"].sum() == 0
+    assert np.isnan(scores["mae_mps"]).all()
+    assert (
+        tuple(
+            error_table(
+                {"vahead": hindsight_samples(empty.predictions, empty.climbs, result)}
+            ).columns
+        )
+        == ERROR_COLUMNS
+    )

@@ -8,7 +8,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 import pytest
 from matplotlib.artist import Artist
 from matplotlib.axes import Axes
@@ -29,7 +28,6 @@ from test_report import (
     default_truth,
     write_run,
 )
-from vahead_cli.prediction.predict import PREDICTION_COLUMNS
 from vahead_cli.report import figures as figs
 from vahead_cli.report import load_run, read_extras
 from vahead_cli.report.load import RunData
@@ -295,64 +293,6 @@ def test_zooms_are_capped_so_the_cost_does_not_grow_with_the_drive(trust_run: Pa
     names = [s.name for s in figs.build_figures(run, extras)]
     assert names[:2] == ["mass_power", "critical_grade"]
     assert names[2:4] == ["target_17", "target_23"]
-
-
-def _prediction_tables(run: RunData) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """A hand-written predictions.csv and climbs.csv (columns of docs/DESIGN.md)."""
-    rows = []
-    for issued in (100.0, 400.0):
-        tid = "17" if issued < 340 else "23"
-        for horizon in (10, 30, 60, 120):
-            speed = 22.0 - 0.02 * horizon
-            rows.append([issued, tid, horizon, speed, speed - 1.5, speed + 40.0])
-    predictions = pd.DataFrame(rows, columns=list(PREDICTION_COLUMNS))
-    climbs = pd.DataFrame(
-        {
-            "target_id": ["17", "23"],
-            "climb_start_m": [2500.0, 9000.0],
-            "climb_end_m": [3400.0, 9800.0],
-            "issued_t_s": [100.0, 400.0],
-            "predicted_min_speed_mps": [19.6, 19.6],
-            "predicted_min_at_m": [3300.0, 9700.0],
-            "actual_min_speed_mps": [20.1, np.nan],
-            "actual_min_at_m": [3350.0, np.nan],
-        }
-    )
-    return predictions, climbs
-
-
-def test_prediction_figure_only_with_both_files(tmp_path: Path) -> None:
-    run_dir = write_run(tmp_path / "run", truth=default_truth())
-    predictions, climbs = _prediction_tables(load_run(run_dir))
-    predictions.to_csv(run_dir / "predictions.csv", index=False)
-    assert read_extras(run_dir).predictions is None
-    assert "predictions" not in [s.name for s in figs.build_figures(*_loaded(run_dir))]
-    climbs.to_csv(run_dir / "climbs.csv", index=False)
-    run, extras = _loaded(run_dir)
-    assert extras.climbs is not None and len(extras.climbs) == 2
-    (spec,) = [s for s in figs.build_figures(run, extras) if s.name == "predictions"]
-    axes = [ax for ax in spec.figure.axes if ax.get_visible() and ax.axison]
-    assert len(axes) == 2
-    renderer = _renderer(spec.figure)
-    for ax, (_, climb) in zip(axes, climbs.iterrows(), strict=True):
-        (line,) = _lines(ax, "predicted speed")
-        assert np.asarray(line.get_xdata(), dtype=float).tolist() == [10, 30, 60, 120]
-        low, high = ax.get_ylim()
-        # The axes hold the predicted and actual speeds, not the 40 m/s-wide band.
-        assert low == 0.0 and 22.0 * 3.6 < high < 60.0 * 3.6
-        assert float(climb["predicted_min_speed_mps"]) * 3.6 < high
-        assert _outside(ax, renderer) == []
-
-
-def test_prediction_file_without_a_column_is_one_clear_error(tmp_path: Path) -> None:
-    from vahead_cli.errors import ResultsError
-
-    run_dir = write_run(tmp_path / "run")
-    predictions, climbs = _prediction_tables(load_run(run_dir))
-    predictions.to_csv(run_dir / "predictions.csv", index=False)
-    climbs.drop(columns="issued_t_s").to_csv(run_dir / "climbs.csv", index=False)
-    with pytest.raises(ResultsError, match=r"climbs.csv: column\(s\) issued_t_s missing"):
-        read_extras(run_dir)
 
 
 def test_the_outside_check_finds_an_artist_past_the_axes() -> None:

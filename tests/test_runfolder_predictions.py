@@ -10,7 +10,7 @@ import pytest
 
 from vahead_cli.errors import ResultsError
 from vahead_cli.prediction.predict import DrivePrediction
-from vahead_cli.runfolder.predictions import read_predictions, write_predictions
+from vahead_cli.runfolder.predictions import read_predictions, read_scores, write_predictions
 
 #: The header lines DESIGN.md names, verbatim.
 PREDICTIONS_HEADER = (
@@ -95,3 +95,46 @@ def test_reader_refuses_renamed_columns_and_missing_files(tmp_path: Path) -> Non
     path.write_text(text.replace("\n0,17,10,", "\n0,17,ten,", 1))
     with pytest.raises(ResultsError, match="not a number"):
         read_predictions(tmp_path)
+
+
+SCORES_HEADER = "reference,predictor,horizon_s,samples,n,mae_mps,band_coverage,place_error_median_m"
+
+
+def sample_scores() -> pd.DataFrame:
+    return pd.DataFrame(
+        {
+            "reference": ["measured", "measured", "true", "measured"],
+            "predictor": ["robust", "constant speed", "robust", "robust"],
+            "horizon_s": [60.0, 60.0, 60.0, np.nan],
+            "samples": ["climb", "climb", "all", "climb minimum"],
+            "n": [120, 120, 900, 3],
+            "mae_mps": [0.61, 3.05, 0.42, 0.8],
+            "band_coverage": [0.9, np.nan, 0.88, np.nan],
+            "place_error_median_m": [np.nan, np.nan, np.nan, 41.0],
+        }
+    )
+
+
+def test_scores_round_trip_with_their_header(tmp_path: Path) -> None:
+    scores = sample_scores()
+    paths = write_predictions(tmp_path, sample_prediction(), scores)
+    assert [p.name for p in paths] == ["predictions.csv", "climbs.csv", "prediction_scores.csv"]
+    assert (tmp_path / "prediction_scores.csv").read_text().splitlines()[0] == SCORES_HEADER
+    back = read_scores(tmp_path)
+    assert back["predictor"].tolist() == scores["predictor"].tolist()
+    np.testing.assert_allclose(back["mae_mps"], scores["mae_mps"])
+    assert np.isnan(back.loc[3, "horizon_s"]) and back.loc[3, "place_error_median_m"] == 41.0
+
+
+def test_scores_without_a_column_are_refused(tmp_path: Path) -> None:
+    with pytest.raises(ResultsError, match="prediction scores table: missing columns n"):
+        write_predictions(tmp_path, sample_prediction(), sample_scores().drop(columns="n"))
+    write_predictions(tmp_path, sample_prediction())
+    assert not (tmp_path / "prediction_scores.csv").exists()
+    with pytest.raises(ResultsError, match=r"prediction_scores\.csv: no such file"):
+        read_scores(tmp_path)
+    sample_scores().rename(columns={"mae_mps": "mae_kmh"}).to_csv(
+        tmp_path / "prediction_scores.csv", index=False
+    )
+    with pytest.raises(ResultsError, match=r"column\(s\) mae_mps missing"):
+        read_scores(tmp_path)

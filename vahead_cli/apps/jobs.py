@@ -33,11 +33,13 @@ from vahead_cli.estimation.pipeline import analyze_frame
 from vahead_cli.estimation.types import AnalysisSettings, DriveResult, TrackEstimator
 from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.prediction import DrivePrediction, predict_drive
+from vahead_cli.prediction.score import hindsight_scores
 from vahead_cli.readers import read_drive
 from vahead_cli.runfolder.document import ResultsDocument
 from vahead_cli.runfolder.files import check_run_dir
 from vahead_cli.runfolder.predictions import write_predictions
 from vahead_cli.runfolder.results import WrittenRun, write_run, write_side_files
+from vahead_cli.runfolder.tables import read_truth_samples
 from vahead_cli.runfolder.truth import TruthDocument, load_truth
 from vahead_cli.runfolder.vehicle import OwnVehicle, load_vehicle_file
 
@@ -67,6 +69,8 @@ class RunFolder:
     extra_warnings: tuple[str, ...] = ()
     #: The truck ahead predicted over the road ahead (predictions.csv, climbs.csv; analyze).
     prediction: DrivePrediction | None = None
+    #: Its hindsight scores (prediction_scores.csv; analyze).
+    prediction_scores: pd.DataFrame | None = None
     #: Further files of the folder: JSON documents and CSV tables by file name.
     documents: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     tables: Mapping[str, pd.DataFrame] = field(default_factory=dict)
@@ -85,6 +89,8 @@ class JobOutput:
     documents: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     #: Terminal text of the error tables (None without truth or without the report).
     error_text: str | None = None
+    #: The prediction's hindsight scores (prediction_scores.csv; None when not predicted).
+    prediction_scores: pd.DataFrame | None = None
 
 
 class Job(Protocol):
@@ -157,6 +163,7 @@ def run_job(
                 result=folder.result,
                 documents=folder.documents,
                 error_text=error_text,
+                prediction_scores=folder.prediction_scores,
             )
         )
     return tuple(outputs)
@@ -177,7 +184,7 @@ def write_folder(out_dir: Path, folder: RunFolder) -> WrittenRun:
     )
     write_side_files(out_dir, folder.documents, folder.tables)
     if folder.prediction is not None:
-        write_predictions(out_dir, folder.prediction)
+        write_predictions(out_dir, folder.prediction, folder.prediction_scores)
     if folder.truth_file is not None:
         copy_truth_samples(folder.truth_file, out_dir)
     return written
@@ -201,16 +208,42 @@ class AnalyzeJob:
         self, frame: DriveFrame, settings: AnalysisSettings, vehicle: OwnVehicle | None
     ) -> Sequence[RunFolder]:
         result = analyze_frame(frame, settings, estimator=estimator_of(self.method))
+        prediction = predict_drive(result)
         return [
             RunFolder(
                 result=result,
-                prediction=predict_drive(result),
+                prediction=prediction,
+                prediction_scores=self.score(frame, settings, result, prediction),
                 method=method_name(self.method),
                 truth=self.truth,
                 truth_file=self.truth_file,
                 vehicle_file=self.vehicle_file,
             )
         ]
+
+    def score(
+        self,
+        frame: DriveFrame,
+        settings: AnalysisSettings,
+        result: DriveResult,
+        prediction: DrivePrediction,
+    ) -> pd.DataFrame:
+        """The prediction's hindsight scores: beside the thesis-fed baseline (the thesis
+        method run on the same frame, unless it is the run's method), against the measured
+        target speed, and against the true one when the truth file has per-sample truth."""
+        name = method_name(self.method)
+        thesis = None
+        if name != "thesis":
+            baseline = analyze_frame(frame, settings, estimator=estimator_of("thesis"))
+            thesis = (baseline, predict_drive(baseline))
+        samples = None if self.truth_file is None else truth_samples_beside(self.truth_file)
+        return hindsight_scores(
+            result,
+            prediction,
+            name=name,
+            thesis=thesis,
+            truth_samples=None if samples is None else read_truth_samples(samples),
+        )
 
 
 def analyze_log(
@@ -240,19 +273,25 @@ def copy_truth_samples(truth: Path, out_dir: Path) -> None:
 
     The report's detector scores read ``truth_samples.csv``; the sample logs ship it gzipped.
     """
-    stem = truth.name.removesuffix(".truth.json")
-    plain = truth.with_name(f"{stem}.truth.csv")
-    packed = truth.with_name(f"{stem}.truth.csv.gz")
+    source = truth_samples_beside(truth)
     target = out_dir / "truth_samples.csv"
     try:
-        if plain.exists():
-            shutil.copyfile(plain, target)
-        elif packed.exists():
-            with gzip.open(packed, "rb") as src, target.open("wb") as dst:
+        if source is not None and source.suffix != ".gz":
+            shutil.copyfile(source, target)
+        elif source is not None:
+            with gzip.open(source, "rb") as src, target.open("wb") as dst:
                 shutil.copyfileobj(src, dst)
     except (OSError, EOFError, zlib.error) as err:
-        source = plain if plain.exists() else packed
         raise OutputError(f"{source}: cannot copy to {target} ({err})") from err
+
+
+def truth_samples_beside(truth: Path) -> Path | None:
+    """The per-sample truth beside a truth file: ``X.truth.csv``, else ``X.truth.csv.gz``."""
+    stem = truth.name.removesuffix(".truth.json")
+    for name in (f"{stem}.truth.csv", f"{stem}.truth.csv.gz"):
+        if truth.with_name(name).exists():
+            return truth.with_name(name)
+    return None
 
 
 def render_report(

@@ -52,6 +52,7 @@ def command(
     from vahead_cli.apps.jobs import analyze_log
     from vahead_cli.apps.logs import truth_beside
     from vahead_cli.report.console import summary_json, summary_lines
+    from vahead_cli.report.prediction import score_lines
     from vahead_cli.runfolder.files import check_run_dir
 
     paths = list(logs) or [sample_drive()]
@@ -69,7 +70,7 @@ def command(
     click.echo(f"analysed {', '.join(str(p) for p in paths)} ({doc['drive']['duration_s']:.0f} s)")
     if options.vehicle_file is not None:
         click.echo(f"vehicles ahead: parameters of {options.vehicle_file}")
-    for line in summary_lines(doc):
+    for line in summary_lines(doc) + score_lines(run.prediction_scores):
         click.echo(line)
     if run.error_text:
         click.echo(run.error_text)

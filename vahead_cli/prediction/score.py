@@ -26,10 +26,19 @@ from vahead_cli.prediction.predict import (
 
 FloatArray = npt.NDArray[np.float64]
 
-#: m/s to km/h, for the tables (the issue's targets are in km/h).
+#: m/s to km/h, for printed tables only (the issue's targets are in km/h).
 KMH_PER_MPS = 3.6
 #: Columns of :func:`error_table`.
-ERROR_COLUMNS = ("predictor", "horizon_s", "samples", "n", "mae_kmh", "band_coverage")
+ERROR_COLUMNS = ("predictor", "horizon_s", "samples", "n", "mae_mps", "band_coverage")
+#: Columns of :func:`hindsight_scores` (DIR/prediction_scores.csv): :data:`ERROR_COLUMNS`
+#: under the speed they are scored against, plus the climbs' median place error.
+SCORE_COLUMNS = ("reference", *ERROR_COLUMNS, "place_error_median_m")
+#: ``reference`` values: the log's measured target speed, a simulator's true target speed.
+REFERENCES = {"measured": "actual_speed_mps", "true": "true_speed_mps"}
+#: ``samples`` value of the minimum-speed rows (one per predictor; ``horizon_s`` empty).
+CLIMB_MINIMUM = "climb minimum"
+#: Name of the constant-speed baseline row.
+CONSTANT_SPEED = "constant speed"
 
 
 def _track_lookup(
@@ -114,7 +123,7 @@ def _true_speed(
 def error_table(
     samples: Mapping[str, pd.DataFrame], reference: str = "actual_speed_mps"
 ) -> pd.DataFrame:
-    """MAE [km/h] by predictor, horizon and sample set (all / climb) against ``reference``.
+    """MAE [m/s] by predictor, horizon and sample set (all / climb) against ``reference``.
 
     ``samples``: predictor name -> :func:`hindsight_samples` output. A ``constant speed`` row
     is added from the first predictor's start speeds. Band coverage is the share of samples
@@ -128,7 +137,7 @@ def error_table(
         const["predicted_speed_mps"] = const["start_speed_mps"]
         const["predicted_speed_low_mps"] = np.nan
         const["predicted_speed_high_mps"] = np.nan
-        named["constant speed"] = const
+        named[CONSTANT_SPEED] = const
     for name, df in named.items():
         ref = df[reference].to_numpy(dtype=np.float64)
         err = np.abs(df["predicted_speed_mps"].to_numpy(dtype=np.float64) - ref)
@@ -146,7 +155,7 @@ def error_table(
                         "horizon_s": float(horizon),
                         "samples": subset,
                         "n": int(ok.sum()),
-                        "mae_kmh": float(KMH_PER_MPS * err[ok].mean()) if ok.any() else np.nan,
+                        "mae_mps": float(err[ok].mean()) if ok.any() else np.nan,
                         "band_coverage": (
                             float(inside[ok].mean()) if ok.any() and has_band.all() else np.nan
                         ),
@@ -156,7 +165,7 @@ def error_table(
 
 
 def climb_errors(climbs: pd.DataFrame) -> dict[str, float]:
-    """Climb minimum-speed MAE [km/h] and median |place error| [m] over climbs with both."""
+    """Climb minimum-speed MAE [m/s] and median |place error| [m] over climbs with both."""
     pred = climbs["predicted_min_speed_mps"].to_numpy(dtype=np.float64)
     act = climbs["actual_min_speed_mps"].to_numpy(dtype=np.float64)
     ok = np.isfinite(pred) & np.isfinite(act)
@@ -166,49 +175,75 @@ def climb_errors(climbs: pd.DataFrame) -> dict[str, float]:
     )
     return {
         "climbs": float(ok.sum()),
-        "min_speed_mae_kmh": float(KMH_PER_MPS * np.abs(pred - act)[ok].mean())
-        if ok.any()
-        else np.nan,
+        "min_speed_mae_mps": float(np.abs(pred - act)[ok].mean()) if ok.any() else np.nan,
         "place_median_m": float(np.median(place[ok])) if ok.any() else np.nan,
     }
 
 
-def hindsight_tables(
+def hindsight_scores(
     result: DriveResult,
     prediction: DrivePrediction,
     *,
+    name: str = "vahead",
     thesis: tuple[DriveResult, DrivePrediction] | None = None,
     truth_samples: pd.DataFrame | None = None,
-) -> dict[str, pd.DataFrame]:
-    """The report's prediction tables of one drive.
+) -> pd.DataFrame:
+    """The prediction scores of one drive, in hindsight (DIR/prediction_scores.csv).
 
-    ``result`` and ``prediction``: the analysed drive and its :func:`predict_drive` output;
-    ``thesis``: the thesis method's result of the same frame and its prediction (the baseline
-    row); ``truth_samples``: a simulator's per-step truth (truth_samples.csv).
+    Parameters
+    ----------
+    result, prediction
+        The analysed drive and its :func:`~vahead_cli.prediction.predict_drive` output.
+    name
+        The predictor's name in the table (the method that fed it).
+    thesis
+        The thesis method's result of the same frame and its prediction: the baseline of
+        the same predictor fed the thesis method's estimates (None: no such rows).
+    truth_samples
+        A simulator's per-step truth (truth_samples.csv): adds the rows scored against the
+        true target speed.
 
     Returns
     -------
-    dict
-        ``"measured"``: :func:`error_table` against the measured speed (always); ``"true"``:
-        against the true speed (with truth only); ``"climbs"``: one row per predictor of
-        :func:`climb_errors`. Climb samples are those of ``prediction``'s climbs for both.
+    pandas.DataFrame
+        :data:`SCORE_COLUMNS`: per ``reference`` ("measured"; "true" with truth), predictor
+        (``name``, "thesis", "constant speed"), horizon and sample set ("all", "climb")
+        the :func:`error_table` row; then per predictor one "climb minimum" row (reference
+        "measured": climbs.csv's actual minimum) with the minimum-speed MAE in ``mae_mps``,
+        the climbs scored in ``n`` and the median place error. Climb samples are those of
+        ``prediction``'s climbs for every predictor (the same road).
     """
     samples = {
-        "vahead": hindsight_samples(
-            prediction.predictions, prediction.climbs, result, truth_samples
-        )
+        name: hindsight_samples(prediction.predictions, prediction.climbs, result, truth_samples)
     }
-    climbs = {"vahead": prediction.climbs}
+    climbs = {name: prediction.climbs}
     if thesis is not None:
         t_result, t_pred = thesis
         samples["thesis"] = hindsight_samples(
             t_pred.predictions, prediction.climbs, t_result, truth_samples
         )
         climbs["thesis"] = t_pred.climbs
-    out = {"measured": error_table(samples, "actual_speed_mps")}
-    if truth_samples is not None:
-        out["true"] = error_table(samples, "true_speed_mps")
-    out["climbs"] = pd.DataFrame(
-        [{"predictor": name, **climb_errors(df)} for name, df in climbs.items()]
-    )
-    return out
+    parts = []
+    for reference, column in REFERENCES.items():
+        if reference == "true" and truth_samples is None:
+            continue
+        parts.append(error_table(samples, column).assign(reference=reference))
+    minimum = []
+    for predictor, table in climbs.items():
+        errors = climb_errors(table)
+        minimum.append(
+            {
+                "reference": "measured",
+                "predictor": predictor,
+                "horizon_s": np.nan,
+                "samples": CLIMB_MINIMUM,
+                "n": int(errors["climbs"]),
+                "mae_mps": errors["min_speed_mae_mps"],
+                "band_coverage": np.nan,
+                "place_error_median_m": errors["place_median_m"],
+            }
+        )
+    parts.append(pd.DataFrame(minimum))
+    table = pd.concat(parts, ignore_index=True).reindex(columns=list(SCORE_COLUMNS))
+    floats = ("horizon_s", "mae_mps", "band_coverage", "place_error_median_m")
+    return table.astype({**{c: np.float64 for c in floats}, "n": np.int64})

@@ -15,9 +15,10 @@ from typing import Final
 import pandas as pd
 
 from vahead_cli.errors import ResultsError
-from vahead_cli.report.figures import build_figures, figure_bytes
+from vahead_cli.report.figures import FigureSpec, build_figures, figure_bytes
 from vahead_cli.report.html import EmbeddedFigure, render_html
 from vahead_cli.report.load import RunData, load_run
+from vahead_cli.report.prediction import climb_figures, prediction_section
 from vahead_cli.report.tables import (
     RunExtras,
     error_tables,
@@ -28,7 +29,13 @@ from vahead_cli.report.tables import (
     run_warnings,
 )
 from vahead_cli.runfolder.files import write_bytes_atomic
-from vahead_cli.runfolder.predictions import CLIMBS_FILE, PREDICTIONS_FILE, read_predictions
+from vahead_cli.runfolder.predictions import (
+    CLIMBS_FILE,
+    PREDICTIONS_FILE,
+    SCORES_FILE,
+    read_predictions,
+    read_scores,
+)
 from vahead_cli.runfolder.results import read_results
 
 #: Every figure file stem the report may write besides ``target_<id>`` (stale ones are
@@ -86,10 +93,38 @@ def render_run(
     """
     run = load_run(Path(run_dir), estimates=estimates)
     extras = read_extras(run.run_dir)
-    specs = build_figures(run, extras)
     outputs: dict[Path, bytes] = {}
+    embedded = _encode(build_figures(run, extras), run.run_dir / "figures", svg, outputs)
+    climbs = _encode(climb_figures(run, extras), run.run_dir / "figures", svg, outputs)
+    scores_path = run.run_dir / SCORES_FILE
+    scores = read_scores(run.run_dir) if scores_path.is_file() else None
+    tables = error_tables(run)
+    warnings = run_warnings(run, tables)
+    page = render_html(
+        run,
+        figures=embedded,
+        tables=tables,
+        warnings=warnings,
+        extras=extras,
+        prediction=prediction_section(scores, climbs),
+    )
+    written = {run.run_dir / "report.html": page.encode("utf-8")}
+    text = None
+    if tables is not None:
+        text = errors_text(tables)
+        title = run.info.input or run.run_dir.name
+        written[run.run_dir / "errors.md"] = errors_markdown(tables, title=title).encode("utf-8")
+        written[run.run_dir / "errors.csv"] = errors_csv(tables).encode("utf-8")
+    written.update(outputs)
+    _store(run, written)
+    return RenderResult(paths=tuple(written), terminal_text=text, warnings=tuple(warnings))
+
+
+def _encode(
+    specs: list[FigureSpec], figures_dir: Path, svg: bool, outputs: dict[Path, bytes]
+) -> list[EmbeddedFigure]:
+    """Encode figures for the page; their files (PNG, and SVG with ``svg``) go to ``outputs``."""
     embedded = []
-    figures_dir = run.run_dir / "figures"
     for spec in specs:
         png = figure_bytes(spec.figure, "png")
         outputs[figures_dir / f"{spec.name}.png"] = png
@@ -102,19 +137,7 @@ def render_run(
                 name=spec.name, title=spec.title, caption=spec.caption, mime=mime, data=data
             )
         )
-    tables = error_tables(run)
-    warnings = run_warnings(run, tables)
-    page = render_html(run, figures=embedded, tables=tables, warnings=warnings, extras=extras)
-    written = {run.run_dir / "report.html": page.encode("utf-8")}
-    text = None
-    if tables is not None:
-        text = errors_text(tables)
-        title = run.info.input or run.run_dir.name
-        written[run.run_dir / "errors.md"] = errors_markdown(tables, title=title).encode("utf-8")
-        written[run.run_dir / "errors.csv"] = errors_csv(tables).encode("utf-8")
-    written.update(outputs)
-    _store(run, written)
-    return RenderResult(paths=tuple(written), terminal_text=text, warnings=tuple(warnings))
+    return embedded
 
 
 def read_extras(run_dir: Path) -> RunExtras:
@@ -140,8 +163,8 @@ def _store(run: RunData, files: dict[Path, bytes]) -> None:
     stale += [
         run.run_dir / "figures" / f"{n}.{ext}" for n in FIGURE_NAMES for ext in ("png", "svg")
     ]
-    stale += list((run.run_dir / "figures").glob("target_*.png"))
-    stale += list((run.run_dir / "figures").glob("target_*.svg"))
+    for pattern in ("target_*.png", "target_*.svg", "climb_*.png", "climb_*.svg"):
+        stale += list((run.run_dir / "figures").glob(pattern))
     try:
         (run.run_dir / "figures").mkdir(exist_ok=True)
         for path, data in files.items():

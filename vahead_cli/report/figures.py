@@ -79,8 +79,6 @@ HEAD_ROOM: Final = 0.2
 #: Per-target zoom figures drawn at most (the first heavy targets in time order): the report's
 #: cost must not grow with the drive's length (issue 20).
 MAX_TARGET_FIGURES: Final = 6
-#: Climbs of the prediction figure drawn at most (the first in time order), for the same reason.
-MAX_CLIMB_PANELS: Final = 6
 #: A segment's id is written on it when it spans at least this share of the time axis.
 MIN_LABEL_SHARE: Final = 0.025
 
@@ -1081,118 +1079,6 @@ def sensitivity_figure(run: RunData, *, fig: Figure | None = None) -> Figure:
     return fig
 
 
-# --------------------------------------------------------------------------- predictions
-
-#: m/s -> km/h, for the speed axes only (a reader thinks of road speeds in km/h).
-KMH_PER_MPS: Final = 3.6
-
-
-def _climb_axes(ax: Axes, run: RunData, climb: pd.Series, predictions: pd.DataFrame) -> None:
-    """One climb: the target's speed after the prediction was issued, against the prediction
-    at each horizon with its 90 % band and the predicted and actual minimum speeds [km/h]."""
-    target_id, issued_s = str(climb["target_id"]), float(climb["issued_t_s"])
-    ids = run.target_ids
-    t_s = _time(run)
-    first = int(np.searchsorted(t_s, issued_s - 10.0, side="left"))
-    last = int(np.searchsorted(t_s, issued_s + 130.0, side="right"))
-    rows = slice(first, last)
-    same = ids[rows] == target_id
-    speed = _column(run.estimates, "target_speed_mps")[rows] * KMH_PER_MPS
-    x = t_s[rows] - issued_s
-    _line(
-        ax,
-        x[same],
-        speed[same],
-        (-10.0, 130.0),
-        color=PALETTE["speed"],
-        linewidth=1.4,
-        label="actual target speed",
-    )
-    issued = predictions[
-        (predictions["target_id"] == target_id) & (np.abs(predictions["t_s"] - issued_s) < 0.5)
-    ].sort_values("horizon_s")
-    horizon = issued["horizon_s"].to_numpy(dtype=np.float64)
-    predicted = issued["predicted_speed_mps"].to_numpy(dtype=np.float64) * KMH_PER_MPS
-    ax.plot(horizon, predicted, "o-", color=PALETTE["prediction"], label="predicted speed")
-    for value, style, label in (
-        (climb["predicted_min_speed_mps"], "--", "predicted minimum"),
-        (climb["actual_min_speed_mps"], ":", "actual minimum"),
-    ):
-        if pd.notna(value):
-            color = PALETTE["prediction"] if style == "--" else PALETTE["speed"]
-            ax.axhline(float(value) * KMH_PER_MPS, color=color, linestyle=style, label=label)
-    _zero_based(ax)
-    low_lim, high_lim = ax.get_ylim()
-    if horizon.size:
-        low = np.clip(
-            issued["predicted_speed_low_mps"].to_numpy(np.float64) * KMH_PER_MPS, low_lim, high_lim
-        )
-        high = np.clip(
-            issued["predicted_speed_high_mps"].to_numpy(np.float64) * KMH_PER_MPS, low_lim, high_lim
-        )
-        ax.fill_between(
-            horizon,
-            low,
-            high,
-            color=PALETTE["prediction"],
-            alpha=BAND_ALPHA["90"],
-            linewidth=0,
-            label="90 % band",
-        )
-    ax.set_ylim(low_lim, high_lim)
-    ax.set_xlim(-10.0, 130.0)
-    ax.set_title(
-        f"target {target_id}, climb {float(climb['climb_start_m']):.0f}–"
-        f"{float(climb['climb_end_m']):.0f} m",
-        fontsize="medium",
-    )
-    ax.set_xlabel("time after the prediction [s]")
-    ax.set_ylabel("speed [km/h]")
-    ax.grid(True, alpha=0.3)
-
-
-def prediction_figure(
-    run: RunData, predictions: pd.DataFrame, climbs: pd.DataFrame, *, fig: Figure | None = None
-) -> Figure:
-    """Predicted vs actual speed of the target, one panel per climb (the first
-    :data:`MAX_CLIMB_PANELS`), from DIR/predictions.csv and DIR/climbs.csv.
-
-    Parameters
-    ----------
-    run
-        The run.
-    predictions, climbs
-        The two tables (columns as docs/DESIGN.md lists them).
-    fig
-        An empty Figure to draw into; a new one when ``None``.
-
-    Returns
-    -------
-    Figure
-        One panel per climb, two columns, one legend below.
-    """
-    shown = climbs.sort_values("issued_t_s").head(MAX_CLIMB_PANELS)
-    count = max(len(shown), 1)
-    rows = (count + 1) // 2
-    if fig is None:
-        fig = Figure(figsize=(WIDTH_IN, 1.0 + 2.8 * rows), dpi=DPI, layout="constrained")
-    axes = fig.subplots(rows, 2, squeeze=False)
-    flat = [axes[i, j] for i in range(rows) for j in range(2)]
-    for ax, (_, climb) in zip(flat, shown.iterrows(), strict=False):
-        _climb_axes(ax, run, climb, predictions)
-    for ax in flat[len(shown) :]:
-        ax.set_axis_off()
-    if shown.empty:
-        flat[0].set_axis_on()
-        _note(flat[0], "climbs.csv holds no climb")
-    handles, labels = flat[0].get_legend_handles_labels()
-    if handles:
-        fig.legend(
-            handles, labels, loc="outside lower center", ncols=3, frameon=False, fontsize="small"
-        )
-    return fig
-
-
 # --------------------------------------------------------------------------- all
 
 
@@ -1228,8 +1114,8 @@ def build_figures(run: RunData, extras: RunExtras | None = None) -> list[FigureS
 
     Mass/power and critical grade first, then a zoom per heavy target (at most
     :data:`MAX_TARGET_FIGURES`), κ and road grade over the drive; with validation data the
-    four-panel validation figure, with sensitivity data the sensitivity figure, with
-    predictions.csv and climbs.csv the prediction figure.
+    four-panel validation figure, with sensitivity data the sensitivity figure. The climbs'
+    prediction figures are :func:`vahead_cli.report.prediction.climb_figures`.
     """
     extras = extras or RunExtras()
     specs = [
@@ -1301,19 +1187,6 @@ def build_figures(run: RunData, extras: RunExtras | None = None) -> list[FigureS
                     "Thick blue: nominal values; dashed: the true mass."
                 ),
                 figure=sensitivity_figure(run),
-            )
-        )
-    if extras.predictions is not None and extras.climbs is not None:
-        specs.append(
-            FigureSpec(
-                name="predictions",
-                title="Predicted vs actual speed on the climbs",
-                caption=(
-                    "Per climb (the first ones): the target's speed after the prediction was "
-                    "issued, the predicted speed at 10–120 s ahead with its 90 % band, and the "
-                    "predicted and actual minimum speeds on the climb."
-                ),
-                figure=prediction_figure(run, extras.predictions, extras.climbs),
             )
         )
     return specs

@@ -234,7 +234,8 @@ def _sensitivity(run: RunData) -> str:
     return "<h2>Sensitivity runs</h2>" + html_table(headers, rows)
 
 
-def _figure(fig: EmbeddedFigure) -> str:
+def figure_html(fig: EmbeddedFigure) -> str:
+    """One embedded figure with its title and caption as an HTML ``<figure>``."""
     data = base64.b64encode(fig.data).decode("ascii")
     return (
         f'<figure id="fig-{escape(fig.name)}"><img alt="{escape(fig.title)}" '
@@ -333,6 +334,7 @@ def render_html(
     tables: ErrorTables | None,
     warnings: Sequence[str],
     extras: RunExtras,
+    prediction: str = "",
 ) -> str:
     """The report page as one string, in the order a reader asks.
 
@@ -353,6 +355,9 @@ def render_html(
         Plain sentences; those naming a target go on its card, the rest under the cards.
     extras
         Cards and truth quantities (:func:`vahead_cli.report.read_extras`).
+    prediction
+        The prediction section (:func:`vahead_cli.report.prediction.prediction_section`),
+        placed before the figures.
 
     Returns
     -------
@@ -374,8 +379,9 @@ def render_html(
     if tables is not None:
         body.append("<h2>Errors against truth</h2>" + _errors(tables, extras))
     body.append(_sensitivity(run))
+    body.append(prediction)
     body.append("<h2>Figures</h2>")
-    body += [_figure(f) for f in figures]
+    body += [figure_html(f) for f in figures]
     body.append("<h2>Inputs and parameters</h2>")
     body.append(f"<details><summary>Inputs</summary>{_inputs(run, extras)}</details>")
     body.append(f"<details><summary>Parameters</summary>{_params(run)}</details>")
