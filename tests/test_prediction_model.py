@@ -15,6 +15,7 @@ from vahead_cli.prediction.model import (
     RoadAhead,
     SpeedPredictor,
     crawl_speed_mps,
+    full_power_w_kg,
     integrate_speed,
     road_ahead,
 )
@@ -74,11 +75,51 @@ def test_cruise_holds_set_speed_where_it_can() -> None:
     assert np.max(np.abs(v - 80 / 3.6)) < 1e-9
 
 
-def test_below_set_speed_accelerates_at_full_power() -> None:
+def shift_k(speed_mps: float) -> float:
+    """t_shift / (v ln r): the time share lost to shifts per unit of |dv/dt| [s²/m]."""
+    return SETTINGS.shift_time_s / (speed_mps * np.log(SETTINGS.gear_step_ratio))
+
+
+def test_below_set_speed_accelerates_at_full_power_through_the_shifts() -> None:
     v = run(60 / 3.6, constant_road(0.0), driver(80, 85), 5)
     load = float(VEHICLE.c_air_per_m) * v[0] ** 2 + SETTINGS.g_mps2 * float(VEHICLE.cr)
-    full = (float(VEHICLE.power_per_mass_w_kg) / v[0] - load) / (1 + SETTINGS.inertia_factor)
+    f = float(VEHICLE.power_per_mass_w_kg) / v[0]
+    # (1 + δ) a = f (1 − k a) − load: every gear step of speed costs one shift's force.
+    full = (f - load) / (1 + SETTINGS.inertia_factor + f * shift_k(v[0]))
     assert (v[1] - v[0]) / SETTINGS.step_s == pytest.approx(full, rel=1e-9)
+    no_shift = run(
+        60 / 3.6, constant_road(0.0), driver(80, 85), 5, replace(SETTINGS, shift_time_s=0)
+    )
+    assert (no_shift[1] - no_shift[0]) / SETTINGS.step_s == pytest.approx(
+        (f - load) / (1 + SETTINGS.inertia_factor), rel=1e-9
+    )
+    assert full < (f - load) / (1 + SETTINGS.inertia_factor)
+
+
+def test_shifts_make_a_climb_cost_more_speed_but_not_the_crawl_speed() -> None:
+    road = constant_road(4.0)
+    v = run(80 / 3.6, road, driver(80, 85), 600)
+    plain = run(80 / 3.6, road, driver(80, 85), 600, replace(SETTINGS, shift_time_s=0))
+    sin_a, cos_a = np.sin(np.arctan(0.04)), np.cos(np.arctan(0.04))
+    load = float(VEHICLE.c_air_per_m) * v[0] ** 2 + SETTINGS.g_mps2 * (
+        float(VEHICLE.cr) * cos_a + sin_a
+    )
+    f = float(VEHICLE.power_per_mass_w_kg) / v[0]
+    # Decelerating: (1 + δ) a = f (1 + k a) − load, a < 0.
+    expected = (f - load) / (1 + SETTINGS.inertia_factor - f * shift_k(v[0]))
+    assert (v[1] - v[0]) == pytest.approx(expected, rel=1e-9)
+    assert np.all(v[1:60] < plain[1:60])
+    assert v[-1] == pytest.approx(plain[-1], abs=0.01)
+
+
+def test_climbing_power_inverts_the_full_power_motion() -> None:
+    v, a = np.array([15.0, 20.0, 25.0]), np.array([-0.2, 0.0, 0.1])
+    load = np.array([0.9, 0.4, 0.2])
+    p = full_power_w_kg(v, a, load, SETTINGS)
+    assert p[1] == pytest.approx(v[1] * load[1])
+    k = SETTINGS.shift_time_s / (v * np.log(SETTINGS.gear_step_ratio))
+    back = (p / v * (1 - k * np.abs(a)) - load) / (1 + SETTINGS.inertia_factor)
+    assert back == pytest.approx(a, rel=1e-12)
 
 
 def test_downhill_coasts_up_to_the_hold_speed_and_holds_it() -> None:

@@ -27,7 +27,7 @@ import numpy.typing as npt
 from vahead_cli.estimation.robust import Z95
 from vahead_cli.estimation.types import AnalysisSettings, TrackResult
 from vahead_cli.physics import HIGHWAY_SPEED_MPS, sin_cos_grade
-from vahead_cli.prediction.model import PredictionSettings
+from vahead_cli.prediction.model import PredictionSettings, full_power_w_kg
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -138,13 +138,10 @@ def learn_driver(
     hold = running_median(v, descent, set_speed + settings.hold_offset_default_mps)
     climb_power = np.full(v.shape, np.nan)
     if lumped is not None:
-        # p = v ((1 + δ) a + g (sin α + c_r cos α) + C_air v²) where the target loses speed
-        # uphill below its set speed: it wants the speed back, so it gives what it has.
-        p = v * (
-            (1 + settings.inertia_factor) * a
-            + settings.g_mps2 * (sin_a + lumped.cr * cos_a)
-            + lumped.c_air_per_m * v * v
-        )
+        # p from (1 + δ) a = p/v (1 − k|a|) − load (shifts included) where the target loses
+        # speed uphill below its set speed: it wants the speed back, so it gives what it has.
+        load = lumped.c_air_per_m * v * v + settings.g_mps2 * (sin_a + lumped.cr * cos_a)
+        p = full_power_w_kg(v, a, load, settings)
         with np.errstate(invalid="ignore"):
             climbing = (
                 finite

@@ -13,7 +13,12 @@ f = F_w/m the specific wheel force. The driver picks f:
   [0, f_max(v)]: well below the set speed it is full power; above it the truck coasts (f = 0);
 - full power: f_max(v) = min(p / v, f_cap), p = P/m the specific power of the full-power
   envelope (constant power through an automated gearbox) and f_cap its low-speed force cap;
-- descent: above the hold speed v_hold the brakes hold it: f = min(f, load + (v_hold − v)/τ).
+- descent: above the hold speed v_hold the brakes hold it: f = min(f, load + (v_hold − v)/τ);
+- gear shifts: at full power the speed changes through the gears, and every gear step of
+  speed interrupts the force for a shift time, so on average (1 + δ) a = f_max (1 − k|a|) −
+  load with k = t_shift / (v ln r) (:func:`shift_loss_s_per_m`): a climb costs speed
+  faster than the power alone says, and the truck regains it slower; the steady crawl speed
+  is the same (no shifts at constant speed).
 
 Pure functions of plain arrays, vectorised across start times (and parameter variants): one
 time step advances every start at once (:func:`integrate_speed`), so predictions from every
@@ -67,6 +72,13 @@ class PredictionSettings:
         a truck's PI speed controller — the simulator's driver uses the same) finds the new
         load through the speed error, so a climb first costs speed before the throttle
         follows. The prediction starts from the measured force, road load + (1 + δ) a.
+    shift_time_s
+        Torque interruption of one gear shift of an automated truck gearbox [s]: 0.7
+        (Scania Opticruise, Volvo I-Shift and similar AMTs: 0.5–1 s from clutch open to
+        clutch closed). 0 turns the shift loss off.
+    gear_step_ratio
+        Ratio step between neighbouring gears [-]: 1.28. A 12-speed range-splitter box
+        spans ≈ 15–17:1 over 11 steps (16^(1/11) ≈ 1.29); splitter steps ≈ 1.2–1.3.
     min_speed_mps
         The predicted speed stays ≥ this [m/s]: 1, a crawling truck does not roll back.
     coast_above_set_mps
@@ -163,6 +175,8 @@ class PredictionSettings:
     controller_time_s: float = 5.0
     inertia_factor: float = 0.03
     force_cap_speed_mps: float = 30.0 / 3.6
+    shift_time_s: float = 0.7
+    gear_step_ratio: float = 1.28
     min_speed_mps: float = 1.0
     coast_above_set_mps: float = 0.0
     feedforward_time_s: float = 10.0
@@ -198,6 +212,8 @@ class PredictionSettings:
             for name in ("step_s", "controller_time_s", "road_step_m", "climb_min_length_m")
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0)
         ]
+        if not (self.gear_step_ratio > 1 and self.shift_time_s >= 0):
+            bad.append("gear_step_ratio" if not self.gear_step_ratio > 1 else "shift_time_s")
         if bad or not self.horizons_s or min(self.horizons_s) <= 0:
             raise VaheadError(
                 f"prediction settings: {', '.join(bad) or 'horizons_s'} must be > 0, got "
@@ -327,8 +343,43 @@ def acceleration_mps2(
     # Above the set speed the fuel is cut: the truck coasts (eco-roll, or in gear).
     f = np.where(v > driver.set_speed_mps + settings.coast_above_set_mps, 0.0, f)
     f = np.minimum(f, load_mps2 + (driver.hold_speed_mps - v) / tau)
-    out: FloatArray = (f - load_mps2) / (1.0 + settings.inertia_factor)
+    inertia = 1.0 + settings.inertia_factor
+    # At full power the gearbox shifts as the speed changes: each shift interrupts the force
+    # for shift_time_s once per gear step of speed (module docstring).
+    share = np.where(f >= f_max, f_max * shift_loss_s_per_m(v, settings), 0.0)
+    share = np.minimum(share, 0.5 * inertia)
+    out: FloatArray = (f - load_mps2) / (inertia + np.sign(f - load_mps2) * share)
     return out
+
+
+def full_power_w_kg(
+    speed_mps: FloatArray,
+    accel_mps2: FloatArray,
+    load_mps2: FloatArray,
+    settings: PredictionSettings,
+) -> FloatArray:
+    """The specific power p [W/kg] that explains a full-power motion under the shift model:
+    p = v ((1 + δ) a + load) / (1 − k |a|), the inverse of :func:`acceleration_mps2` there."""
+    k = shift_loss_s_per_m(speed_mps, settings)
+    gross = (1 + settings.inertia_factor) * accel_mps2 + load_mps2
+    with np.errstate(invalid="ignore"):
+        kept = np.maximum(1.0 - k * np.abs(accel_mps2), 0.5)
+    p: FloatArray = np.maximum(speed_mps, settings.force_cap_speed_mps) * gross / kept
+    return p
+
+
+def shift_loss_s_per_m(speed_mps: FloatArray, settings: PredictionSettings) -> FloatArray:
+    """k = t_shift / (v ln r) [s²/m]: the share of time at full power spent shifting per
+    unit of |dv/dt|.
+
+    At full power an automated gearbox shifts whenever the engine speed leaves its band:
+    once per relative speed change ln r (r the ratio step), i.e. |dv/dt| / (v ln r) shifts
+    per second, each interrupting the force for t_shift. The force lost on average is
+    f_max k |dv/dt|, so (1 + δ) a = f_max (1 − k |a|) − load.
+    """
+    v = np.maximum(speed_mps, settings.force_cap_speed_mps)
+    k: FloatArray = settings.shift_time_s / (v * np.log(settings.gear_step_ratio))
+    return k
 
 
 def integrate_speed(
