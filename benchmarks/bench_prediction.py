@@ -6,7 +6,9 @@ The drives are those of benchmarks/bench_pipeline.py (scenario ``thesis``, cache
 ``benchmarks/_work/``; the 10 h drive joins two 5 h pieces). Per drive it prints, in seconds
 (best of ``--repeat``): the whole ``analyze_log`` job on the MCAP file with the report and
 without it, the estimation alone (``analyze_frame``, robust method), and ``predict_drive``
-plus ``write_predictions`` on that result, and the prediction's share of the job.
+plus ``write_predictions`` on that result, and the prediction's share of the job; then the
+hindsight scores analyze adds (``AnalyzeJob.score``: the thesis method's pass on the same frame,
+its prediction and the scoring), which the job figures include.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from __future__ import annotations
 import argparse
 import sys
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -21,7 +24,8 @@ sys.path.insert(0, str(HERE))
 
 from _common import best_of  # noqa: E402
 from bench_pipeline import make_inputs  # noqa: E402
-from vahead_cli.apps.jobs import analyze_log  # noqa: E402
+from vahead_cli.apps.jobs import AnalyzeJob, analyze_log  # noqa: E402
+from vahead_cli.apps.options import DEFAULT_OPTIONS  # noqa: E402
 from vahead_cli.estimation.methods import get_estimator  # noqa: E402
 from vahead_cli.estimation.pipeline import analyze_frame  # noqa: E402
 from vahead_cli.prediction import predict_drive  # noqa: E402
@@ -37,7 +41,8 @@ def bench(hours: int, repeat: int) -> None:
         counter = iter(range(10_000))
 
         def job(report: bool) -> None:
-            analyze_log([log], out / f"run{next(counter)}", report=report)
+            options = replace(DEFAULT_OPTIONS, report=report, progress=False)
+            analyze_log([log], out / f"run{next(counter)}", options)
 
         t_job = best_of(repeat, lambda: job(True))
         t_noreport = best_of(repeat, lambda: job(False))
@@ -48,13 +53,16 @@ def bench(hours: int, repeat: int) -> None:
         t_pred = best_of(repeat, lambda: predict_drive(result))
         prediction = predict_drive(result)
         t_write = best_of(repeat, lambda: write_predictions(out / "pred", prediction))
+        job_of = AnalyzeJob()
+        t_score = best_of(repeat, lambda: job_of.score(frame, result.settings, result, prediction))
     rows = len(prediction.predictions)
     print(
         f"{hours:>3} h  analyze {t_job:7.2f} s  (no report {t_noreport:6.2f} s, estimation "
         f"{t_est:6.2f} s)  predict {t_pred:6.2f} s + write {t_write:5.2f} s  "
         f"({rows} rows, {len(prediction.climbs)} climbs)  share of analyze "
         f"{100 * (t_pred + t_write) / t_job:4.1f} %  of analyze without report "
-        f"{100 * (t_pred + t_write) / t_noreport:4.1f} %"
+        f"{100 * (t_pred + t_write) / t_noreport:4.1f} %;  scores (thesis pass + scoring) "
+        f"{t_score:6.2f} s = {100 * t_score / t_job:4.1f} % of analyze"
     )
 
 
