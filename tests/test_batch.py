@@ -228,6 +228,7 @@ def test_task_replaces_an_old_folder_and_leaves_none_on_failure(
     assert sorted(p.name for p in (runs / "r").iterdir()) == [
         "climbs.csv",
         "estimates.csv",
+        "prediction_scores.csv",
         "predictions.csv",
         "results.json",
     ]
