@@ -349,6 +349,7 @@ def render_html(
     tables: ErrorTables | None,
     warnings: Sequence[str],
     extras: RunExtras,
+    prediction: str = "",
 ) -> str:
     """The report page as one string, in the order a reader asks.
 
@@ -369,6 +370,9 @@ def render_html(
         Plain sentences; those naming a target go on its card, the rest under the cards.
     extras
         Cards and truth quantities (:func:`vahead_cli.report.read_extras`).
+    prediction
+        The prediction section (:func:`vahead_cli.report.prediction.prediction_section`),
+        placed before the figures.
 
     Returns
     -------
@@ -389,6 +393,7 @@ def render_html(
     if tables is not None:
         body.append("<h2>Errors against truth</h2>" + _errors(tables, extras))
     body.append(_sensitivity(run))
+    body.append(prediction)
     body.append("<h2>Figures</h2>")
     body += [figure_html(f) for f in figures]
     body.append("<h2>Inputs and parameters</h2>")
