@@ -107,29 +107,34 @@ def fit_road_load(
     g_mps2: float,
     settings: RobustSettings,
     sample_time_s: float,
+    weights: FloatArray | None = None,
 ) -> RoadLoadFit | None:
     """Bayesian least squares of (C_air, c_r, δ) on coasting samples; None without data.
 
     The prior on C_air is flat; c_r and δ have the priors of ``settings``. The noise variance
     comes from the residuals, and samples within ``noise_correlation_s`` count as one.
+    ``weights`` (0…1 per sample, default 1) scale each sample's information: a sample of
+    weight w counts as w of an observation (the soft coast membership of its interval).
     """
     v = np.asarray(speed_mps, dtype=np.float64)
     a = np.asarray(accel_mps2, dtype=np.float64)
+    w = np.ones(v.size) if weights is None else np.asarray(weights, dtype=np.float64)
     sin_a, cos_a = sin_cos_grade(np.asarray(grade_pct, dtype=np.float64))
-    ok = np.isfinite(v) & np.isfinite(a) & np.isfinite(sin_a)
+    ok = np.isfinite(v) & np.isfinite(a) & np.isfinite(sin_a) & np.isfinite(w) & (w > 0)
     if ok.sum() < 10:
         return None
-    v, a, sin_a, cos_a = v[ok], a[ok], sin_a[ok], cos_a[ok]
+    v, a, sin_a, cos_a, w = v[ok], a[ok], sin_a[ok], cos_a[ok], w[ok]
     y = a + g_mps2 * sin_a
     x = np.column_stack([-(v**2), -g_mps2 * cos_a, -a])
     prior_mean = np.array([0.0, settings.cr_prior, settings.inertia_prior])
     prior_prec = np.diag([0.0, 1 / settings.cr_prior_sd**2, 1 / settings.inertia_prior_sd**2])
     n_corr = max(settings.noise_correlation_s / sample_time_s, 1.0)
-    # Two passes: the noise variance from an unweighted fit, then the posterior.
-    theta = np.linalg.lstsq(x, y, rcond=None)[0]
-    sigma2 = max(float(np.mean((y - x @ theta) ** 2)), 1e-8)
-    info = x.T @ x / (sigma2 * n_corr) + prior_prec
-    rhs = x.T @ y / (sigma2 * n_corr) + prior_prec @ prior_mean
+    # Two passes: the noise variance from a fit without the prior, then the posterior.
+    root_w = np.sqrt(w)
+    theta = np.linalg.lstsq(x * root_w[:, None], y * root_w, rcond=None)[0]
+    sigma2 = max(float(np.sum(w * (y - x @ theta) ** 2) / np.sum(w)), 1e-8)
+    info = x.T @ (x * w[:, None]) / (sigma2 * n_corr) + prior_prec
+    rhs = x.T @ (y * w) / (sigma2 * n_corr) + prior_prec @ prior_mean
     cov = np.linalg.inv(info)
     theta = cov @ rhs
     return RoadLoadFit(
@@ -148,9 +153,13 @@ class _Candidate:
     #: End of the samples the fit uses (the tail after a κ̂-ended interval is dropped).
     fit_hi: int
     kappa_mean: float
+    #: Implied mass plausible and speed not held (both soft gates above one half).
     plausible: bool
-    #: Its vote in the consensus: the speed change over the interval [m/s], |trend| × duration.
+    #: Its vote in the consensus: the speed change over the interval [m/s], |trend| × duration,
+    #: times the soft gates (plausible mass, speed not held).
     weight_mps: float
+    #: The factor (0…1) on its samples' weight in the fit: the soft gates and the duration ramp.
+    fit_gate: float
 
 
 def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResult:
@@ -276,19 +285,25 @@ def _candidates(
     dt: float,
     half_rho_cda_kg_m: float,
 ) -> list[_Candidate]:
-    """The coasting candidates of the runs [lo, hi) with their physics tests: a plausible
-    implied mass (through ``half_rho_cda_kg_m``) and a speed that is not held; ``outer`` marks
-    where the gates other than κ̂'s hold (a run that ends inside them has its tail trimmed)."""
+    """The coasting candidates of the runs [lo, hi) with their physics tests as soft gates
+    (0…1, continuous in the data): a plausible implied mass (through ``half_rho_cda_kg_m``)
+    and a speed that is not held; ``outer`` marks where the gates other than κ̂'s hold (a run
+    that ends inside them has its tail trimmed)."""
     t, v, n = track.t_s, track.speed_mps, track.n
-    lo_k = -half_rho_cda_kg_m / rs.plausible_mass_kg[0]
-    hi_k = -half_rho_cda_kg_m / rs.plausible_mass_kg[1]
     trim = round(rs.fit_tail_trim_s / dt)
+    m_lo, m_hi = rs.plausible_mass_kg
+    taper, hold = rs.plausible_taper_rel, rs.hold_max_accel_mps2
     cands: list[_Candidate] = []
     for lo, hi in runs:
         k_mean = float(np.nanmean(kappa[lo:hi]))
         trend = _speed_trend_mps2(t[lo:hi], v[lo:hi])
-        held = abs(trend) < rs.hold_max_accel_mps2
-        plausible = bool(lo_k <= k_mean <= hi_k) and not held
+        moving = _ramp_up(abs(trend), hold * (1 - rs.hold_ramp_rel), hold * (1 + rs.hold_ramp_rel))
+        mass = -half_rho_cda_kg_m / k_mean if k_mean < 0 else np.inf
+        in_range = _ramp_up(mass, m_lo * (1 - taper), m_lo * (1 + taper)) * (
+            1.0 - _ramp_up(mass, m_hi * (1 - taper), m_hi * (1 + taper))
+        )
+        duration_s = (hi - lo) * dt
+        long_enough = _ramp_up(duration_s, 0.0, rs.full_weight_duration_s)
         fit_hi = hi - trim if hi < n and outer[hi] else hi
         cands.append(
             _Candidate(
@@ -296,32 +311,50 @@ def _candidates(
                 hi=hi,
                 fit_hi=max(fit_hi, lo + 1),
                 kappa_mean=k_mean,
-                plausible=plausible,
-                weight_mps=abs(trend) * (hi - lo) * dt,
+                plausible=moving > 0.5 and in_range > 0.5,
+                weight_mps=abs(trend) * duration_s * moving * in_range,
+                fit_gate=moving * in_range * long_enough,
             )
         )
     return cands
 
 
+def _taper(x: FloatArray, full_to: float, zero_from: float) -> FloatArray:
+    """1 up to ``full_to``, 0 from ``zero_from``, a half cosine between (continuous, smooth)."""
+    inner = np.clip((np.asarray(x, dtype=np.float64) - full_to) / (zero_from - full_to), 0, 1)
+    out: FloatArray = 0.5 * (1.0 + np.cos(np.pi * inner))
+    return out
+
+
+def _ramp_up(x: float, zero_to: float, full_from: float) -> float:
+    """0 up to ``zero_to``, 1 from ``full_from``, a half cosine between."""
+    return 1.0 - float(_taper(np.array(x), zero_to, full_from))
+
+
 def _road_load_fits(
     track: Track, cands: list[_Candidate], rs: RobustSettings, g_mps2: float, dt: float
 ) -> list[tuple[int, RoadLoadFit, list[int]]]:
-    """Events: each interval end re-decides the accepted set and refits the road load.
+    """Events: each interval end re-weighs the candidates so far and refits the road load.
 
-    Returns (first sample of the estimate, the fit, the accepted candidates) per usable fit.
+    Returns (first sample of the estimate, the fit, the accepted candidates — weight above
+    one half, else the heaviest) per usable fit.
     """
     v, a, g = track.speed_mps, track.accel_mps2, track.grade_pct
     fits: list[tuple[int, RoadLoadFit, list[int]]] = []
     for k, cand in enumerate(cands):
-        accepted = _consensus(cands[: k + 1], rs.consensus_rel_tol, rs.consensus_min_share)
-        if not accepted:
+        so_far = cands[: k + 1]
+        weight = _consensus(so_far, rs) * np.array([c.fit_gate for c in so_far])
+        used = np.flatnonzero(weight > 0)
+        if not used.size:
             continue
-        idx = np.concatenate([np.arange(cands[j].lo, cands[j].fit_hi) for j in accepted])
-        fit = fit_road_load(v[idx], a[idx], g[idx], g_mps2, rs, dt)
+        idx = np.concatenate([np.arange(cands[j].lo, cands[j].fit_hi) for j in used])
+        sample_w = np.concatenate([np.full(cands[j].fit_hi - cands[j].lo, weight[j]) for j in used])
+        fit = fit_road_load(v[idx], a[idx], g[idx], g_mps2, rs, dt, weights=sample_w)
         # A fit is an estimate only if its 95 % interval excludes a C_air of 0: one that does
         # not says nothing about the mass (a C_air of 1e-7 1/m, i.e. 50 000 t, was reported
         # on a 5 Hz radar, docs/accuracy.md).
         if fit is not None and fit.c_air_per_m > Z95 * fit.c_air_sd_per_m:
+            accepted = [int(j) for j in used if weight[j] > 0.5] or [int(np.argmax(weight))]
             # The estimate exists from the interval's last sample on.
             fits.append((cand.hi - 1, fit, accepted))
     return fits
@@ -375,34 +408,53 @@ def _speed_trend_mps2(t_s: FloatArray, speed_mps: FloatArray) -> float:
     return float(tc @ (speed_mps[ok] - speed_mps[ok].mean()) / (tc @ tc))
 
 
-def _consensus(cands: list[_Candidate], rel_tol: float, min_share: float) -> list[int]:
-    """Indices of the accepted coasts among the candidates so far.
+def _consensus(cands: list[_Candidate], rs: RobustSettings) -> FloatArray:
+    """The coast weight (0…1) of each candidate so far, continuous in the data.
 
-    Plausible candidates are clustered by κ̄ (within ``rel_tol`` of a centre), each voting
-    with its speed change. Braking only ever makes κ more negative than the vehicle's coast;
-    throttle or brakes that hold the speed have no vote. So the coast is the *least negative*
-    cluster that carries at least ``min_share`` of the vote — a majority of braking intervals
-    cannot outvote it, as it does the median.
+    Each candidate with a vote (its speed change times its soft gates) is a possible centre
+    of the coast's κ̄ cluster. A centre's window (within ``consensus_rel_tol`` of it, with a
+    cosine taper of ``consensus_taper_rel`` either side) holds a share of the vote; the
+    centre is acceptable to the degree that share reaches ``consensus_min_share`` (a ramp of
+    ± ``consensus_share_ramp``) and its own vote reaches ``centre_min_vote_mps``. Braking only
+    ever makes κ more negative than the coast, throttle or brakes that hold the speed have no
+    vote: so the coast is the *least negative* acceptable centre — softly, each centre taking
+    what the less negative ones left (W_j = a_j Π (1 − a_k) over the k less negative). Each
+    centre is moved to the vote-weighted geometric mean κ̄ of its window, and a candidate's
+    weight is the W-weighted sum of its memberships (the same tapered window) about them.
     """
-    idx = [j for j, c in enumerate(cands) if c.plausible]
-    if not idx:
-        return []
-    k = np.array([cands[j].kappa_mean for j in idx])
-    w = np.array([cands[j].weight_mps for j in idx])
-    total = float(w.sum())
-    for centre in np.sort(k)[::-1]:  # least negative first
-        members = np.abs(k - centre) <= rel_tol * abs(centre)
-        if w[members].sum() >= min_share * total:
-            med = _weighted_median(k[members], w[members])
-            keep = np.abs(k - med) <= rel_tol * abs(med)
-            return [j for j, ok in zip(idx, keep, strict=True) if ok]
-    return []
+    n = len(cands)
+    k = np.array([c.kappa_mean for c in cands])
+    e = np.array([c.weight_mps for c in cands])
+    out = np.zeros(n)
+    ok = (e > 0) & (k < 0)
+    if not ok.any():
+        return out
+    k_ok, e_ok = k[ok], e[ok]
+    tol, taper = rs.consensus_rel_tol, rs.consensus_taper_rel
+    window = _membership(k_ok[:, None] / k_ok[None, :], tol, taper)  # [member, centre]
+    share = (e_ok[:, None] * window).sum(axis=0) / e_ok.sum()
+    ramp = rs.consensus_share_ramp
+    lo_share, hi_share = rs.consensus_min_share - ramp, rs.consensus_min_share + ramp
+    accept = (1.0 - _taper(share, lo_share, hi_share)) * (
+        1.0 - _taper(e_ok, 0.0, rs.centre_min_vote_mps)
+    )
+    vote = e_ok[:, None] * window
+    centre = -np.exp((vote * np.log(-k_ok)[:, None]).sum(axis=0) / vote.sum(axis=0))
+    members = _membership(k_ok[:, None] / centre[None, :], tol, taper)
+    left = 1.0
+    chosen = np.zeros(k_ok.size)
+    for j in np.argsort(-k_ok, kind="stable"):  # least negative first
+        chosen[j] = accept[j] * left
+        left *= 1.0 - accept[j]
+    out[ok] = members @ chosen
+    return out
 
 
-def _weighted_median(x: FloatArray, w: FloatArray) -> float:
-    order = np.argsort(x)
-    cw = np.cumsum(w[order])
-    return float(x[order][np.searchsorted(cw, 0.5 * cw[-1])])
+def _membership(ratio: FloatArray, rel_tol: float, taper_rel: float) -> FloatArray:
+    """Membership of κ̄ in a cluster, from ``ratio`` = κ̄ / centre: 1 within
+    ``rel_tol − taper_rel`` of 1, 0 beyond ``rel_tol + taper_rel``, a half cosine between
+    (one half at ``rel_tol``, the old hard window's edge)."""
+    return _taper(np.abs(ratio - 1.0), rel_tol - taper_rel, rel_tol + taper_rel)
 
 
 def _full_power(

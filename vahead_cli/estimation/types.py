@@ -169,7 +169,14 @@ class RobustSettings:
         such an interval coast and hold give the same κ = a + g sin α ≈ g sin α, so it tells
         nothing about the vehicle either way. Measured on the simulated set's candidates:
         retarder-held intervals 0.000–0.024 (90 % below 0.010), coasts 0.000–0.098 (median
-        0.020).
+        0.020). Applied as a soft gate (issue 18: a hard test flips on rounding noise): the
+        interval's weight rises from 0 to 1 over ``hold_max_accel_mps2`` (1 ± ``hold_ramp_rel``).
+    hold_ramp_rel
+        Half-width of that ramp, relative: 0.5 (0.005–0.015 m/s²). The trend of a 20 s
+        interval from a 1 mm/s-rounded speed moves by ≈ 1e-4 m/s², so the ramp is a hundred
+        times wider than the rounding; the retarder-held intervals measured above lie
+        below 0.010 for 90 %, below 0.005 for the half of them that the ramp still fully
+        drops.
     coast_max_grade_pct
         Grade gate of the coasting candidates [%]: 3.0, replacing the thesis's −0.9 % (a
         downhill). The thesis needs a downhill because its κ-only acceptance cannot tell a
@@ -193,12 +200,38 @@ class RobustSettings:
         interval must not decide alone: with a third of the vote (measured with 0.2 / 0.35 /
         0.5 on the simulated set, seeds 1–3: mass MAE 28–42 / 25–26 / 25–27 %) a single
         throttle interval no longer outvotes two coasts. Re-decided at every interval end
-        over all candidates so far.
+        over all candidates so far. Soft (issue 18): membership and share are tapered, see
+        the next three fields.
+    consensus_taper_rel
+        The cluster window's membership is 1 within ``consensus_rel_tol`` − this of the centre,
+        0 beyond ``consensus_rel_tol`` + this, a half cosine between: 0.1 (0.15–0.35; one
+        half at the old hard edge 0.25). Narrower than the spread of one vehicle's coasts
+        (wind ±3 m/s: ±27 % of the air force), wide enough that the κ̄ change of a rounded
+        log (≈ 1e-3 relative) moves a weight by < 1 %.
+    consensus_share_ramp
+        A centre is acceptable to the degree its window's vote share reaches
+        ``consensus_min_share``: a ramp ± this around it, 0.05 (0.30–0.40). Between the
+        0.2 / 0.35 / 0.5 studied above; one candidate's vote near the threshold moves the
+        choice gradually instead of switching it.
+    centre_min_vote_mps
+        A candidate is a possible cluster centre to the degree its own vote reaches this
+        [m/s]: 0.1 — the speed change of a 3 s interval (the detector's shortest) at the
+        coasts' median trend 0.02 m/s² is 0.06 m/s: a candidate at the detection limit,
+        which appears or not with a rounding, cannot move the centre.
+    full_weight_duration_s
+        A candidate's samples count in the fit with a weight rising from 0 at 0 s to 1 at
+        this duration [s]: 6, twice the detector's 3 s minimum
+        (``CoastingSettings.min_duration_s``), so a run that just passes or just fails that
+        gate changes the fit only a little.
     plausible_mass_kg
         Implied mass range [kg] (through the prior C_dA and ρ) for an interval to count at
         all: 3.5–80 t — from the lightest truck to a heavy combination. The mass interval is
         clipped to it too (where the C_air interval reaches towards 0, its upper bound would
-        otherwise be hundreds of tonnes).
+        otherwise be hundreds of tonnes). Applied as a soft gate with ``plausible_taper_rel``.
+    plausible_taper_rel
+        The implied-mass gate's weight falls from 1 to 0 over plausible_mass_kg (1 ± this):
+        0.1 (e.g. 72–88 t at the upper end) — the prior's own C_dA spread is ±40 %, so a
+        hard edge there is not physics.
     cr_prior, cr_prior_sd
         Prior of the effective rolling-resistance coefficient: 0.0075 ± 0.0015. Truck tyres
         give 0.005–0.009 at highway speed (a uniform spread over that range has σ ≈ 0.0012;
@@ -251,10 +284,16 @@ class RobustSettings:
     known_rho_rel_tol: float = 0.035
     known_cda_rel_tol: float = 0.10
     hold_max_accel_mps2: float = 0.01
+    hold_ramp_rel: float = 0.5
     coast_max_grade_pct: float = 3.0
     consensus_rel_tol: float = 0.25
     consensus_min_share: float = 0.35
+    consensus_taper_rel: float = 0.1
+    consensus_share_ramp: float = 0.05
+    centre_min_vote_mps: float = 0.1
+    full_weight_duration_s: float = 6.0
     plausible_mass_kg: tuple[float, float] = (3_500.0, 80_000.0)
+    plausible_taper_rel: float = 0.1
     cr_prior: float = 0.0075
     cr_prior_sd: float = 0.0015
     known_cr_prior_sd: float = 0.0005
