@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from vahead_cli.estimation.methods import get_estimator
@@ -65,11 +65,12 @@ def test_csv_and_mcap_of_one_drive_give_the_same_mass(name: str, tmp_path: Path)
 
 @cache
 def _reference_frame() -> DriveFrame:
-    """The in-gear ACC-following drive as read from MCAP (full precision)."""
+    """Drive acc08 of the varied set (a 50 t truck behind which the hard consensus moved the
+    mass by 2.4 % when g changed by 0.1 %, scripts/stability.py), as read from MCAP."""
     import tempfile
 
     with tempfile.TemporaryDirectory() as tmp:
-        sim = simulate(_scenario("accf1"), seed=2)
+        sim = simulate(replace(_scenario("acc08"), duration_s=2400.0), seed=1)
         return read_drive([write_drive(sim, Path(tmp) / "drive.mcap").path])
 
 
@@ -78,8 +79,9 @@ def _reference_masses() -> dict[str, float]:
     return _masses(_reference_frame())
 
 
-@settings(max_examples=8, deadline=None)
+@settings(max_examples=6, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), g_factor=st.floats(0.999, 1.001))
+@example(seed=0, g_factor=1.001)
 def test_rounding_level_perturbations_move_the_mass_by_less_than_1_pct(
     seed: int, g_factor: float
 ) -> None:
