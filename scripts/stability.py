@@ -93,22 +93,23 @@ def _fmt(x: float, spec: str) -> str:
     return "—" if not math.isfinite(x) else format(x, spec)
 
 
-def stability_table(rows: list[dict[str, Any]], with_g: bool) -> str:
+def stability_table(rows: list[dict[str, Any]], g_rel: float | None) -> str:
     """The per-segment table and a summary line (max and median |difference|)."""
+    g_label = f"g × {1 + g_rel:g}" if g_rel is not None else "g"
     head = ["drive", "class", "target", "mass CSV t", "mass MCAP t", "MCAP − CSV %",
             "candidates CSV / MCAP / same"]  # fmt: skip
-    if with_g:
-        head.append("g × 1.001 − MCAP %")
+    if g_rel is not None:
+        head.append(f"{g_label} − MCAP %")
     lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     for r in rows:
         cells = [r["drive"], r["class"], r["target"], _fmt(r["mass_csv_t"], ".2f"),
                  _fmt(r["mass_mcap_t"], ".2f"), _fmt(r["diff_pct"], "+.2f"),
                  f"{r['cands_csv']} / {r['cands_mcap']} / {r['cands_same']}"]  # fmt: skip
-        if with_g:
+        if g_rel is not None:
             cells.append(_fmt(r["g_diff_pct"], "+.2f"))
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
-    for key, label in (("diff_pct", "CSV vs MCAP"), ("g_diff_pct", "g × 1.001")):
+    for key, label in (("diff_pct", "CSV vs MCAP"), ("g_diff_pct", g_label)):
         d = np.abs([r[key] for r in rows if math.isfinite(r[key])])
         if d.size:
             lines.append(
@@ -134,7 +135,7 @@ def main() -> None:
         for drive_class, sc in selected(varied_set(args.old), args.drives, args.classes):
             rows += drive_rows(Path(tmp), drive_class, sc, args.seed, args.g)
             print(f"  {sc.name} done ({time.perf_counter() - t0:.0f} s)", flush=True)
-    print(stability_table(rows, args.g is not None))
+    print(stability_table(rows, args.g))
 
 
 if __name__ == "__main__":
