@@ -15,13 +15,14 @@ The pass, per target:
    filter) without the thesis's downhill gate (a coast on a flat road or a climb
    decelerates: the speed range that separates C_air from c_r), with c_r fixed at its light
    value — no 31 t switch, no trap;
-2. per interval, physics tests: the implied mass must be plausible, and the speed must not be
-   held (a retarder or cruise control holds it whatever the grade; a free coast changes it);
-3. consensus: at every interval end, all plausible intervals so far vote with their speed
-   change |Δv| — the evidence an interval carries against speed holding — and the least
-   negative κ̄ cluster with enough of the vote holds the accepted coasts (braking only makes
-   κ more negative);
-4. joint Bayesian fit of (C_air, c_r, δ) on the accepted coasts' samples;
+2. per interval, physics tests as soft gates (0…1): the implied mass must be plausible, and
+   the speed must not be held (a retarder or cruise control holds it whatever the grade; a
+   free coast changes it);
+3. consensus: at every interval end, all intervals so far vote with their speed change |Δv|
+   — the evidence an interval carries against speed holding — and each gets a coast weight
+   0…1 from the least negative κ̄ cluster with enough of the vote (braking only makes κ more
+   negative), tapered so that the weights are continuous in the data (issue 18);
+4. joint Bayesian fit of (C_air, c_r, δ) on the candidates' samples, weighted by them;
 5. full power on the specific-power envelope p = v (a (1+δ) + g sin α + g c_r cos α + C_air v²),
    P/m the median of p over the samples near its running maximum;
 6. critical grade from the lumped values; mass and power through the prior, with intervals.
