@@ -190,8 +190,8 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
     out["kappa"], out["kappa_filtered"], out["kappa_rate"] = kappa, x[:, 0], x[:, 1]
     out["f_nominal_n"] = x[:, 2]
     cs = settings.coasting
-    # Where the gates other than κ̂'s hold: an interval that ends inside them ended because κ̂
-    # moved, about one filter time constant after the situation changed — its tail is trimmed.
+    # The gates other than κ̂'s, and κ̂'s: every run's last fit_tail_trim_s are trimmed (a run
+    # that ends because κ̂ left its gates ended ≈ one filter time constant late).
     outer = coasting_situation(
         v, a, g, valid, rs.coast_max_grade_pct, cs.min_accel_mps2, cs.min_speed_mps
     )
@@ -200,7 +200,7 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
     )
     half_rho_cda = 0.5 * rs.rho_kg_m3 * veh.drag_area_m2
     runs = intervals(mask, int(np.ceil(cs.min_duration_s / dt)))
-    cands = _candidates(track, kappa, runs, outer, rs, dt, half_rho_cda)
+    cands = _candidates(track, kappa, runs, rs, dt, half_rho_cda)
     fits = _road_load_fits(track, cands, rs, veh.g_mps2, dt)
 
     final_accepted = set(fits[-1][2]) if fits else set()
@@ -281,16 +281,14 @@ def _candidates(
     track: Track,
     kappa: FloatArray,
     runs: list[tuple[int, int]],
-    outer: BoolArray,
     rs: RobustSettings,
     dt: float,
     half_rho_cda_kg_m: float,
 ) -> list[_Candidate]:
     """The coasting candidates of the runs [lo, hi) with their physics tests as soft gates
     (0…1, continuous in the data): a plausible implied mass (through ``half_rho_cda_kg_m``)
-    and a speed that is not held; ``outer`` marks where the gates other than κ̂'s hold (a run
-    that ends inside them has its tail trimmed)."""
-    t, v, n = track.t_s, track.speed_mps, track.n
+    and a speed that is not held. Every run's fit samples end ``fit_tail_trim_s`` early."""
+    t, v = track.t_s, track.speed_mps
     trim = round(rs.fit_tail_trim_s / dt)
     m_lo, m_hi = rs.plausible_mass_kg
     taper, hold = rs.plausible_taper_rel, rs.hold_max_accel_mps2
@@ -305,12 +303,11 @@ def _candidates(
         )
         duration_s = (hi - lo) * dt
         long_enough = _ramp_up(duration_s, 0.0, rs.full_weight_duration_s)
-        fit_hi = hi - trim if hi < n and outer[hi] else hi
         cands.append(
             _Candidate(
                 lo=lo,
                 hi=hi,
-                fit_hi=max(fit_hi, lo + 1),
+                fit_hi=max(hi - trim, lo + 1),
                 kappa_mean=k_mean,
                 plausible=moving > 0.5 and in_range > 0.5,
                 weight_mps=abs(trend) * duration_s * moving * in_range,

@@ -252,13 +252,16 @@ class RobustSettings:
         ≈ 0.015 at 60 t. Coasting accelerations are small and correlate with v², so a free δ
         would trade off with C_air; its physical range is narrow.
     fit_tail_trim_s
-        Seconds dropped from the end of an accepted interval, for the fit and the coasting
-        flags, when the interval ended because κ̂ left its gates while speed and acceleration
-        still passed: 3. Such an interval ends about one filter time constant (3 s) after the
-        situation changed — the samples after a cruise controller resumes are not a coast.
-        Without a downhill gate (``coast_max_grade_pct``) this is how most coasts end; on the
-        constructed drives of tests/test_robust.py it removes a +3 % C_air bias, on the
-        simulated set it is neutral (mass MAE 27.4 / 28.2 % without / with, seed 1).
+        Seconds dropped from the end of every candidate interval, for the fit and the coasting
+        flags: 3. An interval that ended because κ̂ left its gates while speed and acceleration
+        still passed ends about one filter time constant (3 s) after the situation changed —
+        the samples after a cruise controller resumes are not a coast. Without a downhill
+        gate (``coast_max_grade_pct``) this is how most coasts end; on the constructed drives
+        of tests/test_robust.py it removes a +3 % C_air bias, on the simulated set it is
+        neutral (mass MAE 27.4 / 28.2 % without / with, seed 1). Dropped from every interval,
+        not only from those that ended on κ̂ (issue 18): that yes/no switched 4.6 s of a
+        coast in or out when κ̂ left its gate 1.6 s earlier or later, and moved drive dsc1's
+        mass by 1.6 % between its CSV and its MCAP (0.3 % with every interval trimmed).
     noise_correlation_s
         Residuals within this time [s] count as one observation in the covariance: 2 s, half
         the acceleration smoothing window (its noise is correlated over that time).
