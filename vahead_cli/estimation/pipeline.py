@@ -2,20 +2,34 @@
 
 Per target segment (a :class:`~vahead_cli.frame.normalise.Track`) everything restarts; the
 method (:data:`~vahead_cli.estimation.methods.METHODS`, default the thesis method) estimates
-each track on its own.
+each track on its own. Where the log has the own truck's CAN signals, the own-vehicle
+observer's grade correction, wind and ρ go into each track and its settings first
+(:mod:`~vahead_cli.estimation.ambient`); a drive without them says so in every target's
+warnings.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
+
+from vahead_cli.estimation.ambient import (
+    DriveAmbient,
+    observe_drive,
+    rho_for_track,
+    rho_range_kg_m3,
+    track_with_ambient,
+    unavailable_warning,
+)
 from vahead_cli.estimation.thesis import estimate_track
 from vahead_cli.estimation.types import (
     AnalysisSettings,
     DriveResult,
     ProgressFn,
     TrackEstimator,
+    TrackResult,
 )
 from vahead_cli.frame.drive import DriveFrame
-from vahead_cli.frame.normalise import own_track, target_tracks
+from vahead_cli.frame.normalise import Track, own_track, target_tracks
 
 
 def analyze_frame(
@@ -33,12 +47,51 @@ def analyze_frame(
     settings = settings or AnalysisSettings()
     estimate = estimator or estimate_track
     tracks = target_tracks(frame, settings.normalise)
+    ambient = observe_drive(frame, settings.own_sensor)
     results = []
     for k, track in enumerate(tracks):
-        results.append(estimate(track, settings))
+        if ambient is None:
+            result = estimate(track, settings)
+            if settings.own_sensor.enabled:
+                result = _with_warning(result, unavailable_warning())
+        else:
+            result = _estimate_with_ambient(track, frame, ambient, settings, estimate)
+        results.append(result)
         if progress is not None:
             progress(k + 1, len(tracks))
     return DriveResult(frame=frame, settings=settings, tracks=tuple(results))
+
+
+def _estimate_with_ambient(
+    track: Track,
+    frame: DriveFrame,
+    ambient: DriveAmbient,
+    settings: AnalysisSettings,
+    estimate: TrackEstimator,
+) -> TrackResult:
+    """One track with the own sensor's grade, air speed and ρ (the result keeps the track as
+    the normaliser built it, so the samples table shows the map grade)."""
+    use = settings.own_sensor
+    rho = rho_for_track(track, ambient) if use.use_rho else None
+    track_settings = settings
+    if rho is not None:
+        value, sd = rho
+        track_settings = replace(
+            settings,
+            vehicle=replace(settings.vehicle, rho_kg_m3=value),
+            robust=replace(
+                settings.robust, rho_kg_m3=value, rho_range_kg_m3=rho_range_kg_m3(value, sd, use)
+            ),
+        )
+    result = estimate(track_with_ambient(track, frame, ambient, use), track_settings)
+    return replace(result, track=track)
+
+
+def _with_warning(result: TrackResult, warning: dict[str, str]) -> TrackResult:
+    """The result with ``warning`` appended to its summary's warnings."""
+    existing = result.summary.get("warnings")
+    warnings = list(existing) if isinstance(existing, list) else []
+    return replace(result, summary=result.summary | {"warnings": [*warnings, warning]})
 
 
 def analyze_own(

@@ -107,21 +107,24 @@ def fit_road_load(
     g_mps2: float,
     settings: RobustSettings,
     sample_time_s: float,
+    air_speed_mps: FloatArray | None = None,
 ) -> RoadLoadFit | None:
     """Bayesian least squares of (C_air, c_r, δ) on coasting samples; None without data.
 
     The prior on C_air is flat; c_r and δ have the priors of ``settings``. The noise variance
-    comes from the residuals, and samples within ``noise_correlation_s`` count as one.
+    comes from the residuals, and samples within ``noise_correlation_s`` count as one. The air
+    term is C_air v_air|v_air| with ``air_speed_mps`` (None: the ground speed).
     """
     v = np.asarray(speed_mps, dtype=np.float64)
     a = np.asarray(accel_mps2, dtype=np.float64)
     sin_a, cos_a = sin_cos_grade(np.asarray(grade_pct, dtype=np.float64))
-    ok = np.isfinite(v) & np.isfinite(a) & np.isfinite(sin_a)
+    air2 = _air_speed_squared(v, air_speed_mps)
+    ok = np.isfinite(v) & np.isfinite(a) & np.isfinite(sin_a) & np.isfinite(air2)
     if ok.sum() < 10:
         return None
-    v, a, sin_a, cos_a = v[ok], a[ok], sin_a[ok], cos_a[ok]
+    a, sin_a, cos_a, air2 = a[ok], sin_a[ok], cos_a[ok], air2[ok]
     y = a + g_mps2 * sin_a
-    x = np.column_stack([-(v**2), -g_mps2 * cos_a, -a])
+    x = np.column_stack([-air2, -g_mps2 * cos_a, -a])
     prior_mean = np.array([0.0, settings.cr_prior, settings.inertia_prior])
     prior_prec = np.diag([0.0, 1 / settings.cr_prior_sd**2, 1 / settings.inertia_prior_sd**2])
     n_corr = max(settings.noise_correlation_s / sample_time_s, 1.0)
@@ -317,7 +320,8 @@ def _road_load_fits(
         if not accepted:
             continue
         idx = np.concatenate([np.arange(cands[j].lo, cands[j].fit_hi) for j in accepted])
-        fit = fit_road_load(v[idx], a[idx], g[idx], g_mps2, rs, dt)
+        air = None if track.air_speed_mps is None else track.air_speed_mps[idx]
+        fit = fit_road_load(v[idx], a[idx], g[idx], g_mps2, rs, dt, air)
         # A fit is an estimate only if its 95 % interval excludes a C_air of 0: one that does
         # not says nothing about the mass (a C_air of 1e-7 1/m, i.e. 50 000 t, was reported
         # on a 5 Hz radar, docs/accuracy.md).
@@ -412,12 +416,21 @@ def _full_power(
     rs, g0 = settings.robust, settings.vehicle.g_mps2
     v, a = track.speed_mps, track.accel_mps2
     sin_a, cos_a = sin_cos_grade(track.grade_pct)
-    f_per_m = a * (1 + fit.inertia) + g0 * sin_a + g0 * fit.cr * cos_a + fit.c_air_per_m * v**2
+    air2 = _air_speed_squared(v, track.air_speed_mps)
+    f_per_m = a * (1 + fit.inertia) + g0 * sin_a + g0 * fit.cr * cos_a + fit.c_air_per_m * air2
     p = f_per_m * v
     enabled = full_power_enabled(
         v, track.grade_pct, track.valid, rs.full_power_min_grade_pct, rs.full_power_min_speed_mps
     ) & np.isfinite(p)
     return p, enabled
+
+
+def _air_speed_squared(speed_mps: FloatArray, air_speed_mps: FloatArray | None) -> FloatArray:
+    """v_air|v_air| [m²/s²] of the air term: the ground speed's v² without an air speed."""
+    if air_speed_mps is None:
+        return np.asarray(speed_mps**2, dtype=np.float64)
+    air = np.asarray(air_speed_mps, dtype=np.float64)
+    return np.asarray(air * np.abs(air), dtype=np.float64)
 
 
 def _envelope_power(

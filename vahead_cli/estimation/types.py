@@ -18,6 +18,7 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
+from vahead_cli.estimation.ambient import OwnSensorUse
 from vahead_cli.estimation.filters import KalmanSettings
 from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.frame.normalise import NormaliseSettings, Track
@@ -322,6 +323,8 @@ class AnalysisSettings:
     estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
     normalise: NormaliseSettings = field(default_factory=NormaliseSettings)
     robust: RobustSettings = field(default_factory=RobustSettings)
+    #: The own truck as a sensor (issue 22; ``--no-own-sensor`` sets ``enabled`` False).
+    own_sensor: OwnSensorUse = field(default_factory=OwnSensorUse)
 
     def flat(self) -> dict[str, float | str]:
         """All parameters as one flat ``section.name -> value`` dict (results.json "params")."""

@@ -77,6 +77,9 @@ class Track:
     accel_mps2: FloatArray
     grade_pct: FloatArray
     valid: BoolArray
+    #: Speed through the air [m/s] for the air term (ground speed + head wind), where an
+    #: observer of the wind gives it; None = the ground speed (no wind).
+    air_speed_mps: FloatArray | None = None
 
     @property
     def n(self) -> int:

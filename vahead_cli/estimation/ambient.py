@@ -1,0 +1,214 @@
+"""The own truck's observations for the target's estimate (issue 22, docs/own_sensor.md).
+
+The own-vehicle observer (:mod:`~vahead_cli.estimation.own_sensor`) splits the own truck's
+road-load residual into
+
+- the **grade correction** along the road: the residual's variations over ≥ 1000 m with the
+  drive's mean removed (the map's errors, and the wind's changes, which the target a few
+  seconds ahead in the same air shares),
+- the **head wind**: 60 s means of the air force;
+
+and ρ from the log's ambient temperature and pressure. Used together per sample they would
+count a wind change twice (in the grade correction and in the wind), so the target gets:
+
+- the corrected grade at its position (own distance + range): map grade + correction,
+- the air speed v_target + w̄, with w̄ the **drive mean** of the observer's wind: the part of
+  the residual the grade correction leaves out,
+- ρ for the mass from C_air when the log has temperature and pressure.
+
+The estimators stay unaware of the observer: they get a :class:`~vahead_cli.frame.normalise.
+Track` with the corrected grade and ``air_speed_mps``, and settings with ρ.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import numpy.typing as npt
+
+from vahead_cli.estimation.own_sensor import (
+    OwnSensorResult,
+    OwnSensorSettings,
+    OwnVehicleModel,
+    observe_own,
+    own_signals_available,
+    own_signals_from_frame,
+)
+from vahead_cli.frame.drive import DriveFrame
+from vahead_cli.frame.normalise import Track
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Warning code of a drive without the own CAN signals.
+OWN_SENSOR_UNAVAILABLE = "own_sensor_unavailable"
+#: Half-width of a two-sided 95 % normal interval, in standard deviations.
+Z95 = 1.96
+
+
+@dataclass(frozen=True, kw_only=True)
+class OwnSensorUse:
+    """Whether and how the target's estimate uses the own truck's observations."""
+
+    #: Use them where the log has the own CAN signals (``--no-own-sensor`` turns it off).
+    enabled: bool = True
+    #: The own vehicle (default: Table 4.1 priors with their spreads).
+    model: OwnVehicleModel = field(default_factory=OwnVehicleModel)
+    #: The observer's settings.
+    observer: OwnSensorSettings = field(default_factory=OwnSensorSettings)
+    #: Corrected grade at the target's position (the map's errors along the road).
+    use_grade: bool = True
+    #: Air speed = target speed + the drive's mean head wind in the air term.
+    use_wind: bool = True
+    #: ρ from the log's temperature/pressure in the mass from C_air.
+    use_rho: bool = True
+    #: Lower bound of ρ's relative 95 % half-width in the mass interval [-]: 0.01, a
+    #: temperature sensor's ±1.5 K and the 0.5 kPa pressure resolution of J1939 AMB.
+    rho_min_rel_halfwidth: float = 0.01
+
+
+@dataclass(frozen=True, kw_only=True)
+class OwnSensorNarrowing:
+    """What the own sensor narrows in the posterior (for ``PosteriorSettings``)."""
+
+    #: 1σ of the head wind left after the own sensor [m/s].
+    wind_sd_mps: float
+    #: 1σ of the map grade's bias left after the correction [%].
+    grade_bias_sd_pct: float
+    #: Air density [kg/m³] and its 1σ (the prior's when the log has no ambient signals).
+    rho_kg_m3: float
+    rho_sd_kg_m3: float
+
+
+@dataclass(frozen=True, kw_only=True)
+class DriveAmbient:
+    """The own truck's observations over one drive, ready for the targets."""
+
+    observed: OwnSensorResult
+    #: Own travelled distance per frame sample [m].
+    distance_m: FloatArray
+    #: Drive mean of the head wind [m/s] and its 1σ (NaN when never estimated).
+    mean_wind_mps: float
+    mean_wind_sd_mps: float
+    #: ρ per frame sample [kg/m³] and its 1σ, or None when the own sensor gives none.
+    rho_kg_m3: FloatArray | None
+    rho_sd_kg_m3: FloatArray | None
+
+
+def observe_drive(frame: DriveFrame, use: OwnSensorUse) -> DriveAmbient | None:
+    """Run the observer on a drive; None when it is off or the own CAN signals are missing."""
+    if not use.enabled or not own_signals_available(frame):
+        return None
+    signals = own_signals_from_frame(frame)
+    observed = observe_own(signals, use.model, use.observer)
+    air = observed.air
+    ok = np.isfinite(air.wind_mps) & np.isfinite(air.wind_sd_mps)
+    mean_wind = float(np.mean(air.wind_mps[ok])) if ok.any() else float("nan")
+    mean_sd = float(np.median(air.wind_sd_mps[ok])) if ok.any() else float("nan")
+    rho, rho_sd = _rho_per_sample(frame.t_s, observed)
+    return DriveAmbient(
+        observed=observed,
+        distance_m=signals.distance_m,
+        mean_wind_mps=mean_wind,
+        mean_wind_sd_mps=mean_sd,
+        rho_kg_m3=rho,
+        rho_sd_kg_m3=rho_sd,
+    )
+
+
+def _rho_per_sample(
+    t_s: FloatArray, observed: OwnSensorResult
+) -> tuple[FloatArray | None, FloatArray | None]:
+    """ρ and its 1σ per frame sample from the log's temperature and pressure, else None.
+
+    ρ from the own air term is not used: it takes the wind at its prior 0, so a 5 m/s head
+    wind at 80 km/h reads as ρ +50 % (measured on the varied set's head5: mass +175 %)."""
+    air = observed.air
+    ok = np.isfinite(air.rho_kg_m3) & np.isfinite(air.rho_sd_kg_m3)
+    if air.rho_source != "ambient" or not ok.any():
+        return None, None
+    return (
+        np.interp(t_s, air.t_s[ok], air.rho_kg_m3[ok]),
+        np.interp(t_s, air.t_s[ok], air.rho_sd_kg_m3[ok]),
+    )
+
+
+def track_with_ambient(
+    track: Track, frame: DriveFrame, ambient: DriveAmbient, use: OwnSensorUse
+) -> Track:
+    """The track with the corrected grade at the target's position and its air speed."""
+    changes: dict[str, object] = {}
+    lo, hi = track.start, track.stop
+    if use.use_grade:
+        at_m = ambient.distance_m[lo:hi] + frame.column("target_range_m")[lo:hi]
+        correction, _ = ambient.observed.grade.at(at_m)
+        # Outside the observed road (the own truck never got there) the map grade stands.
+        changes["grade_pct"] = track.grade_pct + np.nan_to_num(correction, nan=0.0)
+    if use.use_wind and np.isfinite(ambient.mean_wind_mps):
+        changes["air_speed_mps"] = track.speed_mps + ambient.mean_wind_mps
+    if not changes:
+        return track
+    grade = changes.get("grade_pct", track.grade_pct)
+    valid = track.valid & np.isfinite(np.asarray(grade, dtype=np.float64))
+    return replace(track, valid=valid, **changes)  # type: ignore[arg-type]
+
+
+def rho_for_track(track: Track, ambient: DriveAmbient) -> tuple[float, float] | None:
+    """ρ [kg/m³] and its 1σ over the track's samples, or None without a measured ρ."""
+    if ambient.rho_kg_m3 is None or ambient.rho_sd_kg_m3 is None or track.n < 1:
+        return None
+    rho = ambient.rho_kg_m3[track.start : track.stop]
+    sd = ambient.rho_sd_kg_m3[track.start : track.stop]
+    ok = np.isfinite(rho) & np.isfinite(sd)
+    if not ok.any():
+        return None
+    return float(np.mean(rho[ok])), float(np.median(sd[ok]))
+
+
+def rho_range_kg_m3(
+    rho_kg_m3: float, rho_sd_kg_m3: float, use: OwnSensorUse
+) -> tuple[float, float]:
+    """The 95 % range of a measured ρ [kg/m³] for the mass interval."""
+    half = max(Z95 * rho_sd_kg_m3, use.rho_min_rel_halfwidth * rho_kg_m3)
+    return rho_kg_m3 - half, rho_kg_m3 + half
+
+
+def narrowing(ambient: DriveAmbient) -> OwnSensorNarrowing:
+    """The posterior's narrowed wind, grade-bias and ρ uncertainties from the observer."""
+    grade_sd = ambient.observed.grade.sd_pct
+    finite_sd = grade_sd[np.isfinite(grade_sd)]
+    air = ambient.observed.air
+    if ambient.rho_kg_m3 is not None and ambient.rho_sd_kg_m3 is not None:
+        rho, rho_sd = float(np.mean(ambient.rho_kg_m3)), float(np.median(ambient.rho_sd_kg_m3))
+    else:
+        rho, rho_sd = float(np.nanmedian(air.rho_kg_m3)), float(np.nanmedian(air.rho_sd_kg_m3))
+    return OwnSensorNarrowing(
+        wind_sd_mps=ambient.mean_wind_sd_mps,
+        grade_bias_sd_pct=float(np.median(finite_sd)) if finite_sd.size else float("nan"),
+        rho_kg_m3=rho,
+        rho_sd_kg_m3=rho_sd,
+    )
+
+
+def unavailable_warning() -> dict[str, str]:
+    """The target warning of a drive without the own CAN signals (results.json)."""
+    return {
+        "code": OWN_SENSOR_UNAVAILABLE,
+        "message": "The log has no own-truck CAN signals (mass, engine torque and speed, "
+        "brake), so the map grade, wind and air density were not corrected by the own "
+        "sensor.",
+    }
+
+
+__all__ = [
+    "OWN_SENSOR_UNAVAILABLE",
+    "DriveAmbient",
+    "OwnSensorNarrowing",
+    "OwnSensorUse",
+    "narrowing",
+    "observe_drive",
+    "rho_for_track",
+    "rho_range_kg_m3",
+    "track_with_ambient",
+    "unavailable_warning",
+]
