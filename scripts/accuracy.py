@@ -18,6 +18,11 @@ coasting with a 13 l friction map, freewheel, head/tail wind ±5 m/s with gusts 
 physics the signals cannot reveal taken away or handed to the robust method (``no-wind``,
 ``freewheel`` coasting, the true c_r as its prior ``true-cr``, the true C_dA and ρ
 ``true-cda``), which measures what each unknown costs.
+
+``--own-sensor both`` runs every drive with and without the own truck as a sensor (issue 22,
+docs/own_sensor.md) and prints mass and C_air MAE on windy and calm drives; the logs carry the
+own truck's CAN and, unless ``--no-ambient``, AMB's temperature and pressure; the own truck's
+vehicle file is known unless ``--own-model priors``.
 """
 
 from __future__ import annotations
@@ -27,13 +32,15 @@ import json
 import math
 import tempfile
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from vahead_cli.estimation.methods import get_estimator
+from vahead_cli.estimation.own_sensor import OwnVehicleModel
 from vahead_cli.estimation.pipeline import analyze_frame
 from vahead_cli.estimation.types import AnalysisSettings
 from vahead_cli.frame import DriveFrame
@@ -286,6 +293,61 @@ def _estimate(tgt: dict[str, Any], key: str, method: str) -> float | None:
     return None if value is None else float(value)
 
 
+#: ``--own-sensor`` variants: the label appended to the method's name, and whether the
+#: targets' estimate uses the own truck's observations (docs/own_sensor.md).
+OWN_VARIANTS = {"on": ("", True), "off": (" no-own", False)}
+#: AMB's resolutions (J1939-71 SPN 171 and 108): 0.03125 °C and 0.5 kPa.
+AMB_TEMPERATURE_C = 0.03125
+AMB_PRESSURE_PA = 500.0
+
+
+def own_vehicle_model(sc: Scenario) -> OwnVehicleModel:
+    """The own truck as its vehicle file gives it (C_dA, c_r at 80 km/h, η; 3 % / 0.0003 /
+    1 % 1σ, :func:`~vahead_cli.estimation.own_sensor.own_model_from_params`'s spreads)."""
+    own = sc.own
+    cda = own.cd * own.front_area_m2
+    return OwnVehicleModel(
+        drag_area_m2=cda,
+        drag_area_sd_m2=0.03 * cda,
+        drag_area_known=True,
+        cr=own.cr0 * (1.0 + own.cr_speed_slope_spm * 80.0 / 3.6),
+        cr_sd=0.0003,
+        driveline_efficiency=own.driveline_efficiency,
+        driveline_efficiency_sd=0.01,
+    )
+
+
+def with_ambient_columns(path: Path, sc: Scenario) -> None:
+    """Add ``ambient_temperature_c`` / ``ambient_pressure_pa`` to a written CSV drive: the
+    scenario's air across its front at AMB's resolution, what the own bus's AMB gives
+    (``simulate.can``; a CSV log cannot be merged with a bus log's absolute time)."""
+    table = pd.read_csv(path, dtype=str, keep_default_na=False)
+    env = sc.environment
+    front = np.array([env.front_fraction(float(t)) for t in table["t_s"]])
+    temperature = env.temperature_c + front * env.front_temperature_change_c
+    pressure = env.pressure_pa + front * env.front_pressure_change_pa
+    table["ambient_temperature_c"] = np.round(temperature / AMB_TEMPERATURE_C) * AMB_TEMPERATURE_C
+    table["ambient_pressure_pa"] = np.round(pressure / AMB_PRESSURE_PA) * AMB_PRESSURE_PA
+    table.to_csv(path, index=False)
+
+
+def is_windy(sc: Scenario) -> bool:
+    """A windy drive: a mean head or tail wind of 3 m/s or more, or a front that changes it."""
+    env = sc.environment
+    return abs(env.wind_mean_mps) >= 3.0 or env.front_wind_change_mps != 0.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class OwnSensorRun:
+    """How the own sensor is used: the variants, the own model, ambient signals."""
+
+    variants: tuple[str, ...] = ("on",)
+    #: The own truck's vehicle file known (else the observer's Table 4.1 priors).
+    own_known: bool = True
+    #: Ambient temperature/pressure in the log (AMB).
+    ambient: bool = True
+
+
 def evaluate(
     drive_dir: Path,
     sc: Scenario,
@@ -293,17 +355,24 @@ def evaluate(
     settings: AnalysisSettings | None = None,
     rates_hz: dict[str, float] | None = None,
     drive_class: str = "classic",
+    own: OwnSensorRun = OwnSensorRun(),
 ) -> list[dict[str, Any]]:
-    """Rows: one per (method, truck segment) with errors and interval coverage."""
+    """Rows: one per (method, own-sensor variant, truck segment) with errors and coverage."""
     sim = simulate(sc, seed=seed)
     written = write_drive(sim, drive_dir / f"{sc.name}.csv")
+    if own.ambient:
+        with_ambient_columns(written.path, sc)
     truth = json.loads(Path(written.truth_json).read_text())["targets"]
     frame = read_drive([written.path])
     if rates_hz:
         frame = held_at_rates(frame, rates_hz)
+    base = settings or AnalysisSettings()
+    model = own_vehicle_model(sc) if own.own_known else base.own_sensor.model
     rows = []
-    for method in ("thesis", "robust"):
-        res = analyze_frame(frame, settings, estimator=get_estimator(method))
+    for method, variant in [(m, v) for m in ("thesis", "robust") for v in own.variants]:
+        suffix, enabled = OWN_VARIANTS[variant]
+        use = replace(base.own_sensor, enabled=enabled, model=model)
+        res = analyze_frame(frame, replace(base, own_sensor=use), estimator=get_estimator(method))
         doc = results_document(res, method=method).to_json()
         for tgt in doc["targets"]:
             tr = truth.get(str(tgt["target_id"]))
@@ -312,7 +381,8 @@ def evaluate(
             row: dict[str, Any] = {
                 "drive": sc.name,
                 "class": drive_class,
-                "method": method,
+                "method": method + suffix,
+                "windy": is_windy(sc),
                 "target": tgt["target_id"],
                 "mass_t": tr["mass_kg"] / 1000,
                 "coast_mode": tr["coast_mode"],
@@ -374,7 +444,7 @@ def table(rows: list[dict[str, Any]], by_class: bool) -> str:
     head += ["median time to first estimate s", "median time to trusted s"]
     lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     for group in groups:
-        for method in ("thesis", "robust"):
+        for method in dict.fromkeys(r["method"] for r in rows):
             rs = [r for r in scored if r["method"] == method and group in ("all", r["class"])]
             if not rs:
                 continue
@@ -388,6 +458,33 @@ def table(rows: list[dict[str, Any]], by_class: bool) -> str:
             cells += [_coverage(rs, key) for key, _, _ in QUANTITIES]
             cells.append(_fmt(float(np.median(first))) if first else "—")
             cells.append(_fmt(float(np.median(trusted))) if trusted else "—")
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def own_sensor_table(rows: list[dict[str, Any]]) -> str:
+    """Mass and C_air MAE without and with the own sensor on windy and calm drives (issue 22):
+    the segments both variants score."""
+    scored = [r for r in rows if r["has_downhill"]]
+    head = ["method", "wind", "segments", "mass MAE % without / with", "change",
+            "C_air MAE % without / with", "change"]  # fmt: skip
+    lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    off_suffix = OWN_VARIANTS["off"][0]
+    for method in ("thesis", "robust"):
+        off = method + off_suffix
+        key = {(r["drive"], r["target"]): r for r in scored if r["method"] == off}
+        for windy, label in ((True, "windy"), (False, "calm")):
+            pairs = [(key[(r["drive"], r["target"])], r) for r in scored
+                     if r["method"] == method and r["windy"] == windy
+                     and (r["drive"], r["target"]) in key]  # fmt: skip
+            if not pairs:
+                continue
+            cells = [method, label, str(len(pairs))]
+            for q in ("mass_kg_err", "c_air_err"):
+                without = _mae([p[0][q] for p in pairs])
+                with_own = _mae([p[1][q] for p in pairs])
+                cells.append(f"{_fmt(without)} / {_fmt(with_own)}")
+                cells.append(f"{100 * (with_own / without - 1):+.0f} %" if without else "—")
             lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -525,6 +622,22 @@ def _arguments() -> argparse.Namespace:
         choices=STUDY_GIVENS,
         help="information study: take this unknown away or hand it to the robust method",
     )
+    ap.add_argument(
+        "--own-sensor",
+        choices=("on", "off", "both"),
+        default="on",
+        help="the targets' estimate with the own truck's observations (on), without (off), or "
+        "both and the windy/calm comparison (docs/own_sensor.md)",
+    )
+    ap.add_argument(
+        "--own-model",
+        choices=("known", "priors"),
+        default="known",
+        help="the own truck's C_dA, c_r, η from its vehicle file (known) or Table 4.1 priors",
+    )
+    ap.add_argument(
+        "--no-ambient", action="store_true", help="no ambient temperature/pressure in the logs"
+    )
     args = ap.parse_args()
     if not {r.partition("=")[0] for r in args.rate} <= set(SENSOR_COLUMNS):
         ap.error(f"--rate: sensors are {', '.join(SENSOR_COLUMNS)}")
@@ -542,6 +655,11 @@ def main() -> None:
     cruise_rng = np.random.default_rng(7)  # its own draws: the drives stay the same otherwise
     cruise = tuple(float(x) / 3.6 for x in args.cruise.split(",")) if args.cruise else None
     drives = selected(varied_set(args.old), args.drives, args.classes)
+    own = OwnSensorRun(
+        variants=("on", "off") if args.own_sensor == "both" else (args.own_sensor,),
+        own_known=args.own_model == "known",
+        ambient=not args.no_ambient,
+    )
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -555,11 +673,15 @@ def main() -> None:
                     own_driver=replace(base.own_driver, set_speed_mps=v + 6.0 / 3.6),
                 )
             sc, drive_settings = given_variant(base, settings, givens)
-            rows.extend(evaluate(Path(tmp), sc, args.seed, drive_settings, rates_hz, drive_class))
+            rows.extend(
+                evaluate(Path(tmp), sc, args.seed, drive_settings, rates_hz, drive_class, own)
+            )
             print(f"  {sc.name} ({drive_class}) done ({time.perf_counter() - t0:.0f} s)",
                   flush=True)  # fmt: skip
     overall, classes, detail = table(rows, False), table(rows, True), per_drive(rows)
     print(overall, classes, sep="\n\n")
+    if len(own.variants) == 2:
+        print("\nOwn sensor, windy and calm drives:\n\n" + own_sensor_table(rows))
     if args.detail:
         print(detail)
     if args.warnings:

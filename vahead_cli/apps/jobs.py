@@ -18,7 +18,7 @@ import gzip
 import shutil
 import zlib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -129,6 +129,8 @@ def run_job(
     method_name(options.method)
     job.prepare(out_dir)
     settings = options.settings or AnalysisSettings()
+    if not options.own_sensor:
+        settings = replace(settings, own_sensor=replace(settings.own_sensor, enabled=False))
     vehicle = None
     if options.vehicle_file is not None:
         vehicle = load_vehicle_file(options.vehicle_file, settings.vehicle)

@@ -50,6 +50,9 @@ class JobOptions:
     report: bool = True
     #: Also write the figures as SVG (``--svg``).
     svg: bool = False
+    #: Use the own truck as a sensor where the log has its CAN signals (issue 22); False
+    #: with ``--no-own-sensor``.
+    own_sensor: bool = True
     #: Analysis settings; None = the defaults.
     settings: AnalysisSettings | None = None
 

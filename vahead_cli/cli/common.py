@@ -221,8 +221,8 @@ def job_options(
     """The options every job command shares, passed to the command as ``job`` (:class:`JobArgs`).
 
     ``--map``, ``--dbc``, ``--vehicle``, ``--method`` (and the deprecated ``--detector``),
-    ``--recover``, ``--out`` (default ``default_out``; required when None), ``--svg`` and
-    ``--no-report``.
+    ``--recover``, ``--out`` (default ``default_out``; required when None), ``--svg``,
+    ``--no-report`` and ``--no-own-sensor``.
     """
 
     def decorate(func: Callable[..., None]) -> Callable[..., None]:
@@ -237,6 +237,7 @@ def job_options(
                 progress=progress_enabled(),
                 report=not params.pop("no_report"),
                 svg=params.pop("svg"),
+                own_sensor=not params.pop("no_own_sensor"),
             )
             job = JobArgs(out_dir=params.pop("out_dir"), options=options)
             func(*args, job=job, **params)
@@ -268,6 +269,12 @@ def job_options(
                 click.option("--svg", is_flag=True, help="Also write the figures as SVG."),
                 click.option(
                     "--no-report", is_flag=True, help="Write results only: no figures or HTML."
+                ),
+                click.option(
+                    "--no-own-sensor",
+                    is_flag=True,
+                    help="Do not correct the targets' grade, wind and air density with the own "
+                    "truck's CAN signals (docs/own_sensor.md); to compare.",
                 ),
             )
         ):

@@ -11,6 +11,8 @@ EEC3   65247   00  50 Hz     nominal friction percent torque (SPN 514)
 CCVS1  65265   17  50 Hz     wheel-based vehicle speed (SPN 84), brake switch (597)
 EBC1   61441   0B  50 Hz     EBS brake switch (SPN 1121)
 CVW    65136   0B  1 Hz      gross combination vehicle weight (SPN 1760)
+AMB    65269   17  1 Hz      barometric pressure (SPN 108), ambient air temperature
+                             (SPN 171): the drive's air, across its front
 EC1    65251   00  0.2 Hz    reference torque (SPN 544) and the engine map points,
                              39 bytes as a TP BAM: TP.CM, then 6 TP.DT 50 ms apart
 =====  ======  ==  ========  =====================================================
@@ -58,6 +60,8 @@ CLUSTER_SA: Final = 0x17
 BRAKES_SA: Final = 0x0B
 #: Period of CVW [ns] (1 s) and of the EC1 broadcast [ns] (5 s, a common engine setting).
 CVW_PERIOD_NS: Final = 1_000_000_000
+#: Period of AMB [ns] (J1939-71: 1 s).
+AMB_PERIOD_NS: Final = 1_000_000_000
 EC1_PERIOD_NS: Final = 5_000_000_000
 #: Gap between BAM packets [ns] (J1939-21: 50–200 ms).
 BAM_GAP_NS: Final = 50_000_000
@@ -158,12 +162,27 @@ def own_can_frames(drive: SimulatedDrive) -> CanFrames:
             ),
         )
     )
+    parts.append(_amb(db, drive, end_ns))
     parts.extend(_ec1_bam(db, drive, ref, end_ns))
     times = np.concatenate([p[0] for p in parts])
     ids = np.concatenate([np.full(len(p[0]), p[1], dtype=np.uint32) for p in parts])
     data = np.concatenate([p[2] for p in parts])
     order = np.argsort(times, kind="stable")
     return CanFrames(t_ns=times[order], can_id=ids[order], data=data[order])
+
+
+def _amb(db: Any, drive: SimulatedDrive, end_ns: int) -> tuple[IntArray, int, ByteArray]:
+    """AMB frames every second: the scenario's ambient temperature and pressure, across its
+    front (0.03125 °C and 0.5 kPa resolution; the other temperatures "not available")."""
+    env = drive.scenario.environment
+    amb_t = np.arange(0, end_ns, AMB_PERIOD_NS, dtype=np.int64)
+    front = np.array([env.front_fraction(t / 1e9) for t in amb_t.tolist()], dtype=np.float64)
+    columns = {
+        "BarometricPressure": (env.pressure_pa + front * env.front_pressure_change_pa) / 1e3,
+        "AmbientAirTemperature": env.temperature_c + front * env.front_temperature_change_c,
+    }
+    message = db.get_message_by_name("AMB")
+    return amb_t, _frame_id(db, "AMB", CLUSTER_SA), _encode(message, columns, len(amb_t))
 
 
 def _ec1_bam(
