@@ -246,7 +246,7 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
         power = mass * p_per_m
         force = mass * f_per_m_80
         # (5.9) per unit mass: the lumped values alone, no nominal C_dA.
-        cg = critical_grade_pct(f_per_m_80, 1.0, cr_t, veh.g_mps2, c_air * HIGHWAY_SPEED_MPS**2)
+        cg = critical_grade_pct(f_per_m_80, 1.0, cr_t, veh.g_mps2, c_air * _highway_air2(track))
     out["mass_kg"], out["max_power_w"], out["max_force_n"] = mass, power, force
     out["critical_grade_pct_estimated"] = cg
     out["critical_grade_pct_measured"] = measured_critical_grade_pct(
@@ -431,6 +431,17 @@ def _air_speed_squared(speed_mps: FloatArray, air_speed_mps: FloatArray | None) 
         return np.asarray(speed_mps**2, dtype=np.float64)
     air = np.asarray(air_speed_mps, dtype=np.float64)
     return np.asarray(air * np.abs(air), dtype=np.float64)
+
+
+def _highway_air2(track: Track) -> float:
+    """v_air|v_air| [m²/s²] at 80 km/h: with the track's mean head wind where it has an air
+    speed (the critical grade in the wind the target drives in)."""
+    if track.air_speed_mps is None:
+        return HIGHWAY_SPEED_MPS**2
+    wind = track.air_speed_mps - track.speed_mps
+    finite = wind[np.isfinite(wind)]
+    air = HIGHWAY_SPEED_MPS + (float(np.mean(finite)) if finite.size else 0.0)
+    return air * abs(air)
 
 
 def _envelope_power(
