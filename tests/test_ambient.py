@@ -21,6 +21,7 @@ from vahead_cli.estimation.ambient import (
     narrowing,
     observe_drive,
     track_with_ambient,
+    wind_used,
 )
 from vahead_cli.estimation.own_sensor import OwnVehicleModel, air_density_kg_m3
 from vahead_cli.estimation.pipeline import analyze_frame
@@ -112,6 +113,9 @@ def test_air_speed_carries_a_known_head_wind(tmp_path: Path) -> None:
     ambient = observe_drive(frame, use)
     assert ambient is not None
     assert ambient.mean_wind_mps == pytest.approx(4.0, abs=1.0)
+    # With the Table 4.1 priors for the own truck the wind knows no more than its prior.
+    with_priors = observe_drive(frame, settings.own_sensor)
+    assert with_priors is not None and not wind_used(with_priors, settings.own_sensor)
     track = max(target_tracks(frame), key=lambda tr: tr.n)
     air = track_with_ambient(track, frame, ambient, use).air_speed_mps
     assert air is not None

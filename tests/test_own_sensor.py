@@ -5,8 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import can
-import cantools
 import numpy as np
 import pandas as pd
 import pytest
@@ -25,7 +23,7 @@ from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.physics import VehicleParams
 from vahead_cli.readers import read_drive
 from vahead_cli.simulate import simulate, write_drive
-from vahead_cli.simulate.can import dbc_path, own_can_frames
+from vahead_cli.simulate.can import write_can_blf
 from vahead_cli.simulate.scenario import scenario_from_dict
 from vahead_cli.simulate.simulation import SimulatedDrive
 
@@ -140,49 +138,6 @@ def test_head_wind_and_front_within_the_uncertainty(tmp_path: Path) -> None:
     assert air.rho_source == "prior"
 
 
-#: AMB (PGN 65269) every second, as trucks send it (J1939-71: 1 s).
-AMB_PERIOD_NS = 1_000_000_000
-
-
-def _write_bus_with_ambient(drive: SimulatedDrive, path: Path) -> None:
-    """The own J1939 bus (simulate/can.py) plus AMB frames carrying the simulator's air."""
-    env = drive.scenario.environment
-    db = cantools.database.load_file(str(dbc_path()))
-    amb = db.get_message_by_name("AMB")
-    frames = own_can_frames(drive)
-    messages = [
-        (int(t), int(i), bytes(d))
-        for t, i, d in zip(frames.t_ns.tolist(), frames.can_id.tolist(), frames.data, strict=True)
-    ]
-    for t_ns in range(0, round(drive.duration_s * 1e9), AMB_PERIOD_NS):
-        f = env.front_fraction(t_ns / 1e9)
-        payload = amb.encode(
-            {
-                "BarometricPressure": (env.pressure_pa + f * env.front_pressure_change_pa) / 1e3,
-                "CabInteriorTemperature": 20.0,
-                "AmbientAirTemperature": env.temperature_c + f * env.front_temperature_change_c,
-                "EngineAirInletTemperature": 20.0,
-                "RoadSurfaceTemperature": 5.0,
-            }
-        )
-        messages.append((t_ns, amb.frame_id, payload))
-    writer = can.BLFWriter(str(path))
-    start_s = drive.start_time_ns / 1e9
-    try:
-        for t_ns, can_id, payload in sorted(messages, key=lambda m: m[0]):
-            writer.on_message_received(
-                can.Message(
-                    timestamp=start_s + t_ns / 1e9,
-                    arbitration_id=can_id,
-                    is_extended_id=True,
-                    data=payload,
-                    channel=0,
-                )
-            )
-    finally:
-        writer.stop()
-
-
 def test_rho_from_temperature_and_pressure_on_the_j1939_bus(tmp_path: Path) -> None:
     env = {
         "front_time_s": 200.0,
@@ -196,7 +151,7 @@ def test_rho_from_temperature_and_pressure_on_the_j1939_bus(tmp_path: Path) -> N
     drive = simulate(scenario, seed=7)
     mcap = write_drive(drive, tmp_path / "drive.mcap").path
     bus = tmp_path / "bus.blf"
-    _write_bus_with_ambient(drive, bus)
+    write_can_blf(drive, bus)  # the own bus carries AMB at 1 Hz
     frame = read_drive([bus, mcap])
     assert frame.has("ambient_temperature_c") and frame.has("ambient_pressure_pa")
     signals = own_signals_from_frame(frame)

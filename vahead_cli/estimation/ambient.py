@@ -62,6 +62,11 @@ class OwnSensorUse:
     use_wind: bool = True
     #: ρ from the log's temperature/pressure in the mass from C_air.
     use_rho: bool = True
+    #: Largest 1σ [m/s] of the observer's head wind for it to be used: 2.5, the wind prior's
+    #: own 1σ (``OwnSensorSettings.wind_prior_sd_mps``). With the Table 4.1 priors for the own
+    #: truck the wind's 1σ is ≈ 3.3 m/s and its level off by −2.5 m/s (docs/own_sensor.md);
+    #: used, it made C_air worse on a calm drive (free1: −11/+9/−10 % → +19/+27/+27 %).
+    max_wind_sd_mps: float = 2.5
     #: Lower bound of ρ's relative 95 % half-width in the mass interval [-]: 0.01, a
     #: temperature sensor's ±1.5 K and the 0.5 kPa pressure resolution of J1939 AMB.
     rho_min_rel_halfwidth: float = 0.01
@@ -144,13 +149,20 @@ def track_with_ambient(
         correction, _ = ambient.observed.grade.at(at_m)
         # Outside the observed road (the own truck never got there) the map grade stands.
         changes["grade_pct"] = track.grade_pct + np.nan_to_num(correction, nan=0.0)
-    if use.use_wind and np.isfinite(ambient.mean_wind_mps):
+    if wind_used(ambient, use):
         changes["air_speed_mps"] = track.speed_mps + ambient.mean_wind_mps
     if not changes:
         return track
     grade = changes.get("grade_pct", track.grade_pct)
     valid = track.valid & np.isfinite(np.asarray(grade, dtype=np.float64))
     return replace(track, valid=valid, **changes)  # type: ignore[arg-type]
+
+
+def wind_used(ambient: DriveAmbient, use: OwnSensorUse) -> bool:
+    """Whether the drive's mean head wind goes into the air term: known, and its 1σ below
+    ``use.max_wind_sd_mps`` (it knows more than the prior)."""
+    sd = ambient.mean_wind_sd_mps
+    return use.use_wind and bool(np.isfinite(ambient.mean_wind_mps)) and sd < use.max_wind_sd_mps
 
 
 def rho_for_track(track: Track, ambient: DriveAmbient) -> tuple[float, float] | None:
@@ -190,6 +202,22 @@ def narrowing(ambient: DriveAmbient) -> OwnSensorNarrowing:
     )
 
 
+def applied_record(
+    ambient: DriveAmbient, use: OwnSensorUse, rho: tuple[float, float] | None
+) -> dict[str, object]:
+    """What the own sensor gave a target (results.json ``own_sensor``): whether the grade was
+    corrected, the head wind in its air term [m/s] with its 1σ, and ρ [kg/m³] with its 1σ
+    (null where not used)."""
+    wind = wind_used(ambient, use)
+    return {
+        "grade_corrected": use.use_grade,
+        "head_wind_mps": ambient.mean_wind_mps if wind else None,
+        "head_wind_sd_mps": ambient.mean_wind_sd_mps if wind else None,
+        "rho_kg_m3": rho[0] if rho is not None else None,
+        "rho_sd_kg_m3": rho[1] if rho is not None else None,
+    }
+
+
 def unavailable_warning() -> dict[str, str]:
     """The target warning of a drive without the own CAN signals (results.json)."""
     return {
@@ -205,10 +233,12 @@ __all__ = [
     "DriveAmbient",
     "OwnSensorNarrowing",
     "OwnSensorUse",
+    "applied_record",
     "narrowing",
     "observe_drive",
     "rho_for_track",
     "rho_range_kg_m3",
     "track_with_ambient",
     "unavailable_warning",
+    "wind_used",
 ]

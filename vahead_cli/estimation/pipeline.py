@@ -14,6 +14,7 @@ from dataclasses import replace
 
 from vahead_cli.estimation.ambient import (
     DriveAmbient,
+    applied_record,
     observe_drive,
     rho_for_track,
     rho_range_kg_m3,
@@ -84,7 +85,8 @@ def _estimate_with_ambient(
             ),
         )
     result = estimate(track_with_ambient(track, frame, ambient, use), track_settings)
-    return replace(result, track=track)
+    record = applied_record(ambient, use, rho)
+    return replace(result, track=track, summary=result.summary | {"own_sensor": record})
 
 
 def _with_warning(result: TrackResult, warning: dict[str, str]) -> TrackResult:
