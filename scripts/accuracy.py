@@ -21,8 +21,9 @@ physics the signals cannot reveal taken away or handed to the robust method (``n
 
 ``--own-sensor both`` runs every drive with and without the own truck as a sensor (issue 22,
 docs/own_sensor.md) and prints mass and C_air MAE on windy and calm drives; the logs carry the
-own truck's CAN and, unless ``--no-ambient``, AMB's temperature and pressure; the own truck's
-vehicle file is known unless ``--own-model priors``.
+own truck's CAN and, with ``--ambient``, AMB's temperature and pressure; with ``--own-model
+known`` the own truck's vehicle file is known (else the Table 4.1 priors, as ``vahead
+analyze`` runs).
 """
 
 from __future__ import annotations
@@ -342,10 +343,11 @@ class OwnSensorRun:
     """How the own sensor is used: the variants, the own model, ambient signals."""
 
     variants: tuple[str, ...] = ("on",)
-    #: The own truck's vehicle file known (else the observer's Table 4.1 priors).
-    own_known: bool = True
-    #: Ambient temperature/pressure in the log (AMB).
-    ambient: bool = True
+    #: The own truck's vehicle file known (else the observer's Table 4.1 priors, as
+    #: ``vahead analyze`` runs).
+    own_known: bool = False
+    #: Ambient temperature/pressure in the log (AMB; the simulator's CSV has none).
+    ambient: bool = False
 
 
 def evaluate(
@@ -632,11 +634,14 @@ def _arguments() -> argparse.Namespace:
     ap.add_argument(
         "--own-model",
         choices=("known", "priors"),
-        default="known",
-        help="the own truck's C_dA, c_r, η from its vehicle file (known) or Table 4.1 priors",
+        default="priors",
+        help="the own truck's C_dA, c_r, η from its vehicle file (known) or Table 4.1 priors "
+        "(what vahead analyze uses)",
     )
     ap.add_argument(
-        "--no-ambient", action="store_true", help="no ambient temperature/pressure in the logs"
+        "--ambient",
+        action="store_true",
+        help="the logs carry the ambient temperature/pressure (the own bus's AMB)",
     )
     args = ap.parse_args()
     if not {r.partition("=")[0] for r in args.rate} <= set(SENSOR_COLUMNS):
@@ -658,7 +663,7 @@ def main() -> None:
     own = OwnSensorRun(
         variants=("on", "off") if args.own_sensor == "both" else (args.own_sensor,),
         own_known=args.own_model == "known",
-        ambient=not args.no_ambient,
+        ambient=args.ambient,
     )
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []

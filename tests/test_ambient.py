@@ -23,7 +23,7 @@ from vahead_cli.estimation.ambient import (
     track_with_ambient,
     wind_used,
 )
-from vahead_cli.estimation.own_sensor import OwnVehicleModel, air_density_kg_m3
+from vahead_cli.estimation.own_sensor import air_density_kg_m3
 from vahead_cli.estimation.pipeline import analyze_frame
 from vahead_cli.estimation.robust import estimate_track_robust
 from vahead_cli.estimation.types import AnalysisSettings
@@ -49,26 +49,16 @@ def _write(tmp_path: Path, changes: dict[str, Any], seed: int, ambient: bool) ->
     scenario = scenario_from_dict({**BASE, **changes}, where="test")
     written = write_drive(simulate(scenario, seed=seed), tmp_path / "drive.csv")
     if ambient:
-        table = pd.read_csv(written.path, dtype=str, keep_default_na=False)
-        table["ambient_temperature_c"] = scenario.environment.temperature_c
-        table["ambient_pressure_pa"] = scenario.environment.pressure_pa
-        table.to_csv(written.path, index=False)
+        _accuracy_script().with_ambient_columns(written.path, scenario)
     return scenario, written.path
 
 
-def _known_own(scenario: Scenario) -> OwnVehicleModel:
-    """The own truck's vehicle file (C_dA, c_r at 80 km/h, η)."""
-    own = scenario.own
-    cda = own.cd * own.front_area_m2
-    return OwnVehicleModel(
-        drag_area_m2=cda,
-        drag_area_sd_m2=0.03 * cda,
-        drag_area_known=True,
-        cr=own.cr0 * (1.0 + own.cr_speed_slope_spm * 80.0 / 3.6),
-        cr_sd=0.0003,
-        driveline_efficiency=own.driveline_efficiency,
-        driveline_efficiency_sd=0.01,
-    )
+def _accuracy_script() -> Any:
+    """scripts/accuracy.py: the own truck's vehicle file and the AMB columns of its drives."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    import accuracy
+
+    return accuracy
 
 
 def _smooth(t_s: np.ndarray, x: np.ndarray, window_s: float) -> np.ndarray:
@@ -109,7 +99,7 @@ def test_air_speed_carries_a_known_head_wind(tmp_path: Path) -> None:
     scenario, path = _write(tmp_path, {"environment": env}, seed=5, ambient=True)
     frame = read_drive([path])
     settings = AnalysisSettings()
-    use = replace(settings.own_sensor, model=_known_own(scenario))
+    use = replace(settings.own_sensor, model=_accuracy_script().own_vehicle_model(scenario))
     ambient = observe_drive(frame, use)
     assert ambient is not None
     assert ambient.mean_wind_mps == pytest.approx(4.0, abs=1.0)
