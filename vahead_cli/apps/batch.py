@@ -562,6 +562,8 @@ def _options_key(options: BatchOptions) -> dict[str, Any]:
         "report": job.report,
         "truth_beside": options.truth_beside,
         "recover": job.recover,
+        # only when off: the manifests of batches from before the own sensor stay resumable
+        **({} if job.own_sensor else {"own_sensor": False}),
     }
 
 
