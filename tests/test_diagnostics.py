@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from synth import SynthTruck, make_frame
+from vahead_cli.estimation.ambient import OWN_SENSOR_UNAVAILABLE
 from vahead_cli.estimation.diagnostics import (
     CoastEvidence,
     DiagnosticSettings,
@@ -135,7 +136,8 @@ def test_results_json_carries_the_warnings_of_the_robust_method_only(tmp_path: P
     write_run(tmp_path / "t", analyze_frame(frame, SETTINGS), method="thesis")
     (target,) = read_results(tmp_path / "r" / "results.json").targets
     assert target.warnings is not None
-    assert {w.code for w in target.warnings} <= CODES
+    # the diagnostics' codes, and the pipeline's note that the synthetic log has no own CAN
+    assert {w.code for w in target.warnings} <= CODES | {OWN_SENSOR_UNAVAILABLE}
     assert "few_coasts" in {w.code for w in target.warnings}
     assert all(w.message.endswith(".") for w in target.warnings)
     raw = json.loads((tmp_path / "t" / "results.json").read_text())

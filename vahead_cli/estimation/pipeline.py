@@ -5,7 +5,7 @@ method (:data:`~vahead_cli.estimation.methods.METHODS`, default the thesis metho
 each track on its own. Where the log has the own truck's CAN signals, the own-vehicle
 observer's grade correction, wind and ρ go into each track and its settings first
 (:mod:`~vahead_cli.estimation.ambient`); a drive without them says so in every target's
-warnings.
+warnings (of the methods that give warnings: the robust one).
 """
 
 from __future__ import annotations
@@ -90,10 +90,12 @@ def _estimate_with_ambient(
 
 
 def _with_warning(result: TrackResult, warning: dict[str, str]) -> TrackResult:
-    """The result with ``warning`` appended to its summary's warnings."""
+    """The result with ``warning`` appended to its summary's warnings, where the method gives
+    warnings at all (the robust method; the others' results.json has none)."""
     existing = result.summary.get("warnings")
-    warnings = list(existing) if isinstance(existing, list) else []
-    return replace(result, summary=result.summary | {"warnings": [*warnings, warning]})
+    if not isinstance(existing, list):
+        return result
+    return replace(result, summary=result.summary | {"warnings": [*existing, warning]})
 
 
 def analyze_own(
