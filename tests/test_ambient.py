@@ -173,3 +173,19 @@ def test_cli_no_own_sensor(tmp_path: Path) -> None:
         codes[bool(flag)] = [w["code"] for t in doc["targets"] for w in (t.get("warnings") or [])]
     assert OWN_SENSOR_UNAVAILABLE in codes[False]
     assert OWN_SENSOR_UNAVAILABLE not in codes[True]
+
+
+def test_cli_own_vehicle_file_missing_is_one_line(tmp_path: Path) -> None:
+    """``--own-vehicle FILE`` names the own truck's vehicle file; a missing one exits 2 with
+    one line naming it."""
+    log = Path(__file__).resolve().parents[1] / "sample_logs" / "short_json.mcap"
+    missing = tmp_path / "own.toml"
+    args = ["analyze", str(log), "--own-vehicle", str(missing), "--out", str(tmp_path / "o")]
+    res = subprocess.run(
+        [sys.executable, "-m", "vahead_cli.cli.main", *args],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert res.returncode == 2
+    assert res.stderr.strip().count("\n") == 0 and str(missing) in res.stderr

@@ -564,6 +564,7 @@ def _options_key(options: BatchOptions) -> dict[str, Any]:
         "recover": job.recover,
         # only when off: the manifests of batches from before the own sensor stay resumable
         **({} if job.own_sensor else {"own_sensor": False}),
+        **({"own_vehicle_sha256": _sha256(job.own_vehicle_file)} if job.own_vehicle_file else {}),
     }
 
 

@@ -29,6 +29,7 @@ from vahead_cli.apps.options import DEFAULT_OPTIONS, JobOptions, detector_of, me
 from vahead_cli.apps.vehicle import with_vehicle
 from vahead_cli.errors import InputFileError, OutputError
 from vahead_cli.estimation.methods import get_estimator
+from vahead_cli.estimation.own_sensor import own_model_from_params
 from vahead_cli.estimation.pipeline import analyze_frame
 from vahead_cli.estimation.types import AnalysisSettings, DriveResult, TrackEstimator
 from vahead_cli.frame.drive import DriveFrame
@@ -131,6 +132,10 @@ def run_job(
     settings = options.settings or AnalysisSettings()
     if not options.own_sensor:
         settings = replace(settings, own_sensor=replace(settings.own_sensor, enabled=False))
+    if options.own_vehicle_file is not None:
+        own = load_vehicle_file(options.own_vehicle_file)
+        model = own_model_from_params(own.params, own.given)
+        settings = replace(settings, own_sensor=replace(settings.own_sensor, model=model))
     vehicle = None
     if options.vehicle_file is not None:
         vehicle = load_vehicle_file(options.vehicle_file, settings.vehicle)

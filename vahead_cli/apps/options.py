@@ -53,6 +53,9 @@ class JobOptions:
     #: Use the own truck as a sensor where the log has its CAN signals (issue 22); False
     #: with ``--no-own-sensor``.
     own_sensor: bool = True
+    #: The own truck's vehicle file for the own sensor (``--own-vehicle``: its C_d, A, c_r,
+    #: η); None = the observer's Table 4.1 priors.
+    own_vehicle_file: Path | None = None
     #: Analysis settings; None = the defaults.
     settings: AnalysisSettings | None = None
 

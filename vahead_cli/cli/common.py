@@ -222,7 +222,7 @@ def job_options(
 
     ``--map``, ``--dbc``, ``--vehicle``, ``--method`` (and the deprecated ``--detector``),
     ``--recover``, ``--out`` (default ``default_out``; required when None), ``--svg``,
-    ``--no-report`` and ``--no-own-sensor``.
+    ``--no-report``, ``--own-vehicle`` and ``--no-own-sensor``.
     """
 
     def decorate(func: Callable[..., None]) -> Callable[..., None]:
@@ -238,6 +238,7 @@ def job_options(
                 report=not params.pop("no_report"),
                 svg=params.pop("svg"),
                 own_sensor=not params.pop("no_own_sensor"),
+                own_vehicle_file=params.pop("own_vehicle_file"),
             )
             job = JobArgs(out_dir=params.pop("out_dir"), options=options)
             func(*args, job=job, **params)
@@ -269,6 +270,13 @@ def job_options(
                 click.option("--svg", is_flag=True, help="Also write the figures as SVG."),
                 click.option(
                     "--no-report", is_flag=True, help="Write results only: no figures or HTML."
+                ),
+                file_option(
+                    "--own-vehicle",
+                    "own_vehicle_file",
+                    "The own truck's vehicle file (TOML, docs/validation.md: cd, front_area_m2, "
+                    "cr_light, driveline_efficiency) for the own sensor (docs/own_sensor.md); "
+                    "without it the own truck's wind estimate is not used.",
                 ),
                 click.option(
                     "--no-own-sensor",
