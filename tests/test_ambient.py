@@ -78,7 +78,7 @@ def test_corrected_grade_at_the_target_follows_a_map_bias(tmp_path: Path) -> Non
     assert ambient is not None
     track = max(target_tracks(frame), key=lambda tr: tr.n)
     corrected = track_with_ambient(track, frame, ambient, use)
-    assert corrected.air_speed_mps is not None
+    assert corrected.air_speed_mps is None  # the own truck's priors: its wind is not used
     true_grade = np.interp(track.t_s, truth["t_s"], truth["target_grade_pct"])
     ok = np.isfinite(track.grade_pct) & np.isfinite(corrected.grade_pct)
     t = track.t_s[ok]
