@@ -18,6 +18,7 @@ import pytest
 from vahead_cli.estimation.ambient import (
     OWN_SENSOR_UNAVAILABLE,
     OwnSensorUse,
+    grade_used,
     narrowing,
     observe_drive,
     track_with_ambient,
@@ -70,15 +71,20 @@ def _smooth(t_s: np.ndarray, x: np.ndarray, window_s: float) -> np.ndarray:
 def test_corrected_grade_at_the_target_follows_a_map_bias(tmp_path: Path) -> None:
     """A navigation map off by 0.3 % over 3 km: the corrected grade at the target's position
     is closer to the true grade there (smoothed over 1000 m, drive means removed)."""
-    _, path = _write(tmp_path, {"sensors": {"map_bias_pct": 0.3}}, seed=3, ambient=False)
+    scenario, path = _write(tmp_path, {"sensors": {"map_bias_pct": 0.3}}, seed=3, ambient=False)
     frame = read_drive([path])
     truth = pd.read_csv(path.with_name("drive.truth.csv"))
-    use = OwnSensorUse()
+    use = OwnSensorUse(model=_accuracy_script().own_vehicle_model(scenario))
     ambient = observe_drive(frame, use)
     assert ambient is not None
     track = max(target_tracks(frame), key=lambda tr: tr.n)
     corrected = track_with_ambient(track, frame, ambient, use)
-    assert corrected.air_speed_mps is None  # the own truck's priors: its wind is not used
+    # without the own truck's vehicle data neither the grade nor the wind is corrected
+    priors = OwnSensorUse()
+    assert not grade_used(priors)
+    observed = observe_drive(frame, priors)
+    assert observed is not None
+    assert track_with_ambient(track, frame, observed, priors) is track
     true_grade = np.interp(track.t_s, truth["t_s"], truth["target_grade_pct"])
     ok = np.isfinite(track.grade_pct) & np.isfinite(corrected.grade_pct)
     t = track.t_s[ok]

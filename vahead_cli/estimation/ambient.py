@@ -58,6 +58,13 @@ class OwnSensorUse:
     observer: OwnSensorSettings = field(default_factory=OwnSensorSettings)
     #: Corrected grade at the target's position (the map's errors along the road).
     use_grade: bool = True
+    #: Correct the grade only with the own truck's vehicle data (``model.drag_area_known``,
+    #: ``--own-vehicle``). With the Table 4.1 priors the own η and C_dA errors put errors ∝ F
+    #: and ∝ v² into the correction along the road (a climb's force), which the drive-mean
+    #: removal does not take out: measured, `vahead regress sample_logs` mass error 12.7 →
+    #: 27.0 % (thesis_route), 0.1 → 9.6 % (truck_b), truck_c's mass lost; on the varied set
+    #: the robust method's calm drives C_air MAE 25.8 → 27.6 % (docs/accuracy.md).
+    grade_needs_own_vehicle: bool = True
     #: Air speed = target speed + the drive's mean head wind in the air term.
     use_wind: bool = True
     #: ρ from the log's temperature/pressure in the mass from C_air.
@@ -144,7 +151,7 @@ def track_with_ambient(
     """The track with the corrected grade at the target's position and its air speed."""
     changes: dict[str, object] = {}
     lo, hi = track.start, track.stop
-    if use.use_grade:
+    if grade_used(use):
         at_m = ambient.distance_m[lo:hi] + frame.column("target_range_m")[lo:hi]
         correction, _ = ambient.observed.grade.at(at_m)
         # Outside the observed road (the own truck never got there) the map grade stands.
@@ -156,6 +163,12 @@ def track_with_ambient(
     grade = changes.get("grade_pct", track.grade_pct)
     valid = track.valid & np.isfinite(np.asarray(grade, dtype=np.float64))
     return replace(track, valid=valid, **changes)  # type: ignore[arg-type]
+
+
+def grade_used(use: OwnSensorUse) -> bool:
+    """Whether the target's grade is corrected: asked for, and the own truck's vehicle data
+    given where ``use.grade_needs_own_vehicle``."""
+    return use.use_grade and (use.model.drag_area_known or not use.grade_needs_own_vehicle)
 
 
 def wind_used(ambient: DriveAmbient, use: OwnSensorUse) -> bool:
@@ -210,7 +223,7 @@ def applied_record(
     (null where not used)."""
     wind = wind_used(ambient, use)
     return {
-        "grade_corrected": use.use_grade,
+        "grade_corrected": grade_used(use),
         "head_wind_mps": ambient.mean_wind_mps if wind else None,
         "head_wind_sd_mps": ambient.mean_wind_sd_mps if wind else None,
         "rho_kg_m3": rho[0] if rho is not None else None,
@@ -234,6 +247,7 @@ __all__ = [
     "OwnSensorNarrowing",
     "OwnSensorUse",
     "applied_record",
+    "grade_used",
     "narrowing",
     "observe_drive",
     "rho_for_track",
