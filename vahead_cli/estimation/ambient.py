@@ -172,10 +172,15 @@ def grade_used(use: OwnSensorUse) -> bool:
 
 
 def wind_used(ambient: DriveAmbient, use: OwnSensorUse) -> bool:
-    """Whether the drive's mean head wind goes into the air term: known, and its 1σ below
-    ``use.max_wind_sd_mps`` (it knows more than the prior)."""
+    """Whether the drive's mean head wind goes into the air term: known, with ρ from the log's
+    temperature and pressure, and its 1σ below ``use.max_wind_sd_mps``.
+
+    ρ and the wind are one air term (docs/own_sensor.md): with the prior ρ (1.125, Table 4.1)
+    against a true 1.23 the air speed comes out 4.5 % high, +1.2 m/s (sample_logs
+    thesis_route: +2.4 against a true 1.0 m/s; its masses +24 … −8 % became +35 … +66 %)."""
     sd = ambient.mean_wind_sd_mps
-    return use.use_wind and bool(np.isfinite(ambient.mean_wind_mps)) and sd < use.max_wind_sd_mps
+    known = bool(np.isfinite(ambient.mean_wind_mps)) and ambient.rho_kg_m3 is not None
+    return use.use_wind and known and sd < use.max_wind_sd_mps
 
 
 def rho_for_track(track: Track, ambient: DriveAmbient) -> tuple[float, float] | None:
