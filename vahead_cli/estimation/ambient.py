@@ -16,8 +16,10 @@ count a wind change twice (in the grade correction and in the wind), so the targ
   the residual the grade correction leaves out,
 - ρ for the mass from C_air when the log has temperature and pressure.
 
-The estimators stay unaware of the observer: they get a :class:`~vahead_cli.frame.normalise.
-Track` with the corrected grade and ``air_speed_mps``, and settings with ρ.
+The grade is corrected only with the own truck's vehicle data, the wind only with ρ from the
+log as well (:class:`OwnSensorUse`, with the measurements behind both gates). The estimators
+stay unaware of the observer: they get a track (:class:`~vahead_cli.frame.normalise.Track`)
+with the corrected grade and ``air_speed_mps``, and settings with ρ.
 """
 
 from __future__ import annotations
