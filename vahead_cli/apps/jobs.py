@@ -18,7 +18,7 @@ import gzip
 import shutil
 import zlib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -30,6 +30,7 @@ from vahead_cli.apps.vehicle import with_vehicle
 from vahead_cli.errors import InputFileError, OutputError
 from vahead_cli.estimation.methods import get_estimator
 from vahead_cli.estimation.names import method_name
+from vahead_cli.estimation.own_sensor import own_model_from_params
 from vahead_cli.estimation.pipeline import analyze_frame
 from vahead_cli.estimation.types import AnalysisSettings, DriveResult, TrackEstimator
 from vahead_cli.frame.drive import DriveFrame
@@ -136,6 +137,12 @@ def run_job(
     method_name(options.method)
     job.prepare(out_dir)
     settings = options.settings or AnalysisSettings()
+    if not options.own_sensor:
+        settings = replace(settings, own_sensor=replace(settings.own_sensor, enabled=False))
+    if options.own_vehicle_file is not None:
+        own = load_vehicle_file(options.own_vehicle_file)
+        model = own_model_from_params(own.params, own.given)
+        settings = replace(settings, own_sensor=replace(settings.own_sensor, model=model))
     vehicle = None
     if options.vehicle_file is not None:
         vehicle = load_vehicle_file(options.vehicle_file, settings.vehicle)

@@ -222,8 +222,8 @@ def job_options(
     """The options every job command shares, passed to the command as ``job`` (:class:`JobArgs`).
 
     ``--map``, ``--dbc``, ``--vehicle``, ``--method`` (and the deprecated ``--detector``),
-    ``--recover``, ``--out`` (default ``default_out``; required when None), ``--svg`` and
-    ``--no-report``.
+    ``--recover``, ``--out`` (default ``default_out``; required when None), ``--svg``,
+    ``--no-report``, ``--own-vehicle`` and ``--no-own-sensor``.
     """
 
     def decorate(func: Callable[..., None]) -> Callable[..., None]:
@@ -238,6 +238,8 @@ def job_options(
                 progress=progress_enabled(),
                 report=not params.pop("no_report"),
                 svg=params.pop("svg"),
+                own_sensor=not params.pop("no_own_sensor"),
+                own_vehicle_file=params.pop("own_vehicle_file"),
             )
             job = JobArgs(out_dir=params.pop("out_dir"), options=options)
             func(*args, job=job, **params)
@@ -269,6 +271,19 @@ def job_options(
                 click.option("--svg", is_flag=True, help="Also write the figures as SVG."),
                 click.option(
                     "--no-report", is_flag=True, help="Write results only: no figures or HTML."
+                ),
+                file_option(
+                    "--own-vehicle",
+                    "own_vehicle_file",
+                    "The own truck's vehicle file (TOML, docs/validation.md: cd, front_area_m2, "
+                    "cr_light, driveline_efficiency) for the own sensor (docs/own_sensor.md); "
+                    "without it the own truck's wind estimate is not used.",
+                ),
+                click.option(
+                    "--no-own-sensor",
+                    is_flag=True,
+                    help="Do not correct the targets' grade, wind and air density with the own "
+                    "truck's CAN signals (docs/own_sensor.md); to compare.",
                 ),
             )
         ):

@@ -118,24 +118,28 @@ def fit_road_load(
     settings: RobustSettings,
     sample_time_s: float,
     weights: FloatArray | None = None,
+    air_speed_mps: FloatArray | None = None,
 ) -> RoadLoadFit | None:
     """Bayesian least squares of (C_air, c_r, δ) on coasting samples; None without data.
 
     The prior on C_air is flat; c_r and δ have the priors of ``settings``. The noise variance
     comes from the residuals, and samples within ``noise_correlation_s`` count as one.
     ``weights`` (0…1 per sample, default 1) scale each sample's information: a sample of
-    weight w counts as w of an observation (the soft coast membership of its interval).
+    weight w counts as w of an observation (the soft coast membership of its interval). The
+    air term is C_air v_air|v_air| with ``air_speed_mps`` (None: the ground speed).
     """
     v = np.asarray(speed_mps, dtype=np.float64)
     a = np.asarray(accel_mps2, dtype=np.float64)
     w = np.ones(v.size) if weights is None else np.asarray(weights, dtype=np.float64)
     sin_a, cos_a = sin_cos_grade(np.asarray(grade_pct, dtype=np.float64))
-    ok = np.isfinite(v) & np.isfinite(a) & np.isfinite(sin_a) & np.isfinite(w) & (w > 0)
+    air2 = _air_speed_squared(v, air_speed_mps)
+    ok = np.isfinite(v) & np.isfinite(a) & np.isfinite(sin_a) & np.isfinite(air2)
+    ok &= np.isfinite(w) & (w > 0)
     if ok.sum() < 10:
         return None
-    v, a, sin_a, cos_a, w = v[ok], a[ok], sin_a[ok], cos_a[ok], w[ok]
+    a, sin_a, cos_a, air2, w = a[ok], sin_a[ok], cos_a[ok], air2[ok], w[ok]
     y = a + g_mps2 * sin_a
-    x = np.column_stack([-(v**2), -g_mps2 * cos_a, -a])
+    x = np.column_stack([-air2, -g_mps2 * cos_a, -a])
     prior_mean = np.array([0.0, settings.cr_prior, settings.inertia_prior])
     prior_prec = np.diag([0.0, 1 / settings.cr_prior_sd**2, 1 / settings.inertia_prior_sd**2])
     n_corr = max(settings.noise_correlation_s / sample_time_s, 1.0)
@@ -269,7 +273,7 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
         power = mass * p_per_m
         force = mass * f_per_m_80
         # (5.9) per unit mass: the lumped values alone, no nominal C_dA.
-        cg = critical_grade_pct(f_per_m_80, 1.0, cr_t, veh.g_mps2, c_air * HIGHWAY_SPEED_MPS**2)
+        cg = critical_grade_pct(f_per_m_80, 1.0, cr_t, veh.g_mps2, c_air * _highway_air2(track))
     out["mass_kg"], out["max_power_w"], out["max_force_n"] = mass, power, force
     out["critical_grade_pct_estimated"] = cg
     out["critical_grade_pct_measured"] = measured_critical_grade_pct(
@@ -363,7 +367,10 @@ def _road_load_fits(
             continue
         idx = np.concatenate([np.arange(cands[j].lo, cands[j].fit_hi) for j in used])
         sample_w = np.concatenate([np.full(cands[j].fit_hi - cands[j].lo, weight[j]) for j in used])
-        fit = fit_road_load(v[idx], a[idx], g[idx], g_mps2, rs, dt, weights=sample_w)
+        air = None if track.air_speed_mps is None else track.air_speed_mps[idx]
+        fit = fit_road_load(
+            v[idx], a[idx], g[idx], g_mps2, rs, dt, weights=sample_w, air_speed_mps=air
+        )
         # A fit is an estimate only if its 95 % interval excludes a C_air of 0: one that does
         # not says nothing about the mass (a C_air of 1e-7 1/m, i.e. 50 000 t, was reported
         # on a 5 Hz radar, docs/accuracy.md).
@@ -479,12 +486,32 @@ def _full_power(
     rs, g0 = settings.robust, settings.vehicle.g_mps2
     v, a = track.speed_mps, track.accel_mps2
     sin_a, cos_a = sin_cos_grade(track.grade_pct)
-    f_per_m = a * (1 + fit.inertia) + g0 * sin_a + g0 * fit.cr * cos_a + fit.c_air_per_m * v**2
+    air2 = _air_speed_squared(v, track.air_speed_mps)
+    f_per_m = a * (1 + fit.inertia) + g0 * sin_a + g0 * fit.cr * cos_a + fit.c_air_per_m * air2
     p = f_per_m * v
     enabled = full_power_enabled(
         v, track.grade_pct, track.valid, rs.full_power_min_grade_pct, rs.full_power_min_speed_mps
     ) & np.isfinite(p)
     return p, enabled
+
+
+def _air_speed_squared(speed_mps: FloatArray, air_speed_mps: FloatArray | None) -> FloatArray:
+    """v_air|v_air| [m²/s²] of the air term: the ground speed's v² without an air speed."""
+    if air_speed_mps is None:
+        return np.asarray(speed_mps**2, dtype=np.float64)
+    air = np.asarray(air_speed_mps, dtype=np.float64)
+    return np.asarray(air * np.abs(air), dtype=np.float64)
+
+
+def _highway_air2(track: Track) -> float:
+    """v_air|v_air| [m²/s²] at 80 km/h: with the track's mean head wind where it has an air
+    speed (the critical grade in the wind the target drives in)."""
+    if track.air_speed_mps is None:
+        return HIGHWAY_SPEED_MPS**2
+    wind = track.air_speed_mps - track.speed_mps
+    finite = wind[np.isfinite(wind)]
+    air = HIGHWAY_SPEED_MPS + (float(np.mean(finite)) if finite.size else 0.0)
+    return air * abs(air)
 
 
 def _envelope_power(
