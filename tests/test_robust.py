@@ -319,7 +319,9 @@ def test_a_refit_without_full_power_keeps_the_last_p_per_m(
     frame, _ = make_frame(BASE, duration_s=1800.0)
     res = _robust(frame)
     s = res.samples
-    assert len(calls) > 1 and np.isfinite(s["max_power_w"][calls[0] :]).all()
+    # P/m is known from the first fit's full power on, once the truck has lost speed on a climb
+    shown = max(calls[0], robust.full_power_evidence_index(res.track, SETTINGS.robust))
+    assert len(calls) > 1 and np.isfinite(s["max_power_w"][shown:]).all()
     first_mass = s["mass_kg"][calls[0]]
     assert res.final("mass_kg") != pytest.approx(first_mass, rel=1e-6)  # the mass did move
     assert res.final("max_power_w") == pytest.approx(
@@ -348,3 +350,39 @@ def test_sustained_power_is_the_least_p_of_the_last_run(
         window = slice(max(i - min_run + 1, 0), i + 1)
         full = i + 1 >= min_run and enabled[window].all()
         assert got[i] == (p[window].min() if full else -np.inf)
+
+
+def test_a_truck_that_never_reaches_full_power_has_no_power_estimate() -> None:
+    """A 600 kW truck holds its set speed on every climb of the synthetic road (it needs
+    ≈ 290 kW on the 5 % climbs): the highest specific power in the log is its cruise power,
+    half of P/m. That is no estimate of P/m or of the critical grade — unknown, with a
+    warning — while the coasts still give the mass (issue 18, gear0's −3.6 pp segment)."""
+    strong = replace(BASE, full_load_power_w=600_000.0, max_force_n=60_000.0)
+    frame, truth = make_frame(strong, duration_s=1800.0)
+    assert not (truth["state"] == 2).any()
+    res = _robust(frame)
+    assert np.isfinite(res.final("mass_kg"))
+    assert np.isnan(res.final("max_power_w"))
+    assert np.isnan(res.final("critical_grade_pct_estimated"))
+    assert res.summary["power_per_mass_max_w_kg"] is None
+    assert "critical_grade_pct" not in res.summary["intervals"]
+    assert "no_full_power" in [w["code"] for w in res.summary["warnings"]]
+
+
+def test_full_power_evidence_starts_once_the_truck_loses_speed_on_a_climb() -> None:
+    """The evidence of full power comes on the first climb the truck cannot hold: its first
+    sample lies inside the simulator's first full-load stretch, and a truck that keeps its
+    speed everywhere has none."""
+    import vahead_cli.estimation.robust as robust
+    from vahead_cli.frame.normalise import target_tracks
+
+    frame, truth = make_frame(BASE, duration_s=1800.0)
+    track = target_tracks(frame, SETTINGS.normalise)[0]
+    k = robust.full_power_evidence_index(track, SETTINGS.robust)
+    full = np.flatnonzero(truth["state"] == 2)
+    t_evidence = track.t_s[k]
+    assert truth["t_s"][full[0]] < t_evidence < truth["t_s"][full[0]] + 120.0
+    assert np.interp(t_evidence, truth["t_s"], (truth["state"] == 2).astype(float)) == 1.0
+    strong = replace(BASE, full_load_power_w=600_000.0, max_force_n=60_000.0)
+    track = target_tracks(make_frame(strong, duration_s=1800.0)[0], SETTINGS.normalise)[0]
+    assert robust.full_power_evidence_index(track, SETTINGS.robust) == track.n

@@ -225,6 +225,7 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
     full_mask_final = np.zeros(n, dtype=bool)
     events: list[_PosteriorEvent] = []
     power: PowerMoments | None = None
+    limit_from = full_power_evidence_index(track, rs)
     for e, (start, fit, accepted) in enumerate(fits):
         stop = fits[e + 1][0] if e + 1 < len(fits) else n
         span = slice(start, stop)
@@ -237,12 +238,19 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
             power = _power_moments(track, fit, p, fp_mask, veh.g_mps2, rs.noise_correlation_s)
         events.append(
             _PosteriorEvent(
-                start=start, fit=_fit_moments(track, cands, fit, accepted, rs), power=power
+                start=start,
+                fit=_fit_moments(track, cands, fit, accepted, rs),
+                power=power if limit_from < stop else None,
             )
         )
     # A refit whose envelope has no full power yet keeps the last P/m found (with the road
     # load of its time): the power then follows the current mass, as the thesis's RLS holds.
     p_per_m = with_last_finite_held(p_per_m)
+    # Before the truck has shown that it cannot hold its speed on a climb, the envelope is a
+    # lower bound of P/m, not P/m: unknown.
+    p_per_m[:limit_from] = np.nan
+    if limit_from >= n:
+        full_mask_final[:] = False
     for lo, hi in intervals(full_mask_final, 1):
         out["full_power"][lo:hi] = 1.0
         fp_intervals.append(
@@ -273,7 +281,19 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
     ]
 
     summary |= _final_summary(t, p_per_m, settings, half_rho_cda, fits, events)
-    summary["warnings"] = _warnings(track, cands, fits, settings, dt)
+    warnings = _warnings(track, cands, fits, settings, dt)
+    if limit_from >= n:
+        warnings.append(
+            {
+                "code": "no_full_power",
+                "message": (
+                    "the truck never lost "
+                    f"{rs.full_power_min_speed_loss_mps:g} m/s of speed on a climb: its full "
+                    "power is not in the log, so power and critical grade are unknown"
+                ),
+            }
+        )
+    summary["warnings"] = warnings
     return TrackResult(
         track=track,
         samples=out,
@@ -435,6 +455,26 @@ def _full_power(
         v, track.grade_pct, track.valid, rs.full_power_min_grade_pct, rs.full_power_min_speed_mps
     ) & np.isfinite(p)
     return p, enabled
+
+
+def full_power_evidence_index(track: Track, rs: RobustSettings) -> int:
+    """The first sample at which the truck has lost ``full_power_min_speed_loss_mps`` [m/s] of
+    speed within one run of the full-power search's uphill gates (from the run's highest
+    speed so far); ``track.n`` if it never does.
+
+    Only a truck that cannot hold its speed on a climb shows its engine's limit: one that
+    keeps it on every climb may never have used its full power.
+    """
+    v = track.speed_mps
+    enabled = full_power_enabled(
+        v, track.grade_pct, track.valid, rs.full_power_min_grade_pct, rs.full_power_min_speed_mps
+    )
+    for lo, hi in intervals(enabled, 1):
+        run = v[lo:hi]
+        lost = np.flatnonzero(np.fmax.accumulate(run) - run >= rs.full_power_min_speed_loss_mps)
+        if lost.size:
+            return lo + int(lost[0])
+    return track.n
 
 
 def _envelope_power(

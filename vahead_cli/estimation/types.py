@@ -240,6 +240,17 @@ class RobustSettings:
         holds and, as the maximum, would leave no run near it (docs/accuracy.md).
     full_power_min_duration_s
         Shortest full-power run [s], and how long p must be held to count for the maximum: 2.
+    full_power_min_speed_loss_mps
+        The envelope's P/m is the engine's limit only once the truck has lost this much speed
+        [m/s] on a climb (within one run of the full-power search's uphill gates, from the
+        run's highest speed): 0.5 (1.8 km/h). A truck that keeps its speed on every climb may
+        never have used its full power, and the highest p it showed is a lower bound, not P/m
+        (issue 18: a 14 W/kg truck cruising over ≤ 1.3 % climbs gave 7.6 W/kg, the critical
+        grade −3.6 pp). A cruise controller holds the set speed as long as the power allows:
+        the varied set's cruising-only segment (gear0) lost 0.15 m/s with the sensors' noise,
+        its segments with full-power climbs 1.5–5 m/s; a truck on a climb only just above its
+        critical grade loses little (tests/synth.py's 250 kW truck, 0.3 % above: 0.95 m/s),
+        so the threshold sits between the noise and that.
     """
 
     rho_kg_m3: float = 1.225
@@ -263,6 +274,7 @@ class RobustSettings:
     full_power_min_speed_mps: float = 60.0 / 3.6
     full_power_rel_tol: float = 0.08
     full_power_min_duration_s: float = 2.0
+    full_power_min_speed_loss_mps: float = 0.5
 
 
 def known_priors(
