@@ -27,6 +27,8 @@ ROBUST = get_estimator("robust")
 SETTINGS = replace(AnalysisSettings(), robust=replace(AnalysisSettings().robust, rho_kg_m3=1.125))
 BASE = SynthTruck(inertia=0.03, set_speed_mps=76 / 3.6)
 CODES = {"in_gear_coast", "few_coasts", "small_speed_span", "light_throttle", "prior_dominated"}
+#: Written by the robust method itself (a segment without a climb it could not hold).
+CODES |= {"no_full_power"}
 
 
 def _codes(frame: DriveFrame, settings: AnalysisSettings = SETTINGS) -> list[str]:

@@ -289,7 +289,7 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
                 "message": (
                     "the truck never lost "
                     f"{rs.full_power_min_speed_loss_mps:g} m/s of speed on a climb: its full "
-                    "power is not in the log, so power and critical grade are unknown"
+                    "power is not in the log, so power and critical grade are not known."
                 ),
             }
         )
