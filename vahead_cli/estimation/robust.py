@@ -243,12 +243,7 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
                 power=power if limit_from < stop else None,
             )
         )
-    # A refit whose envelope has no full power yet keeps the last P/m found (with the road
-    # load of its time): the power then follows the current mass, as the thesis's RLS holds.
-    p_per_m = with_last_finite_held(p_per_m)
-    # Before the truck has shown that it cannot hold its speed on a climb, the envelope is a
-    # lower bound of P/m, not P/m: unknown.
-    p_per_m[:limit_from] = np.nan
+    p_per_m = _shown_power_per_mass(p_per_m, limit_from)
     if limit_from >= n:
         full_mask_final[:] = False
     for lo, hi in intervals(full_mask_final, 1):
@@ -281,19 +276,8 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
     ]
 
     summary |= _final_summary(t, p_per_m, settings, half_rho_cda, fits, events)
-    warnings = _warnings(track, cands, fits, settings, dt)
-    if limit_from >= n:
-        warnings.append(
-            {
-                "code": "no_full_power",
-                "message": (
-                    "the truck never lost "
-                    f"{rs.full_power_min_speed_loss_mps:g} m/s of speed on a climb: its full "
-                    "power is not in the log, so power and critical grade are not known."
-                ),
-            }
-        )
-    summary["warnings"] = warnings
+    no_power = [_no_full_power_warning(rs)] if limit_from >= n else []
+    summary["warnings"] = _warnings(track, cands, fits, settings, dt) + no_power
     return TrackResult(
         track=track,
         samples=out,
@@ -455,6 +439,31 @@ def _full_power(
         v, track.grade_pct, track.valid, rs.full_power_min_grade_pct, rs.full_power_min_speed_mps
     ) & np.isfinite(p)
     return p, enabled
+
+
+def _shown_power_per_mass(p_per_m: FloatArray, limit_from: int) -> FloatArray:
+    """P/m [W/kg] per sample from the refits' envelopes, NaN before sample ``limit_from``.
+
+    A refit whose envelope has no full power yet keeps the last P/m found (with the road load
+    of its time): the power then follows the current mass, as the thesis's RLS holds. Before
+    the truck has shown that it cannot hold its speed on a climb
+    (:func:`full_power_evidence_index`) the envelope is a lower bound of P/m: unknown.
+    """
+    held = with_last_finite_held(p_per_m)
+    held[:limit_from] = np.nan
+    return held
+
+
+def _no_full_power_warning(rs: RobustSettings) -> dict[str, str]:
+    """The warning of a segment in which the truck never lost speed on a climb."""
+    return {
+        "code": "no_full_power",
+        "message": (
+            f"the truck never lost {rs.full_power_min_speed_loss_mps:g} m/s of speed on a "
+            "climb: its full power is not in the log, so power and critical grade are not "
+            "known."
+        ),
+    }
 
 
 def full_power_evidence_index(track: Track, rs: RobustSettings) -> int:
