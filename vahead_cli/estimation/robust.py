@@ -216,21 +216,10 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
     cands = _candidates(track, kappa, runs, rs, dt, half_rho_cda)
     fits = _road_load_fits(track, cands, rs, veh.g_mps2, dt)
 
-    final_accepted = set(fits[-1][2]) if fits else set()
-    coasts = []
-    for j, c in enumerate(cands):
-        acc = j in final_accepted
-        if acc:
+    coasts = _coasting_records(cands, set(fits[-1][2]) if fits else set(), t, half_rho_cda)
+    for c, record in zip(cands, coasts, strict=True):
+        if record.accepted:
             out["coasting"][c.lo : c.fit_hi] = 1.0
-        coasts.append(
-            CoastingInterval(
-                t_start_s=float(t[c.lo]),
-                t_end_s=float(t[c.hi - 1]),
-                kappa_mean=c.kappa_mean,
-                accepted=acc,
-                mass_kg=mass_from_kappa_kg(c.kappa_mean, half_rho_cda),
-            )
-        )
 
     c_air = np.full(n, np.nan)
     p_per_m = np.full(n, np.nan)
@@ -239,6 +228,7 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
     full_mask_final = np.zeros(n, dtype=bool)
     events: list[_PosteriorEvent] = []
     power: PowerMoments | None = None
+    limit_from = full_power_evidence_index(track, rs)
     for e, (start, fit, accepted) in enumerate(fits):
         stop = fits[e + 1][0] if e + 1 < len(fits) else n
         span = slice(start, stop)
@@ -251,12 +241,14 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
             power = _power_moments(track, fit, p, fp_mask, veh.g_mps2, rs.noise_correlation_s)
         events.append(
             _PosteriorEvent(
-                start=start, fit=_fit_moments(track, cands, fit, accepted, rs), power=power
+                start=start,
+                fit=_fit_moments(track, cands, fit, accepted, rs),
+                power=power if limit_from < stop else None,
             )
         )
-    # A refit whose envelope has no full power yet keeps the last P/m found (with the road
-    # load of its time): the power then follows the current mass, as the thesis's RLS holds.
-    p_per_m = with_last_finite_held(p_per_m)
+    p_per_m = _shown_power_per_mass(p_per_m, limit_from)
+    if limit_from >= n:
+        full_mask_final[:] = False
     for lo, hi in intervals(full_mask_final, 1):
         out["full_power"][lo:hi] = 1.0
         fp_intervals.append(
@@ -270,11 +262,11 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
     with np.errstate(invalid="ignore", divide="ignore"):
         mass = half_rho_cda / c_air
         f_per_m_80 = p_per_m / HIGHWAY_SPEED_MPS
-        power = mass * p_per_m
+        power_w = mass * p_per_m
         force = mass * f_per_m_80
         # (5.9) per unit mass: the lumped values alone, no nominal C_dA.
         cg = critical_grade_pct(f_per_m_80, 1.0, cr_t, veh.g_mps2, c_air * _highway_air2(track))
-    out["mass_kg"], out["max_power_w"], out["max_force_n"] = mass, power, force
+    out["mass_kg"], out["max_power_w"], out["max_force_n"] = mass, power_w, force
     out["critical_grade_pct_estimated"] = cg
     out["critical_grade_pct_measured"] = measured_critical_grade_pct(
         g, a, v, valid, settings.estimator.measured_min_speed_mps
@@ -287,7 +279,8 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
     ]
 
     summary |= _final_summary(t, p_per_m, settings, half_rho_cda, fits, events)
-    summary["warnings"] = _warnings(track, cands, fits, settings, dt)
+    no_power = [_no_full_power_warning(rs)] if limit_from >= n else []
+    summary["warnings"] = _warnings(track, cands, fits, settings, dt) + no_power
     return TrackResult(
         track=track,
         samples=out,
@@ -295,6 +288,23 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
         full_power_intervals=tuple(fp_intervals),
         summary=summary,
     )
+
+
+def _coasting_records(
+    cands: list[_Candidate], accepted: set[int], t_s: FloatArray, half_rho_cda_kg_m: float
+) -> list[CoastingInterval]:
+    """results.json's coasting intervals: every candidate, ``accepted`` those of the final fit,
+    each with the mass its κ̄ implies through ``half_rho_cda_kg_m``."""
+    return [
+        CoastingInterval(
+            t_start_s=float(t_s[c.lo]),
+            t_end_s=float(t_s[c.hi - 1]),
+            kappa_mean=c.kappa_mean,
+            accepted=j in accepted,
+            mass_kg=mass_from_kappa_kg(c.kappa_mean, half_rho_cda_kg_m),
+        )
+        for j, c in enumerate(cands)
+    ]
 
 
 def _candidates(
@@ -512,6 +522,51 @@ def _highway_air2(track: Track) -> float:
     finite = wind[np.isfinite(wind)]
     air = HIGHWAY_SPEED_MPS + (float(np.mean(finite)) if finite.size else 0.0)
     return air * abs(air)
+
+
+def _shown_power_per_mass(p_per_m: FloatArray, limit_from: int) -> FloatArray:
+    """P/m [W/kg] per sample from the refits' envelopes, NaN before sample ``limit_from``.
+
+    A refit whose envelope has no full power yet keeps the last P/m found (with the road load
+    of its time): the power then follows the current mass, as the thesis's RLS holds. Before
+    the truck has shown that it cannot hold its speed on a climb
+    (:func:`full_power_evidence_index`) the envelope is a lower bound of P/m: unknown.
+    """
+    held = with_last_finite_held(p_per_m)
+    held[:limit_from] = np.nan
+    return held
+
+
+def _no_full_power_warning(rs: RobustSettings) -> dict[str, str]:
+    """The warning of a segment in which the truck never lost speed on a climb."""
+    return {
+        "code": "no_full_power",
+        "message": (
+            f"the truck never lost {rs.full_power_min_speed_loss_mps:g} m/s of speed on a "
+            "climb: its full power is not in the log, so power and critical grade are not "
+            "known."
+        ),
+    }
+
+
+def full_power_evidence_index(track: Track, rs: RobustSettings) -> int:
+    """The first sample at which the truck has lost ``full_power_min_speed_loss_mps`` [m/s] of
+    speed within one run of the full-power search's uphill gates (from the run's highest
+    speed so far); ``track.n`` if it never does.
+
+    Only a truck that cannot hold its speed on a climb shows its engine's limit: one that
+    keeps it on every climb may never have used its full power.
+    """
+    v = track.speed_mps
+    enabled = full_power_enabled(
+        v, track.grade_pct, track.valid, rs.full_power_min_grade_pct, rs.full_power_min_speed_mps
+    )
+    for lo, hi in intervals(enabled, 1):
+        run = v[lo:hi]
+        lost = np.flatnonzero(np.fmax.accumulate(run) - run >= rs.full_power_min_speed_loss_mps)
+        if lost.size:
+            return lo + int(lost[0])
+    return track.n
 
 
 def _envelope_power(
