@@ -160,7 +160,8 @@ class FitView:
     cr_prior, cr_prior_sd
         The c_r prior [-].
     prior_ratio
-        Ratio of the largest to the smallest ρ C_d·A of the prior ranges [-].
+        Ratio of the upper to the lower end of the prior's central 90 % interval of ρ C_d·A
+        [-] (:func:`~vahead_cli.estimation.posterior.prior_ratio_90`).
     g_mps2
         Gravity [m/s²].
     noise_correlation_s, sample_time_s

@@ -209,6 +209,14 @@ def central_intervals(
     return out
 
 
+def prior_ratio_90(settings: PosteriorSettings) -> float:
+    """Ratio of the upper to the lower end of the central 90 % interval of ρ C_d·A [-] under
+    the posterior's priors (lognormal C_d·A, ρ as a lognormal of the same relative sd): the
+    factor by which the prior alone spreads the mass."""
+    log_sd = math.hypot(settings.cda_log_sd, settings.rho_sd_kg_m3 / settings.rho_kg_m3)
+    return math.exp(2.0 * float(ndtri(0.95)) * log_sd)
+
+
 def within_rel(interval: Sequence[float], centre: float, rel: float) -> bool:
     """Whether ``interval`` lies within ``centre`` (1 ± ``rel``)."""
     lo, hi = interval

@@ -60,6 +60,7 @@ from vahead_cli.estimation.posterior import (
     PowerMoments,
     central_intervals,
     posterior_draws,
+    prior_ratio_90,
     within_rel,
 )
 from vahead_cli.estimation.types import (
@@ -422,8 +423,7 @@ def _warnings(
         c_air_interval_per_m=_c_air_interval(fit),
         cr_prior=rs.cr_prior,
         cr_prior_sd=rs.cr_prior_sd,
-        prior_ratio=(rs.rho_range_kg_m3[1] * rs.cda_range_m2[1])
-        / (rs.rho_range_kg_m3[0] * rs.cda_range_m2[0]),
+        prior_ratio=prior_ratio_90(settings.posterior),
         g_mps2=settings.vehicle.g_mps2,
         noise_correlation_s=rs.noise_correlation_s,
         sample_time_s=dt,
