@@ -334,14 +334,18 @@ def _candidates(
         )
         duration_s = (hi - lo) * dt
         long_enough = _ramp_up(duration_s, 0.0, rs.full_weight_duration_s)
+        fit_hi = max(hi - trim, lo + 1)
         cands.append(
             _Candidate(
                 lo=lo,
                 hi=hi,
-                fit_hi=max(hi - trim, lo + 1),
+                fit_hi=fit_hi,
                 kappa_mean=k_mean,
                 plausible=moving > 0.5 and in_range > 0.5,
-                weight_mps=abs(trend) * duration_s * moving * in_range,
+                # The evidence is the speed change over the samples the fit uses (the trimmed
+                # tail is the driver resuming): a run at the detection limit keeps a fraction
+                # of a second after the trim and must not outvote a long coast.
+                weight_mps=abs(trend) * (fit_hi - lo) * dt * moving * in_range,
                 fit_gate=moving * in_range * long_enough,
             )
         )
