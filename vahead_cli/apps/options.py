@@ -14,14 +14,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Final
 
-from vahead_cli.estimation.names import METHOD_NAMES, method_name
+from vahead_cli.estimation.names import method_name
 
 if TYPE_CHECKING:
     from vahead_cli.estimation.types import AnalysisSettings
-
-#: The estimation methods of ``--method`` (:data:`vahead_cli.estimation.names.METHOD_NAMES`),
-#: for apps/validation.py until it imports the names module itself.
-METHODS: Final = METHOD_NAMES
 
 
 def detector_of(method: str) -> str:
@@ -61,8 +57,6 @@ DEFAULT_OPTIONS: Final = JobOptions()
 
 __all__ = [
     "DEFAULT_OPTIONS",
-    "METHODS",
     "JobOptions",
     "detector_of",
-    "method_name",
 ]

@@ -39,9 +39,10 @@ import numpy.typing as npt
 import pandas as pd
 
 from vahead_cli.apps.jobs import JobOutput, RunFolder, estimator_of, run_job
-from vahead_cli.apps.options import DEFAULT_OPTIONS, METHODS, JobOptions, detector_of, method_name
+from vahead_cli.apps.options import DEFAULT_OPTIONS, JobOptions, detector_of
 from vahead_cli.apps.text import text_table
 from vahead_cli.apps.vehicle import with_vehicle
+from vahead_cli.estimation.names import METHOD_NAMES, method_name
 from vahead_cli.estimation.pipeline import analyze_own
 from vahead_cli.estimation.types import AnalysisSettings, DriveResult
 from vahead_cli.evaluate import Confusion, detector_confusion, error_pct
@@ -59,7 +60,7 @@ BoolArray = npt.NDArray[np.bool_]
 
 #: What ``--method both`` (section 6.2.1's comparison) and ``--method all`` run, the first
 #: into ``--out``, each other one into ``--out/<method>``.
-METHOD_SETS: Final = {"both": ("thesis", "slettengren"), "all": METHODS}
+METHOD_SETS: Final = {"both": ("thesis", "slettengren"), "all": METHOD_NAMES}
 #: estimates.csv columns a validate run adds (the report's VALIDATION_COLUMNS + the power).
 TRUTH_COLUMNS: Final = (*VALIDATION_COLUMNS, "net_wheel_power_w")
 
