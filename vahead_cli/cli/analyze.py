@@ -62,14 +62,14 @@ def command(
     run = analyze_log(paths, out_dir, options, truth=truth)
     doc = run.document
     if as_json:
-        click.echo(json.dumps(summary_json(doc), allow_nan=False))
+        click.echo(json.dumps(summary_json(run.results), allow_nan=False))
         return
     if quiet:
         return
     click.echo(f"analysed {', '.join(str(p) for p in paths)} ({doc['drive']['duration_s']:.0f} s)")
     if options.vehicle_file is not None:
         click.echo(f"vehicles ahead: parameters of {options.vehicle_file}")
-    for line in summary_lines(doc) + score_lines(run.prediction_scores):
+    for line in summary_lines(run.results) + score_lines(run.prediction_scores):
         click.echo(line)
     if run.error_text:
         click.echo(run.error_text)

@@ -1,13 +1,12 @@
 """The console summary of a run: one line per heavy target, in the order of report.html.
 
-Pure functions of the decoded results.json document (no file, no terminal): the CLI prints
+Pure functions of the typed results.json document (no file, no terminal): the CLI prints
 :func:`summary_lines` after ``analyze`` (nothing with ``--quiet``) and :func:`summary_json`
 with ``--json``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any, Final
 
 from vahead_cli.report.tables import (
@@ -21,6 +20,7 @@ from vahead_cli.report.tables import (
     text_table,
     warnings_naming,
 )
+from vahead_cli.runfolder.document import ResultsDocument
 
 #: Column heads of the console table (units in brackets; intervals are central 90 %).
 CONSOLE_HEADERS: Final = (
@@ -55,7 +55,7 @@ def _row(card: TargetCard) -> list[str]:
     ]
 
 
-def summary_lines(doc: Mapping[str, Any]) -> list[str]:
+def summary_lines(doc: ResultsDocument) -> list[str]:
     """The console summary of a results.json document, as lines without line ends.
 
     A table with one row per heavy (estimated) target in time order — id, class, time span,
@@ -67,7 +67,8 @@ def summary_lines(doc: Mapping[str, Any]) -> list[str]:
     Parameters
     ----------
     doc
-        The decoded results.json (``vahead.results/1``).
+        The typed results.json (``vahead.results/1``), as the job wrote it or
+        :func:`vahead_cli.runfolder.results.read_results` read it.
 
     Returns
     -------
@@ -77,7 +78,7 @@ def summary_lines(doc: Mapping[str, Any]) -> list[str]:
     Raises
     ------
     ResultsError
-        A field of the document has the wrong type.
+        A target's interval is broken (not ``[low, high]``, or low above high).
     """
     cards = target_cards(doc)
     heavy = [c for c in cards if c.heavy]
@@ -92,13 +93,13 @@ def summary_lines(doc: Mapping[str, Any]) -> list[str]:
         lines.append(f"not estimated (not heavy): {named}")
     for card in heavy:
         lines += [f"target {card.target_id}: {w.message}" for w in card.warnings]
-    warnings = [w for w in doc.get("warnings") or [] if isinstance(w, str)]
+    warnings = doc.warnings
     listed = {w for c in others for w in warnings_naming(c.target_id, warnings)}
     lines += [f"warning: {w}" for w in warnings if w not in listed]
     return lines
 
 
-def summary_json(doc: Mapping[str, Any]) -> list[dict[str, Any]]:
+def summary_json(doc: ResultsDocument) -> list[dict[str, Any]]:
     """The same summary for scripts: one JSON-ready object per target, SI units, null = unknown.
 
     Parameters

@@ -658,14 +658,13 @@ def _intervals(target: TargetRecord, where: str) -> dict[str, dict[str, Interval
     return out
 
 
-def target_cards(doc: ResultsDocument | Mapping[str, Any]) -> list[TargetCard]:
+def target_cards(doc: ResultsDocument) -> list[TargetCard]:
     """One card per target of a results document, in file (time) order.
 
     Parameters
     ----------
     doc
-        The typed document, or a ``vahead.results/1`` document as :func:`json.loads` gives
-        it (then checked by :meth:`ResultsDocument.from_json`).
+        The typed document (:func:`vahead_cli.runfolder.results.read_results`).
 
     Returns
     -------
@@ -675,10 +674,8 @@ def target_cards(doc: ResultsDocument | Mapping[str, Any]) -> list[TargetCard]:
     Raises
     ------
     ResultsError
-        A decoded document that breaks the schema.
+        A target's interval is broken (not ``[low, high]``, or low above high).
     """
-    if not isinstance(doc, ResultsDocument):
-        doc = ResultsDocument.from_json(doc)
     return [TargetCard.of(t, f"results.json: targets[{k}]") for k, t in enumerate(doc.targets)]
 
 
