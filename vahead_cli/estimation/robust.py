@@ -173,6 +173,8 @@ class _Candidate:
     #: Its vote in the consensus: the speed change over the interval [m/s], |trend| × duration,
     #: times the soft gates (plausible mass, speed not held).
     weight_mps: float
+    #: Its vote as a possible centre of the coast cluster [m/s]: over the fit's samples only.
+    centre_vote_mps: float
     #: The factor (0…1) on its samples' weight in the fit: the soft gates and the duration ramp.
     fit_gate: float
 
@@ -342,10 +344,11 @@ def _candidates(
                 fit_hi=fit_hi,
                 kappa_mean=k_mean,
                 plausible=moving > 0.5 and in_range > 0.5,
-                # The evidence is the speed change over the samples the fit uses (the trimmed
-                # tail is the driver resuming): a run at the detection limit keeps a fraction
-                # of a second after the trim and must not outvote a long coast.
-                weight_mps=abs(trend) * (fit_hi - lo) * dt * moving * in_range,
+                weight_mps=abs(trend) * duration_s * moving * in_range,
+                # A centre must carry evidence in the samples the fit uses (the trimmed tail
+                # is the driver resuming): a run at the detection limit keeps a fraction of a
+                # second after the trim.
+                centre_vote_mps=abs(trend) * (fit_hi - lo) * dt * moving * in_range,
                 fit_gate=moving * in_range * long_enough,
             )
         )
@@ -461,18 +464,19 @@ def _consensus(cands: list[_Candidate], rs: RobustSettings) -> FloatArray:
     n = len(cands)
     k = np.array([c.kappa_mean for c in cands])
     e = np.array([c.weight_mps for c in cands])
+    e_centre = np.array([c.centre_vote_mps for c in cands])
     out = np.zeros(n)
     ok = (e > 0) & (k < 0)
     if not ok.any():
         return out
-    k_ok, e_ok = k[ok], e[ok]
+    k_ok, e_ok, e_centre_ok = k[ok], e[ok], e_centre[ok]
     tol, taper = rs.consensus_rel_tol, rs.consensus_taper_rel
     window = _membership(k_ok[:, None] / k_ok[None, :], tol, taper)  # [member, centre]
     share = (e_ok[:, None] * window).sum(axis=0) / e_ok.sum()
     ramp = rs.consensus_share_ramp
     lo_share, hi_share = rs.consensus_min_share - ramp, rs.consensus_min_share + ramp
     accept = (1.0 - _taper(share, lo_share, hi_share)) * (
-        1.0 - _taper(e_ok, 0.0, rs.centre_min_vote_mps)
+        1.0 - _taper(e_centre_ok, 0.0, rs.centre_min_vote_mps)
     )
     vote = e_ok[:, None] * window
     centre = -np.exp((vote * np.log(-k_ok)[:, None]).sum(axis=0) / vote.sum(axis=0))
