@@ -89,6 +89,9 @@ def _estimate_with_ambient(
         )
     result = estimate(track_with_ambient(track, frame, ambient, use), track_settings)
     record = applied_record(ambient, use, rho)
+    if not any(record.values()):
+        # Nothing measured went in: the result is the one without the own sensor.
+        return replace(result, track=track)
     return replace(result, track=track, summary=result.summary | {"own_sensor": record})
 
 

@@ -101,16 +101,25 @@ def hindsight_samples(
     return out
 
 
+#: The per-sample truth columns the true-speed scores need (a simulator's truth has them;
+#: DESIGN.md's truth samples need only the detector states, so they are optional).
+TRUE_SPEED_COLUMNS: tuple[str, ...] = ("t_s", "target_id", "target_is_truck", "target_speed_mps")
+
+
+def with_true_speed(truth: pd.DataFrame | None) -> pd.DataFrame | None:
+    """``truth`` if it carries the true target speed (:data:`TRUE_SPEED_COLUMNS`), else None:
+    a truth file without it is scored against the measured speed only."""
+    if truth is None or any(c not in truth.columns for c in TRUE_SPEED_COLUMNS):
+        return None
+    return truth
+
+
 def _true_speed(
     truth: pd.DataFrame | None, ids: npt.NDArray[np.object_], at: FloatArray
 ) -> FloatArray:
     """True target speed at ``at`` where the truth's radar id is the row's and a truck."""
     if truth is None:
         return np.full(at.size, np.nan)
-    need = ("t_s", "target_id", "target_is_truck", "target_speed_mps")
-    missing = [c for c in need if c not in truth.columns]
-    if missing:
-        raise VaheadError(f"truth samples: missing columns {', '.join(missing)}")
     tt = truth["t_s"].to_numpy(dtype=np.float64)
     k = np.clip(np.searchsorted(tt, at - 1e-6), 0, tt.size - 1)
     truth_ids = truth["target_id"].astype(str).to_numpy()
@@ -201,7 +210,7 @@ def hindsight_scores(
         the same predictor fed the thesis method's estimates (None: no such rows).
     truth_samples
         A simulator's per-step truth (truth_samples.csv): adds the rows scored against the
-        true target speed.
+        true target speed where it has :data:`TRUE_SPEED_COLUMNS` (else it is ignored).
 
     Returns
     -------
@@ -213,6 +222,7 @@ def hindsight_scores(
         the climbs scored in ``n`` and the median place error. Climb samples are those of
         ``prediction``'s climbs for every predictor (the same road).
     """
+    truth_samples = with_true_speed(truth_samples)
     samples = {
         name: hindsight_samples(prediction.predictions, prediction.climbs, result, truth_samples)
     }
