@@ -21,8 +21,9 @@ from typing import Any
 import pytest
 
 SCRIPT = Path(__file__).parents[1] / "scripts" / "fuzz_readers.py"
-#: Mutants per seed: 14 simulated seeds × 8 × 2 commands (the whole file: 46 s here alone).
-MUTANTS_PER_SEED = 8
+#: Mutants per seed: 14 simulated seeds × 6 × 2 commands, to keep the suite under 10 min
+#: (8 took 65 s of it); ``python scripts/fuzz_readers.py`` runs as many as asked.
+MUTANTS_PER_SEED = 6
 
 
 def _load_script() -> ModuleType:

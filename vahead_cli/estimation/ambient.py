@@ -209,6 +209,12 @@ def rho_range_kg_m3(
     return rho_kg_m3 - half, rho_kg_m3 + half
 
 
+def _finite_median(x: FloatArray) -> float:
+    """Median of the finite values of ``x``; NaN when there are none (no warning)."""
+    finite = x[np.isfinite(x)]
+    return float(np.median(finite)) if finite.size else float("nan")
+
+
 def narrowing(ambient: DriveAmbient) -> OwnSensorNarrowing:
     """The posterior's narrowed wind, grade-bias and ρ uncertainties from the observer."""
     grade_sd = ambient.observed.grade.sd_pct
@@ -217,7 +223,7 @@ def narrowing(ambient: DriveAmbient) -> OwnSensorNarrowing:
     if ambient.rho_kg_m3 is not None and ambient.rho_sd_kg_m3 is not None:
         rho, rho_sd = float(np.mean(ambient.rho_kg_m3)), float(np.median(ambient.rho_sd_kg_m3))
     else:
-        rho, rho_sd = float(np.nanmedian(air.rho_kg_m3)), float(np.nanmedian(air.rho_sd_kg_m3))
+        rho, rho_sd = _finite_median(air.rho_kg_m3), _finite_median(air.rho_sd_kg_m3)
     return OwnSensorNarrowing(
         wind_sd_mps=ambient.mean_wind_sd_mps,
         grade_bias_sd_pct=float(np.median(finite_sd)) if finite_sd.size else float("nan"),
