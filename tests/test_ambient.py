@@ -19,8 +19,10 @@ from vahead_cli.estimation.ambient import (
     OWN_SENSOR_UNAVAILABLE,
     OwnSensorUse,
     grade_used,
+    narrowed_posterior,
     narrowing,
     observe_drive,
+    rho_for_track,
     track_with_ambient,
     wind_used,
 )
@@ -117,10 +119,14 @@ def test_air_speed_carries_a_known_head_wind(tmp_path: Path) -> None:
     assert air is not None
     assert np.nanmedian(air - track.speed_mps) == pytest.approx(4.0, abs=1.0)
     rho = float(air_density_kg_m3(-5.0, scenario.environment.pressure_pa))
-    found = narrowing(ambient)
-    assert found.rho_kg_m3 == pytest.approx(rho, rel=1e-9)
-    assert found.rho_sd_kg_m3 == 0.0
-    assert found.wind_sd_mps < 2.5  # below the wind prior's 1σ
+    assert narrowing(ambient).wind_sd_mps < 2.5  # below the wind prior's 1σ
+    measured_rho = rho_for_track(track, ambient)
+    assert measured_rho is not None and measured_rho[0] == pytest.approx(rho, rel=1e-9)
+    posterior = narrowed_posterior(settings.posterior, ambient, use, measured_rho)
+    assert posterior.rho_kg_m3 == pytest.approx(rho, rel=1e-9)
+    # AMB's exact ρ still keeps the 1 % floor of its range (the sensors' resolution).
+    assert posterior.rho_sd_kg_m3 == pytest.approx(0.01 * rho / 1.96)
+    assert posterior.wind_sd_mps < settings.posterior.wind_sd_mps
     result = analyze_frame(
         frame, replace(settings, own_sensor=use), estimator=estimate_track_robust
     )

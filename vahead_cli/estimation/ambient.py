@@ -93,9 +93,6 @@ class OwnSensorNarrowing:
     wind_sd_mps: float
     #: 1σ of the map grade's bias left after the correction [%].
     grade_bias_sd_pct: float
-    #: Air density [kg/m³] and its 1σ (the prior's when the log has no ambient signals).
-    rho_kg_m3: float
-    rho_sd_kg_m3: float
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -209,26 +206,14 @@ def rho_range_kg_m3(
     return rho_kg_m3 - half, rho_kg_m3 + half
 
 
-def _finite_median(x: FloatArray) -> float:
-    """Median of the finite values of ``x``; NaN when there are none (no warning)."""
-    finite = x[np.isfinite(x)]
-    return float(np.median(finite)) if finite.size else float("nan")
-
-
 def narrowing(ambient: DriveAmbient) -> OwnSensorNarrowing:
-    """The posterior's narrowed wind, grade-bias and ρ uncertainties from the observer."""
+    """The posterior's narrowed wind and grade-bias uncertainties from the observer (ρ comes
+    per track from :func:`rho_for_track`)."""
     grade_sd = ambient.observed.grade.sd_pct
     finite_sd = grade_sd[np.isfinite(grade_sd)]
-    air = ambient.observed.air
-    if ambient.rho_kg_m3 is not None and ambient.rho_sd_kg_m3 is not None:
-        rho, rho_sd = float(np.mean(ambient.rho_kg_m3)), float(np.median(ambient.rho_sd_kg_m3))
-    else:
-        rho, rho_sd = _finite_median(air.rho_kg_m3), _finite_median(air.rho_sd_kg_m3)
     return OwnSensorNarrowing(
         wind_sd_mps=ambient.mean_wind_sd_mps,
         grade_bias_sd_pct=float(np.median(finite_sd)) if finite_sd.size else float("nan"),
-        rho_kg_m3=rho,
-        rho_sd_kg_m3=rho_sd,
     )
 
 
