@@ -20,14 +20,13 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
-import numpy.typing as npt
 
 from vahead_cli.apps.validation import validate_frame
+from vahead_cli.arrays import FloatArray
 from vahead_cli.readers import read_drive
 from vahead_cli.runfolder.vehicle import load_vehicle_file
 from vahead_cli.simulate import load_scenario, simulate, write_drive
 
-FloatArray = npt.NDArray[np.float64]
 TRUCKS = ("truck-a", "truck-b", "truck-c")
 #: The simulator's gravity [m/s²]: the vehicle file states it, as in tests/test_validation.py.
 SIM_G_MPS2 = 9.818

@@ -11,12 +11,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 import pandas as pd
 
+from vahead_cli.arrays import FloatArray
 from vahead_cli.frame import DriveFrame, FrameMeta
-
-FloatArray = npt.NDArray[np.float64]
 
 G = 9.82
 RHO = 1.125

@@ -32,10 +32,9 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
+from vahead_cli.arrays import FloatArray
 from vahead_cli.runfolder.document import TargetRecord
 from vahead_cli.runfolder.truth import TargetTruth, truth_for
-
-FloatArray = npt.NDArray[np.float64]
 
 #: The two situation detectors of the thesis: F_w = 0 (chapter 4) and F_w = F_w,max (chapter 5).
 DETECTORS: Final = ("coasting", "full_power")

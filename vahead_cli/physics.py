@@ -24,9 +24,9 @@ from dataclasses import dataclass
 from typing import Any, Final, TypeVar, cast
 
 import numpy as np
-import numpy.typing as npt
 
-FloatArray = npt.NDArray[np.float64]
+from vahead_cli.arrays import FloatArray
+
 #: A scalar or an array of one quantity: every relation here takes either.
 Num = TypeVar("Num", float, FloatArray)
 _F = TypeVar("_F", bound=Callable[..., Any])

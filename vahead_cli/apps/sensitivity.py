@@ -31,12 +31,12 @@ from pathlib import Path
 from typing import Any, Final
 
 import numpy as np
-import numpy.typing as npt
 import pandas as pd
 
 from vahead_cli.apps.jobs import JobOutput, RunFolder, estimator_of, run_job
 from vahead_cli.apps.options import DEFAULT_OPTIONS, JobOptions, detector_of
 from vahead_cli.apps.text import text_table
+from vahead_cli.arrays import FloatArray
 from vahead_cli.errors import MissingSignalError, VaheadError
 from vahead_cli.estimation.names import method_name
 from vahead_cli.estimation.pipeline import analyze_frame, analyze_own
@@ -47,8 +47,6 @@ from vahead_cli.runfolder.files import check_run_dir
 from vahead_cli.runfolder.parse import finite_or_none
 from vahead_cli.runfolder.schemas import SENSITIVITY_SCHEMA
 from vahead_cli.runfolder.vehicle import OwnVehicle
-
-FloatArray = npt.NDArray[np.float64]
 
 #: Level names of each parameter, in run order.
 LEVELS: Final = ("min", "nominal", "max")

@@ -42,6 +42,7 @@ from vahead_cli.apps.jobs import JobOutput, RunFolder, estimator_of, run_job
 from vahead_cli.apps.options import DEFAULT_OPTIONS, JobOptions, detector_of
 from vahead_cli.apps.text import text_table
 from vahead_cli.apps.vehicle import with_vehicle
+from vahead_cli.arrays import FloatArray
 from vahead_cli.estimation.names import METHOD_NAMES, method_name
 from vahead_cli.estimation.pipeline import analyze_own
 from vahead_cli.estimation.types import AnalysisSettings, DriveResult
@@ -54,9 +55,6 @@ from vahead_cli.runfolder.results import warnings_for
 from vahead_cli.runfolder.schemas import VALIDATION_SCHEMA
 from vahead_cli.runfolder.tables import VALIDATION_COLUMNS
 from vahead_cli.runfolder.vehicle import FullLoadCurve, OwnVehicle
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 #: What ``--method both`` (section 6.2.1's comparison) and ``--method all`` run, the first
 #: into ``--out``, each other one into ``--out/<method>``.

@@ -17,12 +17,9 @@ import math
 from typing import Any, overload
 
 import numpy as np
-import numpy.typing as npt
 
+from vahead_cli.arrays import BoolArray, FloatArray
 from vahead_cli.physics import jit
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 
 def intervals(mask: BoolArray, min_samples: int = 1) -> list[tuple[int, int]]:

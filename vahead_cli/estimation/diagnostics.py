@@ -29,12 +29,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
+from vahead_cli.arrays import BoolArray, FloatArray
 from vahead_cli.physics import sin_cos_grade
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 
 @dataclass(frozen=True, kw_only=True)

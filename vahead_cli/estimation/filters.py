@@ -21,10 +21,9 @@ from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
-import numpy.typing as npt
 from scipy.signal import lfilter
 
-FloatArray = npt.NDArray[np.float64]
+from vahead_cli.arrays import FloatArray
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -37,9 +37,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 from scipy.ndimage import minimum_filter1d
 
+from vahead_cli.arrays import BoolArray, FloatArray
 from vahead_cli.estimation.detect import (
     coasting_kappa_gate,
     coasting_situation,
@@ -82,9 +82,6 @@ from vahead_cli.physics import (
     wheel_force_n,
     with_last_finite_held,
 )
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 #: Half-width of a two-sided 95 % normal interval, in standard deviations.
 Z95 = 1.96

@@ -30,8 +30,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
+from vahead_cli.arrays import FloatArray
 from vahead_cli.estimation.detect import (
     coasting_situation,
     full_power_enabled,
@@ -57,9 +57,6 @@ from vahead_cli.physics import (
     specific_road_load_mps2,
     with_last_finite_held,
 )
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 METHOD_NAME = "slettengren"
 

@@ -29,8 +29,8 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-import numpy.typing as npt
 
+from vahead_cli.arrays import BoolArray, FloatArray, IntArray
 from vahead_cli.estimation.detect import (
     coasting_kappa_gate,
     coasting_situation,
@@ -59,10 +59,6 @@ from vahead_cli.physics import (
     specific_road_load_mps2,
     wheel_force_n,
 )
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-BoolArray = npt.NDArray[np.bool_]
 
 #: The per-sample columns the kernel writes (rows of its output), in this order: every column
 #: of estimates.csv after the three the track itself gives (speed, acceleration, grade).

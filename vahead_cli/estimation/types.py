@@ -15,16 +15,14 @@ from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
-import numpy.typing as npt
 import pandas as pd
 
+from vahead_cli.arrays import FloatArray
 from vahead_cli.estimation.ambient import OwnSensorUse
 from vahead_cli.estimation.filters import KalmanSettings
 from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.frame.normalise import NormaliseSettings, Track
 from vahead_cli.physics import VehicleParams
-
-FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -55,8 +55,9 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
+from vahead_cli.arrays import FloatArray
 from vahead_cli.errors import FrameValidationError, MissingSignalError
-from vahead_cli.frame.drive import DriveFrame, FloatArray, FrameMeta, Signal, check_finite
+from vahead_cli.frame.drive import DriveFrame, FrameMeta, Signal, check_finite
 from vahead_cli.frame.schema import (
     COLUMN_BY_NAME,
     COLUMNS,

@@ -9,6 +9,7 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
+from vahead_cli.arrays import FloatArray
 from vahead_cli.errors import FrameValidationError, MissingSignalError
 from vahead_cli.frame.schema import (
     COLUMN_BY_NAME,
@@ -17,8 +18,6 @@ from vahead_cli.frame.schema import (
     STRING_COLUMNS,
     VALIDATE_COLUMNS,
 )
-
-FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True, kw_only=True)

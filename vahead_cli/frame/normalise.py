@@ -15,15 +15,12 @@ from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 import pandas as pd
 from scipy.signal import savgol_filter
 
+from vahead_cli.arrays import BoolArray, FloatArray
 from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.frame.schema import HEAVY_CLASSES
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 
 @dataclass(frozen=True, kw_only=True)

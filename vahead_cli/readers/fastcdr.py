@@ -30,6 +30,7 @@ from typing import Any, Final, Literal
 import numpy as np
 import numpy.typing as npt
 
+from vahead_cli.arrays import ByteArray, IntArray
 from vahead_cli.readers.fieldpath import FieldPath
 
 try:  # the library's own message-definition parsing, so both paths agree on every type
@@ -39,8 +40,6 @@ try:  # the library's own message-definition parsing, so both paths agree on eve
 except (ImportError, AttributeError):  # pragma: no cover - another mcap_ros2: no fast path
     _LIBRARY_PARSER = None
 
-IntArray = npt.NDArray[np.int64]
-ByteArray = npt.NDArray[np.uint8]
 
 #: ROS 2 primitive type -> (numpy type code, size [bytes]).
 _PRIMITIVES: Final = {

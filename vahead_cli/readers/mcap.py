@@ -68,6 +68,7 @@ from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_ros1.decoder import DecoderFactory as Ros1DecoderFactory
 from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
+from vahead_cli.arrays import IntArray
 from vahead_cli.errors import CorruptLogError, InputFileError
 from vahead_cli.readers.collect import FileCollector, FileInventory
 from vahead_cli.readers.fastcdr import CdrPlan, compile_plan
@@ -97,7 +98,6 @@ _DAMAGE: Final = (
 )
 _ALL_DAMAGE: Final = _DAMAGE + CODEC_ERRORS
 _RECORD_HEAD: Final = 1 + 8  # opcode byte + record length
-IntArray = npt.NDArray[np.int64]
 
 
 class _JsonDecoderFactory(DecoderFactory):

@@ -21,15 +21,13 @@ import pandas as pd
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from vahead_cli.arrays import BoolArray, FloatArray
 from vahead_cli.report.decimate import decimate
 from vahead_cli.report.load import RunData
 from vahead_cli.report.tables import INTERVAL_LEVELS, RunExtras, truth_value
 from vahead_cli.runfolder.document import TargetRecord
 from vahead_cli.runfolder.sensitivity import Sensitivity
 from vahead_cli.runfolder.truth import truth_for
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 #: Raster resolution [dots per inch]: 10 in wide figures become 1000 px, readable in a browser.
 DPI: Final = 100

@@ -12,12 +12,12 @@ from dataclasses import dataclass
 from typing import Any, Final
 
 import numpy as np
-import numpy.typing as npt
 import pandas as pd
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
+from vahead_cli.arrays import FloatArray
 from vahead_cli.report.figures import DPI, ESTIMATE_COLOR, HP_W, PALETTE, WIDTH_IN, figure_bytes
 from vahead_cli.report.html import (
     EmbeddedFigure,
@@ -25,8 +25,6 @@ from vahead_cli.report.html import (
     html_document,
     html_table,
 )
-
-FloatArray = npt.NDArray[np.float64]
 
 #: Height of a one-panel fleet figure [in].
 HEIGHT_IN: Final = 4.0

@@ -34,10 +34,7 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-BoolArray = npt.NDArray[np.bool_]
-ByteMatrix = npt.NDArray[np.uint8]
+from vahead_cli.arrays import BoolArray, ByteArray, FloatArray, IntArray
 
 #: Significant digits of estimates.csv (DESIGN.md: ``float_format="%.10g"``).
 SIGNIFICANT_DIGITS: Final = 10
@@ -57,7 +54,7 @@ _EXACT_POW: Final = 22
 _ORD = {c: ord(c) for c in "0.-+einf,\n"}
 
 
-def _digits5() -> tuple[ByteMatrix, IntArray]:
+def _digits5() -> tuple[ByteArray, IntArray]:
     """Each of 0…99999 as its five digits (zero-padded) with a point after each digit,
     ``"1.2.3.4.5."``, and its count of trailing zeros."""
     numbers = np.arange(100_000, dtype=np.int64)
@@ -177,7 +174,7 @@ _EXP_LIMIT: Final = 400
 _SCI, _SCI3, _NAN, _INF_KIND = 14, 15, 16, 17
 
 
-def _float_template() -> ByteMatrix:
+def _float_template() -> ByteArray:
     row = np.zeros(FLOAT_WIDTH - 1, dtype=np.uint8)
     row[_SIGN] = _ORD["-"]
     row[_PREFIX : _PREFIX + 5] = np.frombuffer(b"0.000", dtype=np.uint8)
@@ -186,7 +183,7 @@ def _float_template() -> ByteMatrix:
     return row
 
 
-def _exponent_table() -> ByteMatrix:
+def _exponent_table() -> ByteArray:
     """``±hto`` of every exponent −400…400 (``h`` is unused below 100)."""
     x = np.arange(-_EXP_LIMIT, _EXP_LIMIT + 1)
     power = np.abs(x)
@@ -234,7 +231,7 @@ _EXPONENTS: Final = _exponent_table()
 _MASKS: Final = _mask_table()
 
 
-def _float_field(d: Decimals) -> tuple[ByteMatrix, BoolArray]:
+def _float_field(d: Decimals) -> tuple[ByteArray, BoolArray]:
     """One float column's slots (all but the separator) and the mask of those used."""
     x = d.exponent
     hi, lo = np.divmod(d.digits, 100_000)
@@ -267,7 +264,7 @@ class _Lookup:
     """Fields from a table of distinct texts: row codes into it."""
 
     codes: npt.NDArray[np.intp]
-    table: ByteMatrix
+    table: ByteArray
     lengths: npt.NDArray[np.int64]
 
     @classmethod
@@ -284,7 +281,7 @@ class _Lookup:
     def width(self) -> int:
         return int(self.table.shape[1])
 
-    def write(self, rows: slice, content: ByteMatrix, used: BoolArray) -> None:
+    def write(self, rows: slice, content: ByteArray, used: BoolArray) -> None:
         codes = self.codes[rows]
         content[:] = np.take(self.table, codes, axis=0)
         used[:] = np.arange(self.width) < np.take(self.lengths, codes)[:, None]

@@ -20,8 +20,9 @@ from typing import Any, BinaryIO
 import numpy as np
 import pandas as pd
 
+from vahead_cli.arrays import FloatArray
 from vahead_cli.errors import OutputError
-from vahead_cli.runfolder.csvtext import FloatArray, write_csv
+from vahead_cli.runfolder.csvtext import write_csv
 from vahead_cli.runfolder.parse import ErrorClass
 
 #: The run files: the data files of a run folder that only :mod:`vahead_cli.runfolder` writes

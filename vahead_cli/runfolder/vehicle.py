@@ -17,6 +17,7 @@ from typing import Any, Final
 import numpy as np
 import numpy.typing as npt
 
+from vahead_cli.arrays import FloatArray
 from vahead_cli.errors import InputFileError
 from vahead_cli.physics import VehicleParams
 from vahead_cli.runfolder.files import read_text_file
@@ -25,8 +26,6 @@ if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
-
-FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True, kw_only=True)

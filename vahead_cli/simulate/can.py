@@ -45,13 +45,10 @@ from typing import Any, Final
 import numpy as np
 import numpy.typing as npt
 
+from vahead_cli.arrays import ByteArray, FloatArray, IntArray
 from vahead_cli.errors import MissingExtraError
 from vahead_cli.simulate.simulation import SimulatedDrive
 from vahead_cli.simulate.vehicle import RPM_TO_RADPS
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-ByteArray = npt.NDArray[np.uint8]
 
 DBC_NAME: Final = "j1939_vahead.dbc"
 #: Source addresses (J1939 preferred addresses): engine #1, instrument cluster, brakes.

@@ -22,9 +22,8 @@ from dataclasses import dataclass
 from typing import Final
 
 import numpy as np
-import numpy.typing as npt
 
-FloatArray = npt.NDArray[np.float64]
+from vahead_cli.arrays import FloatArray
 
 #: Grid spacing of every profile [m].
 SPACING_M: Final = 1.0

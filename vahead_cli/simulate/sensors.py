@@ -14,14 +14,11 @@ from typing import Any, Final
 import numpy as np
 import numpy.typing as npt
 
+from vahead_cli.arrays import FloatArray, IntArray, ObjectArray
 from vahead_cli.simulate.processes import ornstein_uhlenbeck
 from vahead_cli.simulate.road import RoadProfile
 from vahead_cli.simulate.scenario import SensorParams
 from vahead_cli.simulate.truck import VehicleTrace
-
-FloatArray = npt.NDArray[np.float64]
-ObjectArray = npt.NDArray[np.object_]
-IntArray = npt.NDArray[np.int64]
 
 #: Lead kinds per step (``SimulatedDrive.lead_key``): 0 none, 1 the target truck, 2 + j car j.
 NO_LEAD: Final = 0

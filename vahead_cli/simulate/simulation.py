@@ -14,9 +14,9 @@ from dataclasses import dataclass
 from typing import Final
 
 import numpy as np
-import numpy.typing as npt
 import pandas as pd
 
+from vahead_cli.arrays import FloatArray, IntArray, ObjectArray
 from vahead_cli.frame.schema import COLUMNS
 from vahead_cli.messages import BUILTIN_FIELDS, CAMERA, EGO, MAP, RADAR, ReferenceTopic
 from vahead_cli.simulate import sensors
@@ -27,10 +27,6 @@ from vahead_cli.simulate.scenario import Scenario
 from vahead_cli.simulate.sensors import NO_LEAD, TRUCK_LEAD, TopicData
 from vahead_cli.simulate.truck import Truck, VehicleTrace
 from vahead_cli.simulate.vehicle import VehicleParams
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-ObjectArray = npt.NDArray[np.object_]
 
 #: Simulation step [s]: the own CAN rate (50 Hz); radar and camera sample between steps.
 DT_S: Final = 0.02

@@ -21,6 +21,7 @@ from typing import Final
 import numpy as np
 import numpy.typing as npt
 
+from vahead_cli.arrays import FloatArray
 from vahead_cli.simulate.driver import DriverParams
 from vahead_cli.simulate.road import SPACING_M, RoadProfile
 from vahead_cli.simulate.vehicle import (
@@ -30,8 +31,6 @@ from vahead_cli.simulate.vehicle import (
     VehicleParams,
     effective_mass_kg,
 )
-
-FloatArray = npt.NDArray[np.float64]
 
 #: Driving modes recorded per step (``VehicleTrace.mode``), index = code.
 MODES: Final = (

@@ -15,9 +15,9 @@ from dataclasses import dataclass
 from typing import Final, Literal
 
 import numpy as np
-import numpy.typing as npt
 
-FloatArray = npt.NDArray[np.float64]
+from vahead_cli.arrays import FloatArray
+
 CoastMode = Literal["freewheel", "in_gear"]
 COAST_MODES: Final = ("freewheel", "in_gear")
 

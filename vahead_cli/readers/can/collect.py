@@ -17,8 +17,8 @@ from dataclasses import dataclass, field
 from typing import Any, Final
 
 import numpy as np
-import numpy.typing as npt
 
+from vahead_cli.arrays import FloatArray, IntArray, ObjectArray
 from vahead_cli.frame.align import default_tolerance_s
 from vahead_cli.frame.schema import STRING_COLUMNS
 from vahead_cli.readers.can.dbc import MessageRef, decode_signal, needed_bytes
@@ -27,10 +27,6 @@ from vahead_cli.readers.can.j1939 import PGN_TP_CM, PGN_TP_DT, TransportReassemb
 from vahead_cli.readers.can.plan import CanPlan, Parameter, Target
 from vahead_cli.readers.collect import FileInventory, SampleArrays, TopicInfo
 from vahead_cli.readers.signalmap import SignalSpec
-
-IntArray = npt.NDArray[np.int64]
-FloatArray = npt.NDArray[np.float64]
-ObjectArray = npt.NDArray[np.object_]
 
 #: Source-address key of 11-bit frames (they have none).
 _NO_ADDRESS: Final = -1

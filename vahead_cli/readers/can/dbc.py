@@ -41,13 +41,9 @@ from typing import Any, Final
 import numpy as np
 import numpy.typing as npt
 
+from vahead_cli.arrays import ByteArray, FloatArray, IntArray, U64Array
 from vahead_cli.errors import InputFileError, MissingExtraError, first_line
 from vahead_cli.readers.can.j1939 import is_proprietary, not_available, pgn_of
-
-FloatArray = npt.NDArray[np.float64]
-ByteArray = npt.NDArray[np.uint8]
-IntArray = npt.NDArray[np.int64]
-U64Array = npt.NDArray[np.uint64]
 
 #: File name of the J1939 DBC vahead ships (package data).
 SHIPPED_DBC_NAME: Final = "j1939_vahead.dbc"

@@ -19,12 +19,8 @@ from typing import Any, Final
 import numpy as np
 import numpy.typing as npt
 
+from vahead_cli.arrays import BoolArray, ByteArray, IntArray, UIntArray
 from vahead_cli.errors import MissingExtraError
-
-IntArray = npt.NDArray[np.int64]
-UIntArray = npt.NDArray[np.uint32]
-BoolArray = npt.NDArray[np.bool_]
-ByteArray = npt.NDArray[np.uint8]
 
 #: A clock reading before this instant [ns since the epoch] (2001-09-09T01:46:40Z, 10⁹ s) is
 #: taken as "no calendar clock": loggers whose real-time clock was never set start at 0

@@ -32,11 +32,8 @@ from dataclasses import dataclass, field
 from typing import Final
 
 import numpy as np
-import numpy.typing as npt
 
-UIntArray = npt.NDArray[np.uint32]
-U64Array = npt.NDArray[np.uint64]
-BoolArray = npt.NDArray[np.bool_]
+from vahead_cli.arrays import BoolArray, U64Array, UIntArray
 
 #: Transport protocol connection management and data transfer PGNs (J1939-21).
 PGN_TP_CM: Final = 0xEC00
