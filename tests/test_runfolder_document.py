@@ -13,6 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vahead_cli.errors import ResultsError
+from vahead_cli.estimation.types import WarningRecord
 from vahead_cli.runfolder.document import (
     INTERVAL_LEVELS,
     METHOD_FIELDS,
@@ -22,7 +23,6 @@ from vahead_cli.runfolder.document import (
     Interval,
     ResultsDocument,
     TargetRecord,
-    WarningRecord,
 )
 from vahead_cli.runfolder.files import json_text
 from vahead_cli.runfolder.truth import TargetTruth, TruthDocument

@@ -3,7 +3,8 @@ the prior (issue 18 item 4).
 
 Each diagnostic reads what the fit already used — the accepted coasts' samples, the final
 road-load fit, the consensus's candidates and the C_air interval — and returns
-:class:`Diagnosis` records (a stable code and one sentence). They change no estimate.
+:class:`~vahead_cli.estimation.types.WarningRecord` records (a stable code and one sentence).
+They change no estimate.
 
 Codes:
 
@@ -31,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vahead_cli.arrays import BoolArray, FloatArray
+from vahead_cli.estimation.types import WarningRecord
 from vahead_cli.physics import sin_cos_grade
 
 
@@ -104,18 +106,6 @@ Z90 = 1.645
 
 
 @dataclass(frozen=True, kw_only=True)
-class Diagnosis:
-    """One warning: a stable code for scripts and one sentence for people."""
-
-    code: str
-    message: str
-
-    def to_summary(self) -> dict[str, str]:
-        """The summary's (results.json's) ``{"code", "message"}`` object."""
-        return {"code": self.code, "message": self.message}
-
-
-@dataclass(frozen=True, kw_only=True)
 class CoastEvidence:
     """What the robust fit used, for the diagnostics.
 
@@ -180,7 +170,7 @@ class FitView:
 
 def diagnose(
     evidence: CoastEvidence, fit: FitView, settings: DiagnosticSettings
-) -> list[Diagnosis]:
+) -> list[WarningRecord]:
     """Every diagnostic's warnings, in the order of the module docstring."""
     out = _in_gear(evidence, fit, settings)
     out += _few_coasts(evidence, settings)
@@ -190,10 +180,10 @@ def diagnose(
     return out
 
 
-def no_fit_diagnoses(n_candidates: int) -> list[Diagnosis]:
+def no_fit_diagnoses(n_candidates: int) -> list[WarningRecord]:
     """The warning of a target without a usable road-load fit: no mass."""
     return [
-        Diagnosis(
+        WarningRecord(
             code="few_coasts",
             message=(
                 f"{n_candidates} coasting candidate(s) and no usable road-load fit: "
@@ -228,7 +218,7 @@ def residual_speed_slope(evidence: CoastEvidence, fit: FitView) -> tuple[float, 
     return slope, math.sqrt(sigma2 * n_corr / sxx)
 
 
-def _in_gear(evidence: CoastEvidence, fit: FitView, s: DiagnosticSettings) -> list[Diagnosis]:
+def _in_gear(evidence: CoastEvidence, fit: FitView, s: DiagnosticSettings) -> list[WarningRecord]:
     slope, se = residual_speed_slope(evidence, fit)
     cr_z = (fit.cr - fit.cr_prior) / fit.cr_prior_sd
     reasons = []
@@ -243,7 +233,7 @@ def _in_gear(evidence: CoastEvidence, fit: FitView, s: DiagnosticSettings) -> li
     if not reasons:
         return []
     return [
-        Diagnosis(
+        WarningRecord(
             code="in_gear_coast",
             message=(
                 _sentence(reasons)
@@ -259,13 +249,13 @@ def _sentence(reasons: list[str]) -> str:
     return text[:1].upper() + text[1:]
 
 
-def _few_coasts(evidence: CoastEvidence, s: DiagnosticSettings) -> list[Diagnosis]:
+def _few_coasts(evidence: CoastEvidence, s: DiagnosticSettings) -> list[WarningRecord]:
     n = int(evidence.coast_durations_s.size)
     total = float(np.sum(evidence.coast_durations_s))
     if total >= s.min_coast_time_s:
         return []
     return [
-        Diagnosis(
+        WarningRecord(
             code="few_coasts",
             message=(
                 f"{n} accepted coast(s), {total:.0f} s in all (at least "
@@ -290,14 +280,16 @@ def cr_split_share(fit: FitView) -> tuple[float, float]:
     return abs(rho) * math.sqrt(var_c) / fit.c_air_per_m, rho
 
 
-def _speed_span(evidence: CoastEvidence, fit: FitView, s: DiagnosticSettings) -> list[Diagnosis]:
+def _speed_span(
+    evidence: CoastEvidence, fit: FitView, s: DiagnosticSettings
+) -> list[WarningRecord]:
     rel_sd, rho = cr_split_share(fit)
     if not (math.isfinite(rel_sd) and Z90 * rel_sd > s.split_halfwidth):
         return []
     v = evidence.speed_mps[np.isfinite(evidence.speed_mps)]
     lo, hi = np.percentile(v, [5.0, 95.0]) if v.size else (math.nan, math.nan)
     return [
-        Diagnosis(
+        WarningRecord(
             code="small_speed_span",
             message=(
                 f"The coasts span {(hi - lo) * 3.6:.0f} km/h ({lo * 3.6:.0f}–{hi * 3.6:.0f} "
@@ -312,7 +304,7 @@ def _speed_span(evidence: CoastEvidence, fit: FitView, s: DiagnosticSettings) ->
 
 def _light_throttle(
     evidence: CoastEvidence, fit: FitView, s: DiagnosticSettings
-) -> list[Diagnosis]:
+) -> list[WarningRecord]:
     reasons = []
     w, acc = evidence.vote_mps, evidence.accepted
     total = float(w.sum())
@@ -332,7 +324,7 @@ def _light_throttle(
     if not reasons:
         return []
     return [
-        Diagnosis(
+        WarningRecord(
             code="light_throttle",
             message=(
                 _sentence(reasons)
@@ -342,7 +334,7 @@ def _light_throttle(
     ]
 
 
-def _prior_dominated(fit: FitView, s: DiagnosticSettings) -> list[Diagnosis]:
+def _prior_dominated(fit: FitView, s: DiagnosticSettings) -> list[WarningRecord]:
     c_lo, c_hi = fit.c_air_interval_per_m
     if not (c_lo > 0 and c_hi > c_lo and fit.prior_ratio > 1 and fit.c_air_per_m > 0):
         return []
@@ -352,7 +344,7 @@ def _prior_dominated(fit: FitView, s: DiagnosticSettings) -> list[Diagnosis]:
     if share <= s.prior_share or halfwidth > s.actionable_fit_halfwidth:
         return []
     return [
-        Diagnosis(
+        WarningRecord(
             code="prior_dominated",
             message=(
                 f"The fit's C_air interval is ±{100 * halfwidth:.0f} %, but the mass interval "

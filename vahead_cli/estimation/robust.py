@@ -405,7 +405,7 @@ def _warnings(
 ) -> list[dict[str, str]]:
     """The diagnostics' warnings of the final fit (:mod:`~vahead_cli.estimation.diagnostics`)."""
     if not fits:
-        return [d.to_summary() for d in no_fit_diagnoses(len(cands))]
+        return [d.to_json() for d in no_fit_diagnoses(len(cands))]
     rs = settings.robust
     _, fit, accepted = fits[-1]
     idx = np.concatenate([np.arange(cands[j].lo, cands[j].fit_hi) for j in accepted])
@@ -432,7 +432,7 @@ def _warnings(
         noise_correlation_s=rs.noise_correlation_s,
         sample_time_s=dt,
     )
-    return [d.to_summary() for d in diagnose(evidence, view, DIAGNOSTICS)]
+    return [d.to_json() for d in diagnose(evidence, view, DIAGNOSTICS)]
 
 
 def _speed_trend_mps2(t_s: FloatArray, speed_mps: FloatArray) -> float:

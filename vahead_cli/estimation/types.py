@@ -527,6 +527,22 @@ class FullPowerInterval:
 
 
 @dataclass(frozen=True, kw_only=True)
+class WarningRecord:
+    """A violated assumption or a prior-dominated answer of one target (results.json's
+    ``warnings``, DESIGN.md): what the methods' diagnostics give and the run folder reads and
+    writes."""
+
+    #: Stable identifier for scripts (``"prior_dominated"``).
+    code: str
+    #: One sentence for people.
+    message: str
+
+    def to_json(self) -> dict[str, str]:
+        """``{"code", "message"}``: the object of results.json (and of a method's summary)."""
+        return {"code": self.code, "message": self.message}
+
+
+@dataclass(frozen=True, kw_only=True)
 class TrackResult:
     """Estimates of one target segment: per-sample arrays and the summary."""
 

@@ -22,6 +22,7 @@ import numpy as np
 import pandas as pd
 
 from vahead_cli.errors import ResultsError
+from vahead_cli.estimation.types import WarningRecord
 from vahead_cli.evaluate import (
     DETECTORS,
     Confusion,
@@ -37,7 +38,6 @@ from vahead_cli.runfolder.document import (
     METHOD_FIELDS,
     ResultsDocument,
     TargetRecord,
-    WarningRecord,
 )
 from vahead_cli.runfolder.document import Interval as DocumentInterval
 from vahead_cli.runfolder.parse import finite_or_none

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any, Final, Self
 
 from vahead_cli.errors import ResultsError
+from vahead_cli.estimation.types import WarningRecord
 from vahead_cli.runfolder.files import jsonable
 from vahead_cli.runfolder.parse import (
     as_list,
@@ -64,27 +65,13 @@ class Interval:
         return None if low is None or high is None else cls(low=low, high=high)
 
 
-@dataclass(frozen=True, kw_only=True)
-class WarningRecord:
-    """A violated assumption or a prior-dominated answer of one target (DESIGN.md)."""
-
-    #: Stable identifier for scripts (``"prior_dominated"``).
-    code: str
-    #: One sentence for people.
-    message: str
-
-    def to_json(self) -> dict[str, str]:
-        """``{"code", "message"}``."""
-        return {"code": self.code, "message": self.message}
-
-    @classmethod
-    def from_json(cls, value: Any, where: str) -> WarningRecord:
-        """Check one ``{"code", "message"}`` object."""
-        obj = as_object(value, where)
-        code, message = obj.get("code"), obj.get("message")
-        if not isinstance(code, str) or not isinstance(message, str):
-            raise ResultsError(f"{where} is {value!r}, expected {{code, message}} as texts")
-        return cls(code=code, message=message)
+def warning_from_json(value: Any, where: str) -> WarningRecord:
+    """Check one ``{"code", "message"}`` object of a target's ``warnings``."""
+    obj = as_object(value, where)
+    code, message = obj.get("code"), obj.get("message")
+    if not isinstance(code, str) or not isinstance(message, str):
+        raise ResultsError(f"{where} is {value!r}, expected {{code, message}} as texts")
+    return WarningRecord(code=code, message=message)
 
 
 class FlatRecord:
@@ -330,7 +317,7 @@ def method_fields(obj: Mapping[str, Any], where: str) -> dict[str, Any]:
         "warnings": None
         if warnings is None
         else tuple(
-            WarningRecord.from_json(w, f"{at}warnings[{i}]")
+            warning_from_json(w, f"{at}warnings[{i}]")
             for i, w in enumerate(as_list(warnings, f"{at}warnings"))
         ),
     }
