@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from _helpers import CORE_COLUMNS
 from vahead_cli.errors import FrameValidationError, MissingSignalError
 from vahead_cli.frame.align import ToleranceRules, align_signals, default_tolerance_s
 from vahead_cli.frame.drive import FrameMeta, Signal
@@ -62,14 +63,7 @@ def test_clock_spans_the_own_vehicles_signals() -> None:
     np.testing.assert_allclose(t * 20.0, np.round(t * 20.0), atol=1e-9)
     np.testing.assert_allclose(np.diff(t), 0.05, atol=1e-12)
     assert frame.data.index.name == "t_s"
-    assert list(frame.data.columns) == [
-        "ego_speed_mps",
-        "road_grade_pct",
-        "target_id",
-        "target_range_m",
-        "target_range_rate_mps",
-        "target_class",
-    ]
+    assert list(frame.data.columns) == [*CORE_COLUMNS, "target_class"]
     assert frame.meta.signal_sources["target_class"] == "/topic: target_class"
 
 

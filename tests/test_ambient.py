@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from _helpers import write_quiet_drive
 from vahead_cli.estimation.ambient import (
     OWN_SENSOR_UNAVAILABLE,
     OwnSensorUse,
@@ -32,15 +33,8 @@ from vahead_cli.estimation.robust import estimate_track_robust
 from vahead_cli.estimation.types import AnalysisSettings
 from vahead_cli.frame.normalise import target_tracks
 from vahead_cli.readers import read_drive
-from vahead_cli.simulate import simulate, write_drive
-from vahead_cli.simulate.scenario import Scenario, scenario_from_dict
+from vahead_cli.simulate.scenario import Scenario
 
-#: 20 min of the thesis road behind its truck, no cut-ins.
-BASE: dict[str, Any] = {
-    "base": "thesis",
-    "duration_s": 1200.0,
-    "traffic": {"cut_ins": 0, "slow_vehicles": 0},
-}
 #: The columns of the own truck's CAN (what a log without them lacks).
 OWN_CAN = ("ego_mass_kg", "ego_engine_torque_nm", "ego_engine_friction_torque_nm",
            "ego_engine_speed_rpm", "ego_brake_active")  # fmt: skip
@@ -49,11 +43,10 @@ OWN_CAN = ("ego_mass_kg", "ego_engine_torque_nm", "ego_engine_friction_torque_nm
 def _write(tmp_path: Path, changes: dict[str, Any], seed: int, ambient: bool) -> tuple[
     Scenario, Path
 ]:  # fmt: skip
-    scenario = scenario_from_dict({**BASE, **changes}, where="test")
-    written = write_drive(simulate(scenario, seed=seed), tmp_path / "drive.csv")
+    drive, path = write_quiet_drive(tmp_path, changes, seed)
     if ambient:
-        _accuracy_script().with_ambient_columns(written.path, scenario)
-    return scenario, written.path
+        _accuracy_script().with_ambient_columns(path, drive.scenario)
+    return drive.scenario, path
 
 
 def _accuracy_script() -> Any:

@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from _helpers import quiet_thesis_drive, write_quiet_drive
 from vahead_cli.estimation.own_sensor import (
     OwnSensorResult,
     OwnSignals,
@@ -22,24 +23,14 @@ from vahead_cli.estimation.own_sensor import (
 from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.physics import VehicleParams
 from vahead_cli.readers import read_drive
-from vahead_cli.simulate import simulate, write_drive
+from vahead_cli.simulate import write_drive
 from vahead_cli.simulate.can import write_can_blf
-from vahead_cli.simulate.scenario import scenario_from_dict
 from vahead_cli.simulate.simulation import SimulatedDrive
-
-#: 20 min of the thesis road without traffic, so the own truck drives on its own.
-BASE: dict[str, Any] = {
-    "base": "thesis",
-    "duration_s": 1200.0,
-    "traffic": {"cut_ins": 0, "slow_vehicles": 0},
-}
 
 
 def _drive(tmp_path: Path, changes: dict[str, Any], seed: int) -> tuple[SimulatedDrive, DriveFrame]:
-    scenario = scenario_from_dict({**BASE, **changes}, where="test")
-    drive = simulate(scenario, seed=seed)
-    written = write_drive(drive, tmp_path / "drive.csv")
-    return drive, read_drive([written.path])
+    drive, path = write_quiet_drive(tmp_path, changes, seed)
+    return drive, read_drive([path])
 
 
 def _true_model(drive: SimulatedDrive) -> OwnVehicleModel:
@@ -144,11 +135,9 @@ def test_rho_from_temperature_and_pressure_on_the_j1939_bus(tmp_path: Path) -> N
         "front_temperature_change_c": -8.0,
         "front_pressure_change_pa": 300.0,
     }
-    scenario = scenario_from_dict(
-        {**BASE, "duration_s": 400.0, "environment": env, "own": {"max_torque_nm": 2900.0}},
-        where="test",
+    drive = quiet_thesis_drive(
+        {"duration_s": 400.0, "environment": env, "own": {"max_torque_nm": 2900.0}}, seed=7
     )
-    drive = simulate(scenario, seed=7)
     mcap = write_drive(drive, tmp_path / "drive.mcap").path
     bus = tmp_path / "bus.blf"
     write_can_blf(drive, bus)  # the own bus carries AMB at 1 Hz
@@ -186,9 +175,7 @@ def test_rho_from_the_air_term_with_known_drag_area(tmp_path: Path) -> None:
 def test_csv_ambient_columns_and_a_log_without_the_own_can(tmp_path: Path) -> None:
     """The CSV built-in map reads the optional ambient columns; without the own CAN signals
     the observer is not available."""
-    scenario = scenario_from_dict({**BASE, "duration_s": 120.0}, where="test")
-    drive = simulate(scenario, seed=2)
-    path = write_drive(drive, tmp_path / "drive.csv").path
+    _, path = write_quiet_drive(tmp_path, {"duration_s": 120.0}, seed=2)
     table = pd.read_csv(path)
     table["ambient_temperature_c"] = -10.0
     table["ambient_pressure_pa"] = 99_000.0

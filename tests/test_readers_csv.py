@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from _helpers import CORE_COLUMNS
 from test_readers_logs import drive_samples, drive_table
 from vahead_cli.errors import (
     FrameValidationError,
@@ -93,13 +94,7 @@ def test_mapped_columns_time_column_and_scale(
         np.testing.assert_allclose(frame.column(name), ref.column(name), rtol=1e-9, atol=1e-9)
     assert (frame.data["target_id"] == ref.data["target_id"]).all()
     assert frame.meta.signal_sources["target_range_m"] == "column dist"
-    assert list(frame.data.columns) == [
-        "ego_speed_mps",
-        "road_grade_pct",
-        "target_id",
-        "target_range_m",
-        "target_range_rate_mps",
-    ]
+    assert list(frame.data.columns) == list(CORE_COLUMNS)
 
 
 def test_missing_column_lists_the_columns(canonical: Path, tmp_path: Path) -> None:

@@ -41,23 +41,26 @@ except (ImportError, AttributeError):  # pragma: no cover - another mcap_ros2: n
     _LIBRARY_PARSER = None
 
 
-#: ROS 2 primitive type -> (numpy type code, size [bytes]).
-_PRIMITIVES: Final = {
-    "bool": ("u1", 1),
-    "byte": ("u1", 1),
-    "char": ("i1", 1),
-    "int8": ("i1", 1),
-    "uint8": ("u1", 1),
-    "int16": ("i2", 2),
-    "uint16": ("u2", 2),
-    "int32": ("i4", 4),
-    "uint32": ("u4", 4),
-    "int64": ("i8", 8),
-    "uint64": ("u8", 8),
-    "float32": ("f4", 4),
-    "float64": ("f8", 8),
+#: ROS 2 primitive type -> its numpy type (the size [bytes] is the type's ``itemsize``).
+_PRIMITIVES: Final[dict[str, np.dtype[Any]]] = {
+    name: np.dtype(code)
+    for name, code in {
+        "bool": "u1",
+        "byte": "u1",
+        "char": "i1",
+        "int8": "i1",
+        "uint8": "u1",
+        "int16": "i2",
+        "uint16": "u2",
+        "int32": "i4",
+        "uint32": "u4",
+        "int64": "i8",
+        "uint64": "u8",
+        "float32": "f4",
+        "float64": "f8",
+    }.items()
 }
-_INTEGERS: Final = frozenset(k for k, (code, _) in _PRIMITIVES.items() if code[0] in "iu")
+_INTEGERS: Final = frozenset(k for k, dtype in _PRIMITIVES.items() if dtype.kind in "iu")
 #: Largest fixed array of messages that is unrolled into the walk.
 _MAX_UNROLL: Final = 64
 #: Encapsulation kinds taken: CDR big endian (0) and little endian (1).
@@ -306,7 +309,7 @@ def _flatten(
             continue
         if ftype.type not in _PRIMITIVES:
             return False  # wstring: the library cannot decode it either
-        _, size = _PRIMITIVES[ftype.type]
+        size = _PRIMITIVES[ftype.type].itemsize
         if not ftype.is_array:
             ops.append(_Op(kind="prim", type=ftype.type, size=size, count=1, path=path))
         elif fixed:
@@ -370,11 +373,12 @@ def _align(cursor: IntArray, size: int) -> IntArray:
 
 def _gather(buf: ByteArray, pos: IntArray, op: _Op, order: Literal["<", ">"]) -> npt.NDArray[Any]:
     """The (m, count) values of one op at byte offsets ``pos``."""
-    code, size = _PRIMITIVES[op.type]
+    item = _PRIMITIVES[op.type]
+    size = item.itemsize
     width = size * op.count
     idx = pos[:, None] + np.arange(width, dtype=np.int64)
     raw = np.ascontiguousarray(buf[idx])
-    dtype = np.dtype(code).newbyteorder(order) if size > 1 else np.dtype(code)
+    dtype = item.newbyteorder(order) if size > 1 else item
     return raw.view(dtype).reshape(pos.size, op.count)
 
 
