@@ -37,9 +37,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 from scipy.ndimage import minimum_filter1d
 
+from vahead_cli.arrays import BoolArray, FloatArray
 from vahead_cli.estimation.detect import (
     coasting_kappa_gate,
     coasting_situation,
@@ -82,9 +82,6 @@ from vahead_cli.physics import (
     wheel_force_n,
     with_last_finite_held,
 )
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 #: Half-width of a two-sided 95 % normal interval, in standard deviations.
 Z95 = 1.96
@@ -408,7 +405,7 @@ def _warnings(
 ) -> list[dict[str, str]]:
     """The diagnostics' warnings of the final fit (:mod:`~vahead_cli.estimation.diagnostics`)."""
     if not fits:
-        return [d.to_summary() for d in no_fit_diagnoses(len(cands))]
+        return [d.to_json() for d in no_fit_diagnoses(len(cands))]
     rs = settings.robust
     _, fit, accepted = fits[-1]
     idx = np.concatenate([np.arange(cands[j].lo, cands[j].fit_hi) for j in accepted])
@@ -435,7 +432,7 @@ def _warnings(
         noise_correlation_s=rs.noise_correlation_s,
         sample_time_s=dt,
     )
-    return [d.to_summary() for d in diagnose(evidence, view, DIAGNOSTICS)]
+    return [d.to_json() for d in diagnose(evidence, view, DIAGNOSTICS)]
 
 
 def _speed_trend_mps2(t_s: FloatArray, speed_mps: FloatArray) -> float:
