@@ -23,6 +23,8 @@ ROBUST = get_estimator("vahead")
 SETTINGS = replace(AnalysisSettings(), robust=replace(AnalysisSettings().robust, rho_kg_m3=1.125))
 # Set speed 76 km/h: coasts stay below the 88 km/h overspeed retarder of the synthetic driver.
 BASE = SynthTruck(inertia=0.03, set_speed_mps=76 / 3.6)
+#: Gravity of the method's nominal vehicle [m/s²].
+G = AnalysisSettings().vehicle.g_mps2
 
 
 def _robust(frame: DriveFrame) -> TrackResult:
@@ -191,21 +193,33 @@ def test_information_study_hands_the_method_exactly_the_truth() -> None:
 
 
 def _envelope_by_every_point(
-    p: np.ndarray, enabled: np.ndarray, start: int, stop: int, rs: RobustSettings, dt: float
+    p: np.ndarray, enabled: np.ndarray, lost: np.ndarray, start: int, stop: int
 ) -> tuple[np.ndarray, np.ndarray]:
     """The envelope evaluated afresh at every point: what the incremental form must equal."""
-    from vahead_cli.estimation.robust import _full_power_mask, sustained_power
+    from vahead_cli.estimation.robust import _full_power_weights, sustained_power
 
+    rs, dt = RobustSettings(), 0.05
     out = np.full(stop - start, np.nan)
     min_run = int(np.ceil(rs.full_power_min_duration_s / dt))
     held = sustained_power(p, enabled, min_run)
-    mask = np.zeros(p.size, dtype=bool)
+    weights = np.zeros(p.size)
     step = max(round(1.0 / dt), 1)
     for s_idx in np.unique(np.append(np.arange(start, stop, step), stop - 1)):
-        m, value = _full_power_mask(p, enabled, held, s_idx + 1, rs.full_power_rel_tol, min_run)
+        w, value = _full_power_weights(p, (enabled, lost), held, s_idx + 1, min_run, rs, G)
         out[s_idx - start :] = value
-        mask = m
-    return out, mask
+        weights = w
+    return out, weights
+
+
+def _envelope(
+    p: np.ndarray, enabled: np.ndarray, lost: np.ndarray | None = None, start: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
+    """The robust method's envelope over all of ``p`` (20 Hz, every climb lost speed unless
+    ``lost`` says otherwise)."""
+    from vahead_cli.estimation.robust import _envelope_power
+
+    lost = np.ones(p.size, dtype=bool) if lost is None else lost
+    return _envelope_power(p, enabled, lost, (start, p.size), RobustSettings(), 0.05, G)
 
 
 @settings(max_examples=150, deadline=None)
@@ -218,17 +232,18 @@ def _envelope_by_every_point(
 def test_envelope_power_equals_evaluating_every_point(
     seed: int, n: int, start_share: float, enabled_share: float
 ) -> None:
-    from vahead_cli.estimation.robust import _envelope_power
+    from vahead_cli.estimation.robust import speed_lost
 
     rng = np.random.default_rng(seed)
     # Plateaus and records: the specific power of pulls at several levels, with noise.
     p = np.repeat(rng.uniform(-2.0, 12.0, size=n // 60 + 1), 60)[:n] + rng.normal(0, 0.3, n)
     p[rng.random(n) < 0.02] = np.nan
     enabled = (rng.random(n) < enabled_share) & np.isfinite(p)
-    rs, dt = RobustSettings(), 0.05
+    speed = 22.0 + np.cumsum(rng.normal(0.0, 0.05, n))
+    lost = speed_lost(speed, enabled, RobustSettings().full_power_min_speed_loss_mps)
     start = int(start_share * (n - 1))
-    got = _envelope_power(p, enabled, start, n, rs, dt)
-    want = _envelope_by_every_point(p, enabled, start, n, rs, dt)
+    got = _envelope(p, enabled, lost, start)
+    want = _envelope_by_every_point(p, enabled, lost, start, n)
     np.testing.assert_array_equal(got[0], want[0])
     np.testing.assert_array_equal(got[1], want[1])
 
@@ -236,18 +251,52 @@ def test_envelope_power_equals_evaluating_every_point(
 def test_envelope_power_follows_each_new_record() -> None:
     """Two pulls, the second stronger: P/m is the first pull's level until the second one has
     lasted the minimum run, then the second's — as evaluating every point gives."""
-    from vahead_cli.estimation.robust import _envelope_power
-
-    dt, rs = 0.05, RobustSettings()
     p = np.concatenate(
         [np.full(200, 2.0), np.full(100, 8.0), np.full(200, 3.0), np.full(100, 10.0)]
     )
     enabled = np.ones(p.size, dtype=bool)
-    got, mask = _envelope_power(p, enabled, 0, p.size, rs, dt)
-    want, want_mask = _envelope_by_every_point(p, enabled, 0, p.size, rs, dt)
+    lost = np.ones(p.size, dtype=bool)
+    got, weights = _envelope(p, enabled)
+    want, want_weights = _envelope_by_every_point(p, enabled, lost, 0, p.size)
     np.testing.assert_array_equal(got, want)
-    np.testing.assert_array_equal(mask, want_mask)
-    assert got[280] == 8.0 and got[-1] == 10.0 and mask[-100:].all() and not mask[:500].any()
+    np.testing.assert_array_equal(weights, want_weights)
+    assert got[280] == 8.0 and got[-1] == 10.0
+    assert (weights[-100:] == 1).all() and not weights[:500].any()
+
+
+def test_climbs_at_full_power_average_out_the_map_error() -> None:
+    """Three climbs at full power (8 W/kg at 80 km/h) whose map grade is off by +0.15, 0
+    and −0.15 %, each adding g v b to p: P/m is their mean, not the most overstated climb's; a
+    climb held below full power (cruise at 5 W/kg) and one that never lost speed do not
+    count."""
+    v, level = 80 / 3.6, 8.0
+    climbs = [level + G * v * b for b in (0.0015, 0.0, -0.0015)] + [5.0, 9.5]
+    gap = np.full(100, -1.0)
+    p = np.concatenate([np.concatenate([np.full(300, c), gap]) for c in climbs])
+    enabled = p > 0
+    lost = enabled.copy()
+    lost[-400:] = False  # the last climb held its speed: no evidence of full power
+    got, weights = _envelope(p, enabled, lost)
+    assert got[-1] == pytest.approx(level, rel=1e-9)
+    assert (weights[:1200][enabled[:1200]] == 1).all() and not weights[1200:].any()
+    # Before the later climbs, the first one's overstated value.
+    assert got[350] == pytest.approx(climbs[0], rel=1e-9)
+
+
+def test_a_climb_off_by_more_than_a_map_error_does_not_count() -> None:
+    """A climb whose plateau lies more than ``full_power_climb_grade_pct``'s upper value
+    below the best one (as critical grade at 80 km/h) has no weight; between the two values
+    its weight tapers."""
+    full, zero = RobustSettings().full_power_climb_grade_pct
+    scale = G * 80 / 3.6 / 100
+    gap = np.full(100, -1.0)
+    for below_pct, weight in ((zero + 0.05, 0.0), (0.5 * (full + zero), 0.5), (full, 1.0)):
+        low = 9.0 - below_pct * scale
+        p = np.concatenate([np.full(300, 9.0), gap, np.full(300, low), gap])
+        got, weights = _envelope(p, p > 0)
+        assert weights[450] == pytest.approx(weight, abs=1e-12)
+        want = (9.0 + weight * low) / (1 + weight)
+        assert got[-1] == pytest.approx(want, rel=1e-12)
 
 
 @settings(max_examples=60, deadline=None)
@@ -262,14 +311,12 @@ def test_one_high_sample_does_not_take_full_power_away(
 ) -> None:
     """A pull at ``level`` W/kg with one sample ``spike`` times higher (a hold step of a slow
     radar in the acceleration): P/m is the pull's, not NaN and not the spike's."""
-    from vahead_cli.estimation.robust import _envelope_power
-
     rng = np.random.default_rng(seed)
     p = level + rng.normal(0.0, 0.01 * level, 400)
     p[int(where * 399)] = spike * level
-    got, mask = _envelope_power(p, np.ones(p.size, dtype=bool), 0, p.size, RobustSettings(), 0.05)
+    got, weights = _envelope(p, np.ones(p.size, dtype=bool))
     assert got[-1] == pytest.approx(level, rel=0.02)
-    assert mask.sum() >= 390
+    assert (weights > 0).sum() >= 390
 
 
 def test_a_fit_whose_c_air_interval_reaches_zero_is_no_estimate(
@@ -302,27 +349,32 @@ def test_a_fit_whose_c_air_interval_reaches_zero_is_no_estimate(
 def test_a_refit_without_full_power_keeps_the_last_p_per_m(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    """Only the first fit's envelope finds full power: later fits keep its P/m, so the
-    reported power is the final mass times that P/m — never an earlier sample's power with
-    an earlier mass."""
+    """Only the first fit whose envelope finds full power keeps it, later fits find none:
+    they keep its P/m, so the reported power is the final mass times that P/m — never an
+    earlier sample's power with an earlier mass."""
     import vahead_cli.estimation.robust as robust
 
     envelope = robust._envelope_power
+    found: list[int] = []
     calls: list[int] = []
 
-    def first_only(p: np.ndarray, enabled: np.ndarray, start: int, stop: int, *a: object) -> object:
-        out, mask = envelope(p, enabled, start, stop, *a)  # type: ignore[arg-type]
-        calls.append(start)
-        return (out, mask) if len(calls) == 1 else (np.full_like(out, np.nan), mask & False)
+    def first_only(p: np.ndarray, enabled: np.ndarray, lost: np.ndarray, *a: object) -> object:
+        out, weights = envelope(p, enabled, lost, *a)  # type: ignore[arg-type]
+        calls.append(a[0][0])  # type: ignore[index]
+        if found:
+            return np.full_like(out, np.nan), 0 * weights
+        if weights.any():
+            found.append(a[0][0])  # type: ignore[index]
+        return out, weights
 
     monkeypatch.setattr(robust, "_envelope_power", first_only)
     frame, _ = make_frame(BASE, duration_s=1800.0)
     res = _robust(frame)
     s = res.samples
-    # P/m is known from the first fit's full power on, once the truck has lost speed on a climb
-    shown = max(calls[0], robust.full_power_evidence_index(res.track, SETTINGS.robust))
-    assert len(calls) > 1 and np.isfinite(s["max_power_w"][shown:]).all()
-    first_mass = s["mass_kg"][calls[0]]
+    shown = int(np.flatnonzero(np.isfinite(s["max_power_w"]))[0])
+    assert shown >= robust.full_power_evidence_index(res.track, SETTINGS.robust)
+    assert found and calls[-1] > found[0] and np.isfinite(s["max_power_w"][shown:]).all()
+    first_mass = s["mass_kg"][found[0]]
     assert res.final("mass_kg") != pytest.approx(first_mass, rel=1e-6)  # the mass did move
     assert res.final("max_power_w") == pytest.approx(
         res.final("mass_kg") * res.summary["power_per_mass_max_w_kg"], rel=1e-12

@@ -23,8 +23,10 @@ The pass, per target:
    0…1 from the least negative κ̄ cluster with enough of the vote (braking only makes κ more
    negative), tapered so that the weights are continuous in the data (issue 18);
 4. joint Bayesian fit of (C_air, c_r, δ) on the candidates' samples, weighted by them;
-5. full power on the specific-power envelope p = v (a (1+δ) + g sin α + g c_r cos α + C_air v²),
-   P/m the median of p over the samples near its running maximum;
+5. full power on the specific-power envelope p = v (a (1+δ) + g sin α + g c_r cos α + C_air v²):
+   per climb the median of p over the samples near its highest sustained p, P/m the mean of
+   the climbs' values within a map grade error of the best one (a local map error averages
+   out);
 6. critical grade from the lumped values; mass and power through the prior; central 50 / 90 %
    intervals of all of them from the posterior (:mod:`~vahead_cli.estimation.posterior`),
    evaluated at every refit for ``trusted_from_s``.
@@ -237,11 +239,16 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
         span = slice(start, stop)
         c_air[span], cr_t[span] = fit.c_air_per_m, fit.cr
         p, enabled = _full_power(track, fit, settings)
-        p_per_m[span], fp_mask = _envelope_power(p, enabled, start, stop, rs, dt)
-        if fp_mask.any():
+        lost = speed_lost(track.speed_mps, enabled, rs.full_power_min_speed_loss_mps)
+        p_per_m[span], fp_weights = _envelope_power(
+            p, enabled, lost, (start, stop), rs, dt, veh.g_mps2
+        )
+        if fp_weights.any():
             # The full-power samples behind the last reported P/m.
-            full_mask_final = fp_mask
-            power = _power_moments(track, fit, p, fp_mask, veh.g_mps2, rs.noise_correlation_s)
+            full_mask_final = fp_weights > 0
+            power = _power_moments(
+                track, fit, (p, fp_weights, float(p_per_m[stop - 1])), veh.g_mps2, rs
+            )
         events.append(
             _PosteriorEvent(
                 start=start,
@@ -565,40 +572,60 @@ def full_power_evidence_index(track: Track, rs: RobustSettings) -> int:
     Only a truck that cannot hold its speed on a climb shows its engine's limit: one that
     keeps it on every climb may never have used its full power.
     """
-    v = track.speed_mps
     enabled = full_power_enabled(
-        v, track.grade_pct, track.valid, rs.full_power_min_grade_pct, rs.full_power_min_speed_mps
+        track.speed_mps,
+        track.grade_pct,
+        track.valid,
+        rs.full_power_min_grade_pct,
+        rs.full_power_min_speed_mps,
     )
+    lost = np.flatnonzero(speed_lost(track.speed_mps, enabled, rs.full_power_min_speed_loss_mps))
+    return int(lost[0]) if lost.size else track.n
+
+
+def speed_lost(speed_mps: FloatArray, enabled: BoolArray, loss_mps: float) -> BoolArray:
+    """Per sample: whether its run of ``enabled`` samples has lost ``loss_mps`` [m/s] from the
+    run's highest speed up to and including the sample (causal)."""
+    out = np.zeros(speed_mps.size, dtype=bool)
     for lo, hi in intervals(enabled, 1):
-        run = v[lo:hi]
-        lost = np.flatnonzero(np.fmax.accumulate(run) - run >= rs.full_power_min_speed_loss_mps)
-        if lost.size:
-            return lo + int(lost[0])
-    return track.n
+        run = speed_mps[lo:hi]
+        out[lo:hi] = np.maximum.accumulate(np.fmax.accumulate(run) - run >= loss_mps)
+    return out
 
 
 def _envelope_power(
-    p: FloatArray, enabled: BoolArray, start: int, stop: int, rs: RobustSettings, dt: float
-) -> tuple[FloatArray, BoolArray]:
-    """P/m [W/kg] for s in [start, stop) and the full-power mask at ``stop``.
+    p: FloatArray,
+    enabled: BoolArray,
+    lost: BoolArray,
+    span: tuple[int, int],
+    rs: RobustSettings,
+    dt: float,
+    g_mps2: float,
+) -> tuple[FloatArray, FloatArray]:
+    """P/m [W/kg] for s in [start, stop) and the full-power samples' weights at ``stop``.
 
-    At time s the full-power samples are the enabled samples up to s whose p lies within
-    ``full_power_rel_tol`` of the *current* maximum of p, in runs of at least
-    ``full_power_min_duration_s``; P/m is their median. Evaluated every second (the maximum
-    only moves on a new record) and held in between.
+    At time s, :func:`_full_power_weights` of the enabled samples up to s (``lost``: of
+    :func:`speed_lost`; ``span`` = (start, stop)). Evaluated every second and held in
+    between; recomputed only where the result can change: when the running maximum of the
+    sustained p moves, a climb first shows its speed loss, or an enabled sample is added
+    whose p could count (within ``full_power_rel_tol`` of a climb whose plateau is within
+    the climbs' tolerance of the best one, :func:`_climb_tolerance_w_kg`).
     """
+    start, stop = span
     out = np.full(stop - start, np.nan)
     step = max(round(1.0 / dt), 1)
     min_run = int(np.ceil(rs.full_power_min_duration_s / dt))
     tol = rs.full_power_rel_tol
+    band = _climb_tolerance_w_kg(rs, g_mps2)[1]
     held = sustained_power(p[:stop], enabled[:stop], min_run)
-    # The mask and P/m at s change only when the maximum of the held p moves or a sample near
-    # it is added: between two evaluation points without either, the previous value stands.
     top = np.maximum.accumulate(held)
+    # The best climb's plateau is at least (1 − tol) top; a climb below it by more than the
+    # band has no weight, and a sample below (1 − tol) times that is on no plateau that counts.
     with np.errstate(invalid="ignore"):
-        near_now = enabled[:stop] & (p[:stop] >= (1 - tol) * top)
-    near_count = np.concatenate([[0], np.cumsum(near_now)])
-    mask = np.zeros(p.size, dtype=bool)
+        near_now = enabled[:stop] & (p[:stop] >= (1 - tol) * ((1 - tol) * top - band))
+    first_loss = lost[:stop] & ~np.concatenate([[False], lost[: stop - 1]])
+    near_count = np.concatenate([[0], np.cumsum(near_now | first_loss)])
+    weights = np.zeros(p.size)
     value = float("nan")
     last = -1
     points = np.unique(np.append(np.arange(start, stop, step), stop - 1))
@@ -606,10 +633,22 @@ def _envelope_power(
         moved = last < 0 or top[s_idx] != top[last]
         added = last >= 0 and near_count[s_idx + 1] > near_count[last + 1]
         if moved or added:
-            mask, value = _full_power_mask(p, enabled, held, s_idx + 1, tol, min_run)
+            weights, value = _full_power_weights(
+                p, (enabled, lost), held, s_idx + 1, min_run, rs, g_mps2
+            )
         out[s_idx - start :] = value
         last = s_idx
-    return out, mask
+    return out, weights
+
+
+def _climb_tolerance_w_kg(rs: RobustSettings, g_mps2: float) -> tuple[float, float]:
+    """The P/m difference [W/kg] from the best climb's plateau up to which a climb counts
+    fully, and from which it no longer counts: ``full_power_climb_grade_pct`` as the
+    critical grade at 80 km/h it moves, g v₈₀ · grade (P/m enters the critical grade as
+    P/(m v₈₀ g))."""
+    full, zero = rs.full_power_climb_grade_pct
+    scale = g_mps2 * HIGHWAY_SPEED_MPS / 100.0
+    return full * scale, zero * scale
 
 
 def sustained_power(p: FloatArray, enabled: BoolArray, min_run: int) -> FloatArray:
@@ -630,30 +669,68 @@ def sustained_power(p: FloatArray, enabled: BoolArray, min_run: int) -> FloatArr
     return held
 
 
-def _full_power_mask(
+def _full_power_weights(
     p: FloatArray,
-    enabled: BoolArray,
+    gates: tuple[BoolArray, BoolArray],
+    held: FloatArray,
+    upto: int,
+    min_run: int,
+    rs: RobustSettings,
+    g_mps2: float,
+) -> tuple[FloatArray, float]:
+    """The full-power samples up to ``upto`` as weights (0…1) and P/m [W/kg] from them.
+
+    ``gates`` = (enabled, lost of :func:`speed_lost`). Each climb (a run of enabled samples)
+    that has lost speed by ``upto`` (at full power, :func:`full_power_evidence_index`) has
+    its plateau: the runs of at least
+    ``full_power_min_duration_s`` within ``full_power_rel_tol`` of the climb's highest
+    sustained p (``held``), and its value, their median p. A map grade error b adds g v b to a
+    climb's p: the highest plateau is the one whose grade the map overstates most (issue 18,
+    bias1 37: +0.69 % on its envelope). So P/m is the mean of the climbs' plateaus, each with
+    its number of samples and a weight tapering from 1 to 0 over the difference to the best
+    plateau in :func:`_climb_tolerance_w_kg` (the map's grade error between two climbs; a
+    climb held below full power by a cruise controller lies further below).
+    """
+    weights = np.zeros(p.size)
+    plateaus = _climb_plateaus(p, gates, held, upto, rs.full_power_rel_tol, min_run)
+    if not plateaus:
+        return weights, float("nan")
+    best = max(value for _, value in plateaus)
+    full, zero = _climb_tolerance_w_kg(rs, g_mps2)
+    total = 0.0
+    for mask, value in plateaus:
+        w = float(_taper(np.array(best - value), full, zero))
+        weights[: mask.size][mask] = w
+        total += w * value * float(mask.sum())
+    return weights, total / float(weights.sum())
+
+
+def _climb_plateaus(
+    p: FloatArray,
+    gates: tuple[BoolArray, BoolArray],
     held: FloatArray,
     upto: int,
     rel_tol: float,
     min_run: int,
-) -> tuple[BoolArray, float]:
-    """The full-power samples up to ``upto`` and their median p: the runs of at least
-    ``min_run`` enabled samples within ``rel_tol`` of the highest sustained p (``held``)."""
-    mask = np.zeros(p.size, dtype=bool)
-    en = enabled[:upto]
-    if not en.any():
-        return mask, float("nan")
-    top = float(np.max(held[:upto]))
-    if not top > 0:
-        return mask, float("nan")
-    with np.errstate(invalid="ignore"):
-        near = en & (p[:upto] >= (1 - rel_tol) * top)
-    for lo, hi in intervals(near, min_run):
-        mask[lo:hi] = True
-    if not mask.any():
-        return mask, float("nan")
-    return mask, float(np.median(p[mask]))
+) -> list[tuple[BoolArray, float]]:
+    """Per climb up to ``upto`` (a run of enabled samples, ``gates`` = (enabled, lost)) that
+    has lost speed and has a sustained p > 0: its plateau (a mask over the samples up to
+    ``upto``: the runs of at least ``min_run`` samples within ``rel_tol`` of the climb's
+    highest sustained p) and the plateau's median p [W/kg]."""
+    enabled, lost = gates
+    out: list[tuple[BoolArray, float]] = []
+    for lo, hi in intervals(enabled[:upto], 1):
+        top = float(np.max(held[lo:hi]))
+        if not (top > 0 and lost[lo:hi].any()):
+            continue
+        mask = np.zeros(upto, dtype=bool)
+        with np.errstate(invalid="ignore"):
+            near = p[lo:hi] >= (1 - rel_tol) * top
+        for a, b in intervals(near, min_run):
+            mask[lo + a : lo + b] = True
+        if mask.any():
+            out.append((mask, float(np.median(p[:upto][mask]))))
+    return out
 
 
 def _value_at(x: FloatArray, t: FloatArray, t_s: float) -> float:
@@ -706,29 +783,37 @@ def _fit_moments(
 def _power_moments(
     track: Track,
     fit: RoadLoadFit,
-    p: FloatArray,
-    mask: BoolArray,
+    envelope: tuple[FloatArray, FloatArray, float],
     g_mps2: float,
-    noise_correlation_s: float,
+    rs: RobustSettings,
 ) -> PowerMoments:
-    """P/m of the full-power samples ``mask`` (their median p, as :func:`_full_power_mask`),
-    its standard error and its derivatives by (C_air, c_r, δ) (from p's formula in
-    :func:`_full_power`).
+    """P/m of the envelope (p, the full-power samples' weights and the P/m from them, as
+    :func:`_full_power_weights`), its standard error and its derivatives by (C_air, c_r, δ)
+    (from p's formula in :func:`_full_power`), weighted as the samples count in P/m.
 
     The standard error of a median is ≈ 1.25 σ/√n (normal samples); samples within
     ``noise_correlation_s`` count as one, as in :func:`fit_road_load`.
     """
+    p, weights, p_per_m = envelope
+    mask = weights > 0
+    w = weights[mask]
     v, a = track.speed_mps[mask], track.accel_mps2[mask]
     _, cos_a = sin_cos_grade(track.grade_pct[mask])
-    n_eff = max(float(mask.sum()) * track.sample_time_s / noise_correlation_s, 1.0)
+    n_eff = max(float(w.sum()) * track.sample_time_s / rs.noise_correlation_s, 1.0)
+    spread = float(np.sqrt(np.average((p[mask] - p_per_m) ** 2, weights=w)))
     return PowerMoments(
-        power_per_mass_w_kg=float(np.median(p[mask])),
-        sd_w_kg=1.2533 * float(np.std(p[mask])) / np.sqrt(n_eff),
+        power_per_mass_w_kg=p_per_m,
+        sd_w_kg=1.2533 * spread / np.sqrt(n_eff),
         theta=np.array([fit.c_air_per_m, fit.cr, fit.inertia]),
         sensitivity=np.array(
-            [np.mean(v**3), g_mps2 * np.mean(v * cos_a), np.mean(v * a)], dtype=np.float64
+            [
+                np.average(v**3, weights=w),
+                g_mps2 * np.average(v * cos_a, weights=w),
+                np.average(v * a, weights=w),
+            ],
+            dtype=np.float64,
         ),
-        speed_mps=float(np.mean(v)),
+        speed_mps=float(np.average(v, weights=w)),
     )
 
 

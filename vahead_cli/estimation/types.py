@@ -288,6 +288,18 @@ class RobustSettings:
         its segments with full-power climbs 1.5–5 m/s; a truck on a climb only just above its
         critical grade loses little (tests/synth.py's 250 kW truck, 0.3 % above: 0.95 m/s),
         so the threshold sits between the noise and that.
+    full_power_climb_grade_pct
+        P/m is the mean of the climbs' full-power plateaus (per climb, the median p near its
+        highest sustained p), a climb counting fully when its plateau lies within the first
+        value below the best climb's and not at all from the second, both as the critical
+        grade at 80 km/h the difference moves (ΔP/m / (g v₈₀)) [%]: 0.2 and 0.6. A map grade
+        error b adds g v b to a climb's p, and the highest plateau is the climb whose grade the
+        map overstates most (issue 18, bias1 37: +0.69 % on its envelope, +17 % P/m). Map
+        grade errors of heavy-vehicle studies are 0.2–0.3 % rms, correlated over 1–3 km
+        (PosteriorSettings.grade_bias_sd_pct); two climbs' errors differ by √2 of that: 0.2 %
+        is ≈ 1σ of the difference at the prior's 0.15 %, 0.6 % ≈ 2σ at the literature's 0.3 %.
+        A climb further below is not at full power (cruise holding the speed, a shift, an
+        engine speed off the power peak).
     """
 
     rho_kg_m3: float = 1.225
@@ -318,6 +330,7 @@ class RobustSettings:
     full_power_rel_tol: float = 0.08
     full_power_min_duration_s: float = 2.0
     full_power_min_speed_loss_mps: float = 0.5
+    full_power_climb_grade_pct: tuple[float, float] = (0.3, 1.0)
 
 
 def known_priors(
