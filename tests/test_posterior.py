@@ -23,6 +23,7 @@ from vahead_cli.estimation.posterior import (
     posterior_draws,
 )
 from vahead_cli.estimation.types import AnalysisSettings, PosteriorSettings
+from vahead_cli.frame import DriveFrame
 from vahead_cli.physics import HIGHWAY_SPEED_MPS
 
 G = 9.82
@@ -121,6 +122,53 @@ def test_the_posterior_is_deterministic_and_continuous() -> None:
             n_lo, n_hi = nudged[quantity][level]
             assert n_lo == pytest.approx(lo, rel=1e-4, abs=1e-6)
             assert n_hi == pytest.approx(hi, rel=1e-4, abs=1e-6)
+
+
+def test_a_map_grade_bias_enters_the_critical_grade_once() -> None:
+    """Only the grade-bias prior, and coasts that determine c_r (no prior leak): a bias b
+    lowers the fitted c_r by b, which raises the envelope's p by g v b, and the map's
+    overstated grade lowers it by g v b — P/m does not depend on b, and the critical grade
+    (P/m)/(g v₈₀) − c_r − C_air v₈₀²/g moves by b once: its quantiles are ± z σ_b."""
+    ps = replace(CDA_ONLY, cda_log_sd=0.0, grade_bias_sd_pct=0.15)
+    fit = replace(_fit(), prior_precision=np.zeros(3))
+    draws = posterior_draws(fit, _power(), ps, G, MASS_RANGE)
+    assert np.allclose(draws["max_power_w"] / draws["mass_kg"], 12.0)
+    cg = 100 * (12.0 / (HIGHWAY_SPEED_MPS * G) - 0.0075 - 1.2e-4 * HIGHWAY_SPEED_MPS**2 / G)
+    iv = central_intervals(draws, ("50", "90"))["critical_grade_pct"]
+    for level in ("50", "90"):
+        z = norm.ppf(0.5 + float(level) / 200)
+        assert iv[level] == pytest.approx([cg - z * 0.15, cg + z * 0.15], abs=0.003)
+
+
+def test_a_map_offset_moves_the_estimated_critical_grade_by_the_offset() -> None:
+    """The simulated drive of tests/synth.py with its map grade off by b = ±0.2 % everywhere:
+    the robust method's c_r absorbs −b, P/m stays (to 0.1 %), and the critical grade and both
+    ends of its intervals move by b — the estimate carries the bias once, as the posterior
+    above assumes (the truth's critical grade does not move)."""
+    truck = SynthTruck(inertia=0.03, set_speed_mps=76 / 3.6)
+    frame, _ = make_frame(truck, duration_s=1800.0)
+    settings = AnalysisSettings()
+    results = {}
+    for bias_pct in (0.0, 0.2, -0.2):
+        data = frame.data.copy()
+        data["road_grade_pct"] = data["road_grade_pct"] + bias_pct
+        shifted = DriveFrame(data=data, meta=frame.meta)
+        track = analyze_frame(shifted, settings, estimator=get_estimator("robust")).tracks[0]
+        results[bias_pct] = track
+    base = results[0.0]
+    for bias_pct in (0.2, -0.2):
+        res = results[bias_pct]
+        moved = res.final("critical_grade_pct_estimated") - base.final(
+            "critical_grade_pct_estimated"
+        )
+        assert moved == pytest.approx(bias_pct, abs=0.01)
+        assert res.summary["c_r"] - base.summary["c_r"] == pytest.approx(-bias_pct / 100, abs=2e-4)
+        p_m, p_m0 = res.summary["power_per_mass_max_w_kg"], base.summary["power_per_mass_max_w_kg"]
+        assert p_m == pytest.approx(p_m0, rel=1e-3)
+        for level in ("50", "90"):
+            got = res.summary["intervals"]["critical_grade_pct"][level]
+            want = base.summary["intervals"]["critical_grade_pct"][level]
+            assert np.array(got) - np.array(want) == pytest.approx([bias_pct] * 2, abs=0.01)
 
 
 def _robust_summary(settings: AnalysisSettings) -> tuple[dict[str, object], float]:
