@@ -246,8 +246,9 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
         if fp_weights.any():
             # The full-power samples behind the last reported P/m.
             full_mask_final = fp_weights > 0
+            spread = _climb_spread_w_kg(p, fp_weights, enabled)
             power = _power_moments(
-                track, fit, (p, fp_weights, float(p_per_m[stop - 1])), veh.g_mps2, rs
+                track, fit, (fp_weights, float(p_per_m[stop - 1]), spread), veh.g_mps2, rs
             )
         events.append(
             _PosteriorEvent(
@@ -705,6 +706,21 @@ def _full_power_weights(
     return weights, total / float(weights.sum())
 
 
+def _climb_spread_w_kg(p: FloatArray, weights: FloatArray, enabled: BoolArray) -> float:
+    """The weighted rms [W/kg] of the full-power samples' p about their own climb's plateau
+    median (:func:`_full_power_weights`): the noise of p at full power, without the climbs'
+    differences (a map grade error between climbs, which the posterior's grade bias carries)."""
+    sq, total = 0.0, 0.0
+    for lo, hi in intervals(enabled, 1):
+        w = weights[lo:hi]
+        on = w > 0
+        if on.any():
+            x = p[lo:hi][on]
+            sq += float(np.sum(w[on] * (x - np.median(x)) ** 2))
+            total += float(np.sum(w[on]))
+    return float(np.sqrt(sq / total)) if total > 0 else float("nan")
+
+
 def _climb_plateaus(
     p: FloatArray,
     gates: tuple[BoolArray, BoolArray],
@@ -783,24 +799,24 @@ def _fit_moments(
 def _power_moments(
     track: Track,
     fit: RoadLoadFit,
-    envelope: tuple[FloatArray, FloatArray, float],
+    envelope: tuple[FloatArray, float, float],
     g_mps2: float,
     rs: RobustSettings,
 ) -> PowerMoments:
-    """P/m of the envelope (p, the full-power samples' weights and the P/m from them, as
-    :func:`_full_power_weights`), its standard error and its derivatives by (C_air, c_r, δ)
+    """P/m of the envelope (the full-power samples' weights and the P/m from them, as
+    :func:`_full_power_weights`, and p's spread about its climbs' plateaus, as
+    :func:`_climb_spread_w_kg`), its standard error and its derivatives by (C_air, c_r, δ)
     (from p's formula in :func:`_full_power`), weighted as the samples count in P/m.
 
     The standard error of a median is ≈ 1.25 σ/√n (normal samples); samples within
     ``noise_correlation_s`` count as one, as in :func:`fit_road_load`.
     """
-    p, weights, p_per_m = envelope
+    weights, p_per_m, spread = envelope
     mask = weights > 0
     w = weights[mask]
     v, a = track.speed_mps[mask], track.accel_mps2[mask]
     _, cos_a = sin_cos_grade(track.grade_pct[mask])
     n_eff = max(float(w.sum()) * track.sample_time_s / rs.noise_correlation_s, 1.0)
-    spread = float(np.sqrt(np.average((p[mask] - p_per_m) ** 2, weights=w)))
     return PowerMoments(
         power_per_mass_w_kg=p_per_m,
         sd_w_kg=1.2533 * spread / np.sqrt(n_eff),
