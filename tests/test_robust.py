@@ -299,6 +299,21 @@ def test_a_climb_off_by_more_than_a_map_error_does_not_count() -> None:
         assert got[-1] == pytest.approx(want, rel=1e-12)
 
 
+def test_p_per_m_noise_is_the_spread_about_each_climbs_plateau() -> None:
+    """Two full-power climbs ≈ 0.23 % apart in map grade (8.0 and 8.5 W/kg) with p's noise
+    σ = 0.1 W/kg: P/m is their mean, and the spread the posterior's P/m noise uses is σ —
+    the climbs' difference is the map's, which the grade-bias prior carries."""
+    from vahead_cli.estimation.robust import _climb_spread_w_kg
+
+    rng = np.random.default_rng(3)
+    gap = np.full(100, -1.0)
+    p = np.concatenate([8.0 + rng.normal(0, 0.1, 600), gap, 8.5 + rng.normal(0, 0.1, 600)])
+    enabled = p > 0
+    got, weights = _envelope(p, enabled)
+    assert got[-1] == pytest.approx(8.25, abs=0.02)
+    assert _climb_spread_w_kg(p, weights, enabled) == pytest.approx(0.1, rel=0.15)
+
+
 @settings(max_examples=60, deadline=None)
 @given(
     seed=st.integers(0, 2**32 - 1),
