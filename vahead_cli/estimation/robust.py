@@ -628,6 +628,7 @@ def _envelope_power(
     near_count = np.concatenate([[0], np.cumsum(near_now | first_loss)])
     weights = np.zeros(p.size)
     value = float("nan")
+    cache: dict[tuple[int, int], _Plateau | None] = {}
     last = -1
     points = np.unique(np.append(np.arange(start, stop, step), stop - 1))
     for s_idx in points:
@@ -635,7 +636,7 @@ def _envelope_power(
         added = last >= 0 and near_count[s_idx + 1] > near_count[last + 1]
         if moved or added:
             weights, value = _full_power_weights(
-                p, (enabled, lost), held, s_idx + 1, min_run, rs, g_mps2
+                p, (enabled, lost), held, s_idx + 1, min_run, rs, g_mps2, cache
             )
         out[s_idx - start :] = value
         last = s_idx
@@ -678,31 +679,39 @@ def _full_power_weights(
     min_run: int,
     rs: RobustSettings,
     g_mps2: float,
+    cache: dict[tuple[int, int], _Plateau | None] | None = None,
 ) -> tuple[FloatArray, float]:
     """The full-power samples up to ``upto`` as weights (0…1) and P/m [W/kg] from them.
 
     ``gates`` = (enabled, lost of :func:`speed_lost`). Each climb (a run of enabled samples)
     that has lost speed by ``upto`` (at full power, :func:`full_power_evidence_index`) has
-    its plateau: the runs of at least
-    ``full_power_min_duration_s`` within ``full_power_rel_tol`` of the climb's highest
-    sustained p (``held``), and its value, their median p. A map grade error b adds g v b to a
-    climb's p: the highest plateau is the one whose grade the map overstates most (issue 18,
-    bias1 37: +0.69 % on its envelope). So P/m is the mean of the climbs' plateaus, each with
-    its number of samples and a weight tapering from 1 to 0 over the difference to the best
+    its plateau (:func:`_climb_plateau`). A map grade error b adds g v b to a climb's p: the
+    highest plateau is the one whose grade the map overstates most (issue 18, bias1 37:
+    +0.69 % on its envelope). So P/m is the mean of the climbs' plateaus, each with its
+    number of samples and a weight tapering from 1 to 0 over the difference to the best
     plateau in :func:`_climb_tolerance_w_kg` (the map's grade error between two climbs; a
-    climb held below full power by a cruise controller lies further below).
+    climb held below full power by a cruise controller lies further below). ``cache`` keeps
+    the plateaus of the climbs [lo, hi) already seen (for the same p, held and gates).
     """
     weights = np.zeros(p.size)
-    plateaus = _climb_plateaus(p, gates, held, upto, rs.full_power_rel_tol, min_run)
+    enabled, lost = gates
+    cache = {} if cache is None else cache
+    plateaus = []
+    for lo, hi in intervals(enabled[:upto], 1):
+        if (lo, hi) not in cache:
+            cache[lo, hi] = _climb_plateau(p, held, lost, (lo, hi), rs.full_power_rel_tol, min_run)
+        plateau = cache[lo, hi]
+        if plateau is not None:
+            plateaus.append(plateau)
     if not plateaus:
         return weights, float("nan")
-    best = max(value for _, value in plateaus)
+    best = max(c.value_w_kg for c in plateaus)
     full, zero = _climb_tolerance_w_kg(rs, g_mps2)
     total = 0.0
-    for mask, value in plateaus:
-        w = float(_taper(np.array(best - value), full, zero))
-        weights[: mask.size][mask] = w
-        total += w * value * float(mask.sum())
+    for c in plateaus:
+        w = float(_taper(np.array(best - c.value_w_kg), full, zero))
+        weights[c.lo : c.lo + c.near.size][c.near] = w
+        total += w * c.value_w_kg * float(c.near.sum())
     return weights, total / float(weights.sum())
 
 
@@ -721,32 +730,39 @@ def _climb_spread_w_kg(p: FloatArray, weights: FloatArray, enabled: BoolArray) -
     return float(np.sqrt(sq / total)) if total > 0 else float("nan")
 
 
-def _climb_plateaus(
+@dataclass(frozen=True, kw_only=True)
+class _Plateau:
+    """A climb's full-power plateau: ``near`` marks its samples from ``lo`` on."""
+
+    lo: int
+    near: BoolArray
+    value_w_kg: float
+
+
+def _climb_plateau(
     p: FloatArray,
-    gates: tuple[BoolArray, BoolArray],
     held: FloatArray,
-    upto: int,
+    lost: BoolArray,
+    run: tuple[int, int],
     rel_tol: float,
     min_run: int,
-) -> list[tuple[BoolArray, float]]:
-    """Per climb up to ``upto`` (a run of enabled samples, ``gates`` = (enabled, lost)) that
-    has lost speed and has a sustained p > 0: its plateau (a mask over the samples up to
-    ``upto``: the runs of at least ``min_run`` samples within ``rel_tol`` of the climb's
-    highest sustained p) and the plateau's median p [W/kg]."""
-    enabled, lost = gates
-    out: list[tuple[BoolArray, float]] = []
-    for lo, hi in intervals(enabled[:upto], 1):
-        top = float(np.max(held[lo:hi]))
-        if not (top > 0 and lost[lo:hi].any()):
-            continue
-        mask = np.zeros(upto, dtype=bool)
-        with np.errstate(invalid="ignore"):
-            near = p[lo:hi] >= (1 - rel_tol) * top
-        for a, b in intervals(near, min_run):
-            mask[lo + a : lo + b] = True
-        if mask.any():
-            out.append((mask, float(np.median(p[:upto][mask]))))
-    return out
+) -> _Plateau | None:
+    """The plateau of the climb ``run`` = [lo, hi) (a run of enabled samples): the runs of at
+    least ``min_run`` samples within ``rel_tol`` of the climb's highest sustained p
+    (``held``), and their median p [W/kg]; None unless the climb has lost speed (``lost``)
+    and sustained a p > 0."""
+    lo, hi = run
+    top = float(np.max(held[lo:hi]))
+    if not (top > 0 and lost[lo:hi].any()):
+        return None
+    near = np.zeros(hi - lo, dtype=bool)
+    with np.errstate(invalid="ignore"):
+        close = p[lo:hi] >= (1 - rel_tol) * top
+    for a, b in intervals(close, min_run):
+        near[a:b] = True
+    if not near.any():
+        return None
+    return _Plateau(lo=lo, near=near, value_w_kg=float(np.median(p[lo:hi][near])))
 
 
 def _value_at(x: FloatArray, t: FloatArray, t_s: float) -> float:
