@@ -705,14 +705,12 @@ def _full_power_weights(
             plateaus.append(plateau)
     if not plateaus:
         return weights, float("nan")
-    best = max(c.value_w_kg for c in plateaus)
-    full, zero = _climb_tolerance_w_kg(rs, g_mps2)
-    total = 0.0
-    for c in plateaus:
-        w = float(_taper(np.array(best - c.value_w_kg), full, zero))
+    values = np.array([c.value_w_kg for c in plateaus])
+    counts = np.array([c.count for c in plateaus], dtype=np.float64)
+    climb_weights = _taper(values.max() - values, *_climb_tolerance_w_kg(rs, g_mps2))
+    for c, w in zip(plateaus, climb_weights, strict=True):
         weights[c.lo : c.lo + c.near.size][c.near] = w
-        total += w * c.value_w_kg * float(c.near.sum())
-    return weights, total / float(weights.sum())
+    return weights, float(np.sum(climb_weights * counts * values) / np.sum(climb_weights * counts))
 
 
 def _climb_spread_w_kg(p: FloatArray, weights: FloatArray, enabled: BoolArray) -> float:
@@ -736,6 +734,7 @@ class _Plateau:
 
     lo: int
     near: BoolArray
+    count: int
     value_w_kg: float
 
 
@@ -762,7 +761,9 @@ def _climb_plateau(
         near[a:b] = True
     if not near.any():
         return None
-    return _Plateau(lo=lo, near=near, value_w_kg=float(np.median(p[lo:hi][near])))
+    return _Plateau(
+        lo=lo, near=near, count=int(near.sum()), value_w_kg=float(np.median(p[lo:hi][near]))
+    )
 
 
 def _value_at(x: FloatArray, t: FloatArray, t_s: float) -> float:
