@@ -72,6 +72,7 @@ from vahead_cli.estimation.types import (
     RobustSettings,
     TrackResult,
     empty_samples,
+    unestimated_result,
 )
 from vahead_cli.frame.normalise import Track
 from vahead_cli.physics import (
@@ -181,16 +182,10 @@ class _Candidate:
 def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResult:
     """The robust method on one track; same per-sample columns as the thesis pass."""
     n = track.n
-    out = empty_samples(track)
     summary: dict[str, object] = {"method": "robust"}
     if not track.estimated or n < 2:
-        return TrackResult(
-            track=track,
-            samples=out,
-            coasting_intervals=(),
-            full_power_intervals=(),
-            summary=summary | _null_summary(),
-        )
+        return unestimated_result(track, summary | _null_summary())
+    out = empty_samples(track)
 
     veh, rs = settings.vehicle, settings.robust
     kalman = kalman_with_step(settings.kalman, track.sample_time_s)

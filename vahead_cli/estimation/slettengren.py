@@ -44,6 +44,7 @@ from vahead_cli.estimation.types import (
     FullPowerInterval,
     TrackResult,
     empty_samples,
+    unestimated_result,
 )
 from vahead_cli.frame.normalise import Track
 from vahead_cli.physics import (
@@ -135,16 +136,12 @@ def estimate_track_slettengren(
     """
     cfg = baseline or SlettengrenSettings()
     veh = settings.vehicle
-    out = empty_samples(track)
     n = track.n
     if not track.estimated or n < 2:
-        return TrackResult(
-            track=track,
-            samples=out,
-            coasting_intervals=(),
-            full_power_intervals=(),
-            summary=_summary(float("nan"), float("nan"), veh.cr_light, veh.g_mps2),
+        return unestimated_result(
+            track, _summary(float("nan"), float("nan"), veh.cr_light, veh.g_mps2)
         )
+    out = empty_samples(track)
     dt = track.sample_time_s
     v, a, g, valid, t = track.speed_mps, track.accel_mps2, track.grade_pct, track.valid, track.t_s
 

@@ -44,7 +44,7 @@ from vahead_cli.estimation.types import (
     CoastingInterval,
     FullPowerInterval,
     TrackResult,
-    empty_samples,
+    unestimated_result,
 )
 from vahead_cli.frame.normalise import Track
 from vahead_cli.physics import (
@@ -623,12 +623,7 @@ def thesis_kernel(
 def estimate_track(track: Track, settings: AnalysisSettings) -> TrackResult:
     """The thesis method on one track (figures 4.3 and 5.1) through :func:`thesis_kernel`."""
     if not track.estimated or track.n < 2:
-        return TrackResult(
-            track=track,
-            samples=empty_samples(track),
-            coasting_intervals=(),
-            full_power_intervals=(),
-        )
+        return unestimated_result(track)
     t = np.ascontiguousarray(track.t_s, dtype=np.float64)
     counted, dt = uniform_step_s(t)
     kalman = kalman_with_step(settings.kalman, dt if counted else track.sample_time_s)

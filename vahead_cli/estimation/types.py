@@ -624,6 +624,18 @@ def empty_samples(track: Track) -> dict[str, FloatArray]:
     return out
 
 
+def unestimated_result(track: Track, summary: dict[str, object] | None = None) -> TrackResult:
+    """The result of a track a method does not estimate (not heavy, or under two samples):
+    :func:`empty_samples`, no intervals, the method's ``summary`` (empty by default)."""
+    return TrackResult(
+        track=track,
+        samples=empty_samples(track),
+        coasting_intervals=(),
+        full_power_intervals=(),
+        summary={} if summary is None else summary,
+    )
+
+
 class TrackEstimator(Protocol):
     """An estimation method on one track: :data:`vahead_cli.estimation.methods.METHODS`."""
 
