@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -12,9 +13,11 @@ import pytest
 from vahead_cli.estimation.own_sensor import (
     OwnSensorResult,
     OwnSignals,
+    OwnSensorSettings,
     OwnVehicleModel,
     air_density_kg_m3,
     observe_own,
+    own_balance,
     own_model_from_params,
     own_signals_available,
     own_signals_from_frame,
@@ -22,7 +25,7 @@ from vahead_cli.estimation.own_sensor import (
 from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.physics import VehicleParams
 from vahead_cli.readers import read_drive
-from vahead_cli.simulate import simulate, write_drive
+from vahead_cli.simulate import MODES, simulate, write_drive
 from vahead_cli.simulate.can import write_can_blf
 from vahead_cli.simulate.scenario import scenario_from_dict
 from vahead_cli.simulate.simulation import SimulatedDrive
@@ -109,6 +112,36 @@ def test_grade_correction_matches_a_map_bias_along_the_road(tmp_path: Path) -> N
     assert prior_rms < 0.5 * bias_rms
     # braking samples never count
     assert not np.any(offline.known & (signals.brake_active > 0.5))
+
+
+def test_force_filtered_like_the_acceleration_in_shifts_and_at_full_power(
+    tmp_path: Path,
+) -> None:
+    """F/m − a against the simulator's F_wheel/m − a_true (the road load per mass, smooth)
+    where the force steps: the same filter on both sides of the balance, not the force per
+    sample against a smoothed acceleration (measured: shifts −0.46 → +0.011 m/s², full power
+    +0.068 → −0.002 m/s², the cruise scatter 28 → 3 mm/s²; the rest is the rotating inertia
+    the observer leaves out)."""
+    drive, frame = _drive(tmp_path, {}, seed=3)
+    signals = own_signals_from_frame(frame)
+    assert signals.accel_smoothing is not None  # the log has no ego_accel_mps2
+    model = _true_model(drive)
+    step = np.minimum(np.round(frame.t_s / drive.dt_s).astype(np.int64), drive.t_s.size - 1)
+    own = drive.own
+    truth = own.wheel_force_n[step] / drive.scenario.own.mass_kg - own.accel_mps2[step]
+    mode = own.mode[step]
+
+    def errors_mps2(sig: OwnSignals, name: str) -> np.ndarray:
+        balance = own_balance(sig, model, OwnSensorSettings())
+        k = balance.known & (mode == MODES.index(name))
+        assert k.sum() > 100
+        return np.asarray(balance.force_mps2[k] - sig.accel_mps2[k] - truth[k])
+
+    per_sample = replace(signals, accel_smoothing=None)
+    for name in ("shift", "full_power"):
+        assert abs(np.mean(errors_mps2(signals, name))) < 0.015
+        assert abs(np.mean(errors_mps2(per_sample, name))) > 0.05
+    assert np.std(errors_mps2(signals, "cruise")) < 0.3 * np.std(errors_mps2(per_sample, "cruise"))
 
 
 def _true_wind(drive: SimulatedDrive, t_s: np.ndarray, window_s: float) -> np.ndarray:

@@ -27,8 +27,15 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from scipy.ndimage import binary_erosion
+
 from vahead_cli.frame.drive import DriveFrame
-from vahead_cli.frame.normalise import ego_distance_m, own_track
+from vahead_cli.frame.normalise import (
+    NormaliseSettings,
+    ego_distance_m,
+    own_track,
+    smooth_and_differentiate,
+)
 from vahead_cli.physics import (
     VehicleParams,
     own_net_wheel_power_w,
@@ -171,6 +178,10 @@ class OwnSignals:
     brake_active: FloatArray
     ambient_temperature_c: FloatArray
     ambient_pressure_pa: FloatArray
+    #: The smoothing whose Savitzky–Golay derivative of the speed gave ``accel_mps2``; the
+    #: force is filtered the same way (:func:`own_balance`). None: a logged acceleration of
+    #: unknown filtering, the force taken per sample.
+    accel_smoothing: NormaliseSettings | None = None
 
 
 #: Signals without which the observer has nothing to observe.
@@ -186,7 +197,8 @@ def own_signals_from_frame(frame: DriveFrame) -> OwnSignals:
     """The observer's inputs from a DriveFrame: smoothed own speed and acceleration
     (:func:`~vahead_cli.frame.normalise.own_track`), distance, map grade and CAN signals
     (friction torque 0 when absent, like eq. 3.6's validation)."""
-    track = own_track(frame)
+    smoothing = NormaliseSettings()
+    track = own_track(frame, smoothing)
     n = len(frame.t_s)
     friction = (
         frame.column("ego_engine_friction_torque_nm")
@@ -206,6 +218,7 @@ def own_signals_from_frame(frame: DriveFrame) -> OwnSignals:
         brake_active=frame.column("ego_brake_active"),
         ambient_temperature_c=frame.column("ambient_temperature_c"),
         ambient_pressure_pa=frame.column("ambient_pressure_pa"),
+        accel_smoothing=None if frame.has("ego_accel_mps2") else smoothing,
     )
 
 
@@ -321,11 +334,38 @@ class OwnBalance:
     known: BoolArray
 
 
+def filtered_like_speed(
+    t_s: FloatArray, force_mps2: FloatArray, known: BoolArray, smoothing: NormaliseSettings
+) -> tuple[FloatArray, BoolArray]:
+    """F/m [m/s²] seen through the filter that gave the acceleration, and where it is known.
+
+    The acceleration is the Savitzky–Golay derivative of the speed over
+    ``smoothing.smoothing_window_s``; the force per sample is not smoothed. Where the force
+    steps (the fuel cut at a coast's start, a shift's open clutch, full load) the two sides of
+    the balance then differ by the filter's smear, and not at random: measured on the varied
+    set (own truck known), the residual was off by −0.17 % of grade in the own truck's in-gear
+    coasts, −4.5 % in its shifts and +1.7 % at its full power — on the descents where the
+    target coasts. The same derivative of the force's time integral is the force through the
+    same filter (the speed is the integral of the acceleration). Samples whose window reaches
+    an unknown force (braking, low speed) are dropped: their acceleration holds the brake.
+    """
+    dt = float(np.median(np.diff(t_s))) if t_s.size > 1 else 1.0
+    impulse = np.cumsum(np.where(known, force_mps2, 0.0)) * dt
+    _, filtered = smooth_and_differentiate(t_s, np.where(known, impulse, np.nan), smoothing)
+    # The window of smooth_and_differentiate, in samples.
+    width = max(round(smoothing.smoothing_window_s / dt) | 1, smoothing.smoothing_polyorder + 2)
+    inside = binary_erosion(known, structure=np.ones(width, dtype=bool))
+    kept = np.asarray(inside, dtype=bool) & np.isfinite(filtered)
+    return np.where(kept, filtered, np.nan), kept
+
+
 def own_balance(
     signals: OwnSignals, model: OwnVehicleModel, settings: OwnSensorSettings
 ) -> OwnBalance:
     """Wheel force and air force per mass of the own vehicle, per sample (module docstring)."""
     force, known = own_force_per_mass_mps2(signals, model, settings)
+    if signals.accel_smoothing is not None:
+        force, known = filtered_like_speed(signals.t_s, force, known, signals.accel_smoothing)
     centre, grade = _grade_behind_pct(signals, model)
     known = known & np.isfinite(grade)
     load = specific_road_load_mps2(signals.accel_mps2, grade, model.cr, model.g_mps2)
