@@ -12,8 +12,8 @@ import pytest
 
 from vahead_cli.estimation.own_sensor import (
     OwnSensorResult,
-    OwnSignals,
     OwnSensorSettings,
+    OwnSignals,
     OwnVehicleModel,
     air_density_kg_m3,
     observe_own,

@@ -26,7 +26,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-
 from scipy.ndimage import binary_erosion
 
 from vahead_cli.frame.drive import DriveFrame
