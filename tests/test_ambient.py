@@ -18,6 +18,7 @@ import pytest
 from vahead_cli.estimation.ambient import (
     OWN_SENSOR_UNAVAILABLE,
     OwnSensorUse,
+    applied_record,
     grade_used,
     narrowed_posterior,
     narrowing,
@@ -135,6 +136,32 @@ def test_air_speed_carries_a_known_head_wind(tmp_path: Path) -> None:
         if isinstance(c_air, float):
             mass = tr.samples["mass_kg"][-1]
             assert mass == pytest.approx(0.5 * rho * settings.vehicle.drag_area_m2 / c_air)
+
+
+def test_a_calm_drive_keeps_the_ground_speed(tmp_path: Path) -> None:
+    """No mean wind (gusts 0.8 m/s), the own truck's vehicle file and AMB: the observer's
+    drive mean is within its noise of calm air, so the target's air term keeps the ground
+    speed (and the posterior its wind prior); the grade is still corrected."""
+    env = {"wind_mean_mps": 0.0, "wind_gust_mps": 0.8}
+    scenario, path = _write(tmp_path, {"environment": env}, seed=6, ambient=True)
+    frame = read_drive([path])
+    settings = AnalysisSettings()
+    use = replace(settings.own_sensor, model=_accuracy_script().own_vehicle_model(scenario))
+    ambient = observe_drive(frame, use)
+    assert ambient is not None and ambient.rho_kg_m3 is not None
+    assert abs(ambient.mean_wind_mps) < use.min_wind_significance * ambient.mean_wind_sd_mps
+    assert not wind_used(ambient, use)
+    # the same estimate is used where the test is off (a 0 σ multiple)
+    assert wind_used(ambient, replace(use, min_wind_significance=0.0))
+    track = max(target_tracks(frame), key=lambda tr: tr.n)
+    corrected = track_with_ambient(track, frame, ambient, use)
+    assert corrected.air_speed_mps is None
+    assert not np.array_equal(corrected.grade_pct, track.grade_pct, equal_nan=True)
+    rho = rho_for_track(track, ambient)
+    record = applied_record(ambient, use, rho)
+    assert record["grade_corrected"] and record["head_wind_mps"] is None
+    posterior = narrowed_posterior(settings.posterior, ambient, use, rho)
+    assert posterior.wind_sd_mps == settings.posterior.wind_sd_mps
 
 
 def _without_own_can(tmp_path: Path) -> Path:
