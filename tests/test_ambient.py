@@ -138,10 +138,10 @@ def test_air_speed_carries_a_known_head_wind(tmp_path: Path) -> None:
             assert mass == pytest.approx(0.5 * rho * settings.vehicle.drag_area_m2 / c_air)
 
 
-def test_a_calm_drive_keeps_the_ground_speed(tmp_path: Path) -> None:
+def test_a_calm_drive_reads_calm_air(tmp_path: Path) -> None:
     """No mean wind (gusts 0.8 m/s), the own truck's vehicle file and AMB: the observer's
-    drive mean is within its noise of calm air, so the target's air term keeps the ground
-    speed (and the posterior its wind prior); the grade is still corrected."""
+    drive mean is calm air to a fraction of its 1σ (which holds the map's unobservable bias),
+    and the target's air term takes it (ground speed + that mean) with the corrected grade."""
     env = {"wind_mean_mps": 0.0, "wind_gust_mps": 0.8}
     scenario, path = _write(tmp_path, {"environment": env}, seed=6, ambient=True)
     frame = read_drive([path])
@@ -149,19 +149,17 @@ def test_a_calm_drive_keeps_the_ground_speed(tmp_path: Path) -> None:
     use = replace(settings.own_sensor, model=_accuracy_script().own_vehicle_model(scenario))
     ambient = observe_drive(frame, use)
     assert ambient is not None and ambient.rho_kg_m3 is not None
-    assert abs(ambient.mean_wind_mps) < use.min_wind_significance * ambient.mean_wind_sd_mps
-    assert not wind_used(ambient, use)
-    # the same estimate is used where the test is off (a 0 σ multiple)
-    assert wind_used(ambient, replace(use, min_wind_significance=0.0))
+    assert abs(ambient.mean_wind_mps) < 0.5
+    assert 0.5 < ambient.mean_wind_sd_mps < use.max_wind_sd_mps
+    assert wind_used(ambient, use)
     track = max(target_tracks(frame), key=lambda tr: tr.n)
     corrected = track_with_ambient(track, frame, ambient, use)
-    assert corrected.air_speed_mps is None
+    assert corrected.air_speed_mps is not None
+    wind = corrected.air_speed_mps - track.speed_mps
+    np.testing.assert_allclose(wind[np.isfinite(wind)], ambient.mean_wind_mps)
     assert not np.array_equal(corrected.grade_pct, track.grade_pct, equal_nan=True)
-    rho = rho_for_track(track, ambient)
-    record = applied_record(ambient, use, rho)
-    assert record["grade_corrected"] and record["head_wind_mps"] is None
-    posterior = narrowed_posterior(settings.posterior, ambient, use, rho)
-    assert posterior.wind_sd_mps == settings.posterior.wind_sd_mps
+    record = applied_record(ambient, use, rho_for_track(track, ambient))
+    assert record["grade_corrected"] and record["head_wind_mps"] == ambient.mean_wind_mps
 
 
 def _without_own_can(tmp_path: Path) -> Path:

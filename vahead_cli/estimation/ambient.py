@@ -80,14 +80,6 @@ class OwnSensorUse:
     #: truck the wind's 1σ is ≈ 3.3 m/s and its level off by −2.5 m/s (docs/own_sensor.md);
     #: used, it made C_air worse on a calm drive (free1: −11/+9/−10 % → +19/+27/+27 %).
     max_wind_sd_mps: float = 2.5
-    #: Smallest |drive-mean head wind| / its 1σ for it to be used [-]: 1.96, a two-sided 95 %
-    #: test against calm air (the wind prior's mean, 0). A mean within its noise of 0 is not
-    #: told from calm: the air speed would take the estimate's noise (1σ 1.2–1.7 m/s with the
-    #: own truck's vehicle file, mostly the map's unobservable bias) and nothing measured.
-    #: Measured on the varied set's calm drives (|w| < 2 m/s, own truck known, AMB): the
-    #: drive means were all within 1.3σ of 0, and using them moved the robust mass MAE
-    #: 24.1 → 25.1 % (docs/accuracy.md); every windy drive's mean (3.4–5 m/s) is beyond 2.7σ.
-    min_wind_significance: float = 1.96
     #: Lower bound of ρ's relative 95 % half-width in the mass interval [-]: 0.01, a
     #: temperature sensor's ±1.5 K and the 0.5 kPa pressure resolution of J1939 AMB.
     rho_min_rel_halfwidth: float = 0.01
@@ -184,16 +176,14 @@ def grade_used(use: OwnSensorUse) -> bool:
 
 def wind_used(ambient: DriveAmbient, use: OwnSensorUse) -> bool:
     """Whether the drive's mean head wind goes into the air term: known, with ρ from the log's
-    temperature and pressure, its 1σ below ``use.max_wind_sd_mps``, and told from calm air
-    (|w̄| ≥ ``use.min_wind_significance`` σ).
+    temperature and pressure, and its 1σ below ``use.max_wind_sd_mps``.
 
     ρ and the wind are one air term (docs/own_sensor.md): with the prior ρ (1.125, Table 4.1)
     against a true 1.23 the air speed comes out 4.5 % high, +1.2 m/s (sample_logs
     thesis_route: +2.4 against a true 1.0 m/s; its masses +24 … −8 % became +35 … +66 %)."""
     sd = ambient.mean_wind_sd_mps
     known = bool(np.isfinite(ambient.mean_wind_mps)) and ambient.rho_kg_m3 is not None
-    significant = abs(ambient.mean_wind_mps) >= use.min_wind_significance * sd
-    return use.use_wind and known and sd < use.max_wind_sd_mps and significant
+    return use.use_wind and known and sd < use.max_wind_sd_mps
 
 
 def rho_for_track(track: Track, ambient: DriveAmbient) -> tuple[float, float] | None:
