@@ -19,6 +19,7 @@ from _helpers import write_quiet_drive
 from vahead_cli.estimation.ambient import (
     OWN_SENSOR_UNAVAILABLE,
     OwnSensorUse,
+    applied_record,
     grade_used,
     narrowed_posterior,
     narrowing,
@@ -128,6 +129,30 @@ def test_air_speed_carries_a_known_head_wind(tmp_path: Path) -> None:
         if isinstance(c_air, float):
             mass = tr.samples["mass_kg"][-1]
             assert mass == pytest.approx(0.5 * rho * settings.vehicle.drag_area_m2 / c_air)
+
+
+def test_a_calm_drive_reads_calm_air(tmp_path: Path) -> None:
+    """No mean wind (gusts 0.8 m/s), the own truck's vehicle file and AMB: the observer's
+    drive mean is calm air to a fraction of its 1σ (which holds the map's unobservable bias),
+    and the target's air term takes it (ground speed + that mean) with the corrected grade."""
+    env = {"wind_mean_mps": 0.0, "wind_gust_mps": 0.8}
+    scenario, path = _write(tmp_path, {"environment": env}, seed=6, ambient=True)
+    frame = read_drive([path])
+    settings = AnalysisSettings()
+    use = replace(settings.own_sensor, model=_accuracy_script().own_vehicle_model(scenario))
+    ambient = observe_drive(frame, use)
+    assert ambient is not None and ambient.rho_kg_m3 is not None
+    assert abs(ambient.mean_wind_mps) < 0.5
+    assert 0.5 < ambient.mean_wind_sd_mps < use.max_wind_sd_mps
+    assert wind_used(ambient, use)
+    track = max(target_tracks(frame), key=lambda tr: tr.n)
+    corrected = track_with_ambient(track, frame, ambient, use)
+    assert corrected.air_speed_mps is not None
+    wind = corrected.air_speed_mps - track.speed_mps
+    np.testing.assert_allclose(wind[np.isfinite(wind)], ambient.mean_wind_mps)
+    assert not np.array_equal(corrected.grade_pct, track.grade_pct, equal_nan=True)
+    record = applied_record(ambient, use, rho_for_track(track, ambient))
+    assert record["grade_corrected"] and record["head_wind_mps"] == ambient.mean_wind_mps
 
 
 def _without_own_can(tmp_path: Path) -> Path:
