@@ -14,7 +14,7 @@ from vahead_cli.estimation.methods import get_estimator
 from vahead_cli.estimation.pipeline import analyze_frame, analyze_own
 from vahead_cli.estimation.types import DriveResult
 from vahead_cli.prediction import PredictionSettings, predict_drive
-from vahead_cli.prediction.learn import learn_driver
+from vahead_cli.prediction.learn import chosen_response, learn_driver
 from vahead_cli.prediction.predict import (
     CLIMB_COLUMNS,
     PREDICTION_COLUMNS,
@@ -154,6 +154,43 @@ def test_residual_quantiles_are_causal() -> None:
     assert np.isnan(lo[:3]).all()
     assert (lo[3], hi[3]) == pytest.approx((-1.0, 1.0), abs=settings.residual_bin)
     assert (lo[4], hi[4]) == pytest.approx((-1.0, 5.0), abs=settings.residual_bin)
+
+
+def test_driver_response_is_chosen_by_resolved_errors_only() -> None:
+    issue = np.array([0.0, 10.0, 20.0, 30.0, 40.0])
+    resolve = np.array([5.0, 15.0, 25.0, 35.0, np.nan])
+    # Candidate 1 erred least on the first two outcomes, candidate 0 on the later ones; a
+    # row with a NaN (an outcome the log does not hold) does not count.
+    error = np.array([[2.0, 1.0], [2.0, 1.0], [0.0, 9.0], [np.nan, 0.0], [0.0, 0.0]])
+    pick = chosen_response(issue, resolve, error, default=0, min_count=2)
+    # t = 0, 10: fewer than 2 outcomes known -> default; t = 20: outcomes at 5 and 15 -> 1;
+    # t = 30, 40: the outcome at 25 too -> 0.
+    assert pick.tolist() == [0, 0, 1, 0, 0]
+    assert chosen_response(issue, resolve, error, default=1, min_count=9).tolist() == [1] * 5
+
+
+def test_a_sluggish_driver_is_learned_from_its_own_history(tmp_path: Path) -> None:
+    # A cruise control with half the usual gains lets the speed sag longer on every climb.
+    sluggish = replace(
+        SCENARIO,
+        name="sluggish",
+        target_driver=DriverParams(set_speed_mps=SET_SPEED_MPS, kp_per_mps=0.2, ki_per_m=0.02),
+    )
+    written = write_drive(simulate(sluggish, seed=4), tmp_path / "sluggish.csv")
+    result = analyze_frame(read_drive([Path(written.path)]), estimator=get_estimator("vahead"))
+    truth = pd.read_csv(written.truth_csv)
+    fixed = PredictionSettings(controller_time_grid_s=(5.0,), feedforward_time_grid_s=(10.0,))
+    mae = {}
+    for name, settings in (("learned", PredictionSettings()), ("fixed", fixed)):
+        p = predict_drive(result, settings)
+        samples = hindsight_samples(p.predictions, p.climbs, result, truth)
+        at = error_table({name: samples}, "true_speed_mps").set_index(
+            ["predictor", "horizon_s", "samples"]
+        )
+        mae[name] = at.loc[(name, 60.0, "all"), "mae_mps"]
+    # Measured: 60 s MAE 1.97 km/h with the default response (τ 5 s, lag 10 s), 1.72 km/h
+    # learned (the history chose slower responses; the best single pair of the grid: 1.69).
+    assert mae["learned"] < 0.93 * mae["fixed"]
 
 
 def test_own_vehicle_result_is_refused(drive: tuple[DriveResult, pd.DataFrame]) -> None:

@@ -9,7 +9,7 @@ import pytest
 
 from vahead_cli.errors import VaheadError
 from vahead_cli.prediction.model import (
-    DriverSpeeds,
+    DriverModel,
     LumpedVehicle,
     PredictionSettings,
     RoadAhead,
@@ -32,16 +32,21 @@ def constant_road(grade_pct: float, length_m: float = 200_000.0) -> RoadAhead:
     return road_ahead(d, np.full(2, grade_pct))
 
 
-def driver(set_kmh: float, hold_kmh: float) -> DriverSpeeds:
-    return DriverSpeeds(
-        set_speed_mps=np.array(set_kmh / 3.6), hold_speed_mps=np.array(hold_kmh / 3.6)
+def driver(
+    set_kmh: float, hold_kmh: float, feedforward_s: float = SETTINGS.feedforward_time_s
+) -> DriverModel:
+    return DriverModel(
+        set_speed_mps=np.array(set_kmh / 3.6),
+        hold_speed_mps=np.array(hold_kmh / 3.6),
+        controller_time_s=np.array(SETTINGS.controller_time_s),
+        feedforward_time_s=np.array(feedforward_s),
     )
 
 
 def run(
     speed0_mps: float,
     road: RoadAhead,
-    drv: DriverSpeeds,
+    drv: DriverModel,
     seconds: int,
     settings: PredictionSettings = SETTINGS,
 ) -> np.ndarray:
@@ -177,19 +182,18 @@ def test_controller_takes_the_climb_over_with_its_lag() -> None:
     road = constant_road(2.0)
     flat_load = float(VEHICLE.c_air_per_m) * (80 / 3.6) ** 2 + SETTINGS.g_mps2 * float(VEHICLE.cr)
 
-    def from_flat_force(settings: PredictionSettings) -> np.ndarray:
+    def from_flat_force(feedforward_s: float) -> np.ndarray:
         steps = np.arange(301)
         start = (np.array(80 / 3.6), np.array(0.0))
-        v, _ = integrate_speed(
-            *start, VEHICLE, driver(80, 85), road, steps, settings, np.array(flat_load)
-        )
+        drv = driver(80, 85, feedforward_s)
+        v, _ = integrate_speed(*start, VEHICLE, drv, road, steps, SETTINGS, np.array(flat_load))
         return v
 
-    v = from_flat_force(SETTINGS)
+    v = from_flat_force(SETTINGS.feedforward_time_s)
     dip_kmh = 80 - 3.6 * v.min()
     assert 0.5 < dip_kmh < 10
     assert v[-1] == pytest.approx(80 / 3.6, abs=0.05)
-    v0 = from_flat_force(replace(SETTINGS, feedforward_time_s=0.0))
+    v0 = from_flat_force(0.0)
     # Instantly: only the first step, with the force it started from, loses speed.
     assert np.argmin(v0) == 1
     assert 80 - 3.6 * v0.min() < 0.5 * dip_kmh

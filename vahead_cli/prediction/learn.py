@@ -14,6 +14,10 @@ Driver speeds are running medians over the target's 1 Hz history up to t (causal
   "full power" means for this driver and gearbox on a climb (shift gaps, the torque curve
   between shift points, a controller that does not floor the pedal), where the estimate's p
   is the sustained peak of the envelope.
+
+The driver's response (its speed controller's time constant and how fast its force follows
+the road load) is chosen from a grid by the target's own past predictions: the pair whose
+predictions resolved before the issue time erred least (:func:`chosen_response`).
 """
 
 from __future__ import annotations
@@ -157,3 +161,42 @@ def learn_driver(
         hold_speed_mps=np.fmax(hold, set_speed),
         climb_power_w_kg=climb_power,
     )
+
+
+def chosen_response(
+    issue_t_s: FloatArray,
+    resolve_t_s: FloatArray,
+    abs_error_mps: FloatArray,
+    default: int,
+    min_count: int,
+) -> npt.NDArray[np.int64]:
+    """Per issue time, the candidate whose predictions resolved by then erred least (causal).
+
+    Parameters
+    ----------
+    issue_t_s
+        Issue times [s], shape (N,).
+    resolve_t_s
+        When each past prediction's outcome is known (issue time + horizon) [s], shape (M,).
+    abs_error_mps
+        Absolute error of each past prediction under each candidate [m/s], shape (M, K); a
+        row with any NaN does not count.
+    default
+        Candidate until ``min_count`` errors are resolved.
+    min_count
+        Resolved errors needed to choose.
+
+    Returns
+    -------
+    numpy.ndarray
+        Index of the candidate with the smallest mean absolute error of the predictions
+        resolved at or before each issue time, shape (N,).
+    """
+    usable = np.isfinite(resolve_t_s) & np.all(np.isfinite(abs_error_mps), axis=1)
+    order = np.argsort(resolve_t_s[usable], kind="stable")
+    resolved = resolve_t_s[usable][order]
+    total = np.cumsum(abs_error_mps[usable][order], axis=0)
+    known = np.searchsorted(resolved, issue_t_s, side="right")
+    best = np.argmin(total[np.maximum(known - 1, 0)], axis=1) if total.size else default
+    chosen = np.where(known >= max(min_count, 1), best, default)
+    return np.asarray(chosen, dtype=np.int64)

@@ -56,9 +56,10 @@ class PredictionSettings:
     g_mps2
         Gravitational acceleration [m/s²]: 9.82 (thesis Table 4.1).
     controller_time_s
-        τ of the driver's speed controller [s]: 5. A truck cruise control's PI reacts to a
-        speed error of 1 m/s with ≈ 40 % load (≈ 0.2–0.3 m/s² of a loaded truck), i.e. closes
-        the error in ≈ 4–5 s; ACC and downhill speed control act on the same time scale.
+        τ of the driver's speed controller [s] until the target's own history has chosen one
+        (``controller_time_grid_s``): 5. A truck cruise control's PI reacts to a speed error
+        of 1 m/s with ≈ 40 % load (≈ 0.2–0.3 m/s² of a loaded truck), i.e. closes the error
+        in ≈ 4–5 s; ACC and downhill speed control act on the same time scale.
     inertia_factor
         δ, the rotating-inertia share of the mass: 0.03, the robust method's prior
         (RobustSettings.inertia_prior: wheels and axles ≈ 0.7–1 t of a 20–60 t truck).
@@ -72,6 +73,27 @@ class PredictionSettings:
         a truck's PI speed controller — the simulator's driver uses the same) finds the new
         load through the speed error, so a climb first costs speed before the throttle
         follows. The prediction starts from the measured force, road load + (1 + δ) a.
+        Used until the target's own history has chosen one (``feedforward_time_grid_s``).
+    controller_time_grid_s, feedforward_time_grid_s
+        The driver responses a target's history chooses from [s]: τ 3, 5, 8, 12 and the
+        feedforward lag 5, 10, 20 (every pair). Drivers and controllers differ: an ACC or a
+        "power" cruise mode closes a speed error in ≈ 3 s, economy modes and drivers who
+        let the speed sag on a climb in 10 s and more, and a PI's reset time spans
+        ≈ 5–20 s; steps of ≈ × 1.6 resolve that range at a fraction of the prediction's own
+        error. The pair with the smallest mean absolute error of the target's own
+        predictions resolved before the issue time (all horizons, against its measured
+        speed: causal, no truth) is used (:func:`vahead_cli.prediction.learn.chosen_response`);
+        the defaults above until ``response_min_count`` errors are resolved. Both grids
+        must hold their default.
+    response_min_count
+        Resolved errors of a target before its history chooses its driver response: 30 (as
+        ``residual_min_count``: the mean absolute error of 30 errors is within ≈ ± 20 %).
+    response_sample_s
+        The candidate responses predict from one start per this much issue time [s]: 10.
+        Predictions issued a second apart share all but a second of their horizon, so their
+        errors are nearly the same; every 10th start keeps the choice's information at a
+        tenth of the cost (12 candidates then cost ≈ 1.2 integrations per start beside the
+        band's 5).
     shift_time_s
         Torque interruption of one gear shift of an automated truck gearbox [s]: 0.7
         (Scania Opticruise, Volvo I-Shift and similar AMTs: 0.5–1 s from clutch open to
@@ -180,6 +202,10 @@ class PredictionSettings:
     min_speed_mps: float = 1.0
     coast_above_set_mps: float = 0.0
     feedforward_time_s: float = 10.0
+    controller_time_grid_s: tuple[float, ...] = (3.0, 5.0, 8.0, 12.0)
+    feedforward_time_grid_s: tuple[float, ...] = (5.0, 10.0, 20.0)
+    response_min_count: int = 30
+    response_sample_s: float = 10.0
     hold_offset_default_mps: float = 5.0 / 3.6
     held_max_accel_mps2: float = 0.05
     cruise_grade_pct: tuple[float, float] = (-0.5, 1.0)
@@ -209,14 +235,29 @@ class PredictionSettings:
     def __post_init__(self) -> None:
         bad = [
             name
-            for name in ("step_s", "controller_time_s", "road_step_m", "climb_min_length_m")
+            for name in (
+                "step_s",
+                "controller_time_s",
+                "road_step_m",
+                "climb_min_length_m",
+                "response_sample_s",
+            )
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0)
         ]
+        if self.controller_time_s not in self.controller_time_grid_s or any(
+            not t > 0 for t in self.controller_time_grid_s
+        ):
+            bad.append("controller_time_grid_s")
+        if self.feedforward_time_s not in self.feedforward_time_grid_s or any(
+            not t >= 0 for t in self.feedforward_time_grid_s
+        ):
+            bad.append("feedforward_time_grid_s")
         if not (self.gear_step_ratio > 1 and self.shift_time_s >= 0):
             bad.append("gear_step_ratio" if not self.gear_step_ratio > 1 else "shift_time_s")
         if bad or not self.horizons_s or min(self.horizons_s) <= 0:
             raise VaheadError(
-                f"prediction settings: {', '.join(bad) or 'horizons_s'} must be > 0, got "
+                f"prediction settings: {', '.join(bad) or 'horizons_s'} must be > 0 (a grid: "
+                "holding its default), got "
                 + ", ".join(f"{n} = {getattr(self, n)!r}" for n in bad or ["horizons_s"])
             )
 
@@ -303,11 +344,23 @@ class LumpedVehicle:
 
 
 @dataclass(frozen=True, kw_only=True)
-class DriverSpeeds:
-    """The driver's speeds, one value per start: cruise set speed and descent hold speed."""
+class DriverModel:
+    """The driver, values per start (arrays broadcast together).
+
+    Attributes
+    ----------
+    set_speed_mps, hold_speed_mps
+        Cruise set speed and descent hold speed [m/s].
+    controller_time_s
+        τ of its speed controller [s] (:class:`PredictionSettings`).
+    feedforward_time_s
+        Lag of its held force behind the road load [s]; 0: none.
+    """
 
     set_speed_mps: FloatArray
     hold_speed_mps: FloatArray
+    controller_time_s: FloatArray
+    feedforward_time_s: FloatArray
 
 
 def road_load_mps2(
@@ -328,7 +381,7 @@ def acceleration_mps2(
     load_mps2: FloatArray,
     feedforward_mps2: FloatArray,
     vehicle: LumpedVehicle,
-    driver: DriverSpeeds,
+    driver: DriverModel,
     settings: PredictionSettings,
 ) -> FloatArray:
     """dv/dt [m/s²] of the driver model (module docstring) at the given speed and road load.
@@ -338,7 +391,7 @@ def acceleration_mps2(
     """
     v = speed_mps
     f_max = vehicle.power_per_mass_w_kg / np.maximum(v, settings.force_cap_speed_mps)
-    tau = settings.controller_time_s
+    tau = driver.controller_time_s
     f = np.clip(feedforward_mps2 + (driver.set_speed_mps - v) / tau, 0.0, f_max)
     # Above the set speed the fuel is cut: the truck coasts (eco-roll, or in gear).
     f = np.where(v > driver.set_speed_mps + settings.coast_above_set_mps, 0.0, f)
@@ -386,7 +439,7 @@ def integrate_speed(
     speed0_mps: FloatArray,
     position0_m: FloatArray,
     vehicle: LumpedVehicle,
-    driver: DriverSpeeds,
+    driver: DriverModel,
     road: RoadAhead,
     record_steps: IntArray,
     settings: PredictionSettings,
@@ -412,7 +465,7 @@ def integrate_speed(
     force0_mps2
         The specific wheel force at the start [m/s²] (measured: road load + (1 + δ) a);
         the controller's held force starts there and follows the road load with
-        ``settings.feedforward_time_s``. None: it starts at the road load.
+        ``driver.feedforward_time_s``. None: it starts at the road load.
 
     Returns
     -------
@@ -442,7 +495,7 @@ def step_state(
     position_m: FloatArray,
     force_mps2: FloatArray | None,
     vehicle: LumpedVehicle,
-    driver: DriverSpeeds,
+    driver: DriverModel,
     road: RoadAhead,
     settings: PredictionSettings,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -458,7 +511,8 @@ def step_state(
     load = road_load_mps2(v, road.sin_a[c], road.cos_a[c], vehicle, settings.g_mps2)
     ff = load if force_mps2 is None else force_mps2
     a = acceleration_mps2(v, load, ff, vehicle, driver, settings)
-    lag = min(dt / settings.feedforward_time_s, 1.0) if settings.feedforward_time_s > 0 else 1.0
+    lag_s = np.asarray(driver.feedforward_time_s, dtype=np.float64)
+    lag = np.minimum(dt / np.where(lag_s > 0, lag_s, dt), 1.0)
     v_new = np.maximum(v + a * dt, settings.min_speed_mps)
     s = np.where(known, position_m + 0.5 * (v + v_new) * dt, np.nan)
     return np.where(known, v_new, np.nan), s, ff + lag * (load - ff)
@@ -473,7 +527,7 @@ class SpeedPredictor:
     def __init__(
         self,
         vehicle: LumpedVehicle,
-        driver: DriverSpeeds,
+        driver: DriverModel,
         road: RoadAhead,
         settings: PredictionSettings | None = None,
     ) -> None:

@@ -14,7 +14,7 @@ parameters do not: driver and traffic.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -23,9 +23,15 @@ import pandas as pd
 from vahead_cli.errors import VaheadError
 from vahead_cli.estimation.types import DriveResult, TrackResult
 from vahead_cli.frame.normalise import ego_distance_m
-from vahead_cli.prediction.learn import LearnedDriver, TrackLumped, learn_driver, track_lumped
+from vahead_cli.prediction.learn import (
+    LearnedDriver,
+    TrackLumped,
+    chosen_response,
+    learn_driver,
+    track_lumped,
+)
 from vahead_cli.prediction.model import (
-    DriverSpeeds,
+    DriverModel,
     LumpedVehicle,
     PredictionSettings,
     RoadAhead,
@@ -168,8 +174,10 @@ class _Starts:
     """The issue samples of one track with their parameters and driver speeds."""
 
     idx: IntArray
+    #: Issue time of each start [s].
+    t_s: FloatArray
     vehicle: LumpedVehicle
-    driver: DriverSpeeds
+    driver: DriverModel
 
 
 def _starts(
@@ -188,6 +196,7 @@ def _starts(
     idx = hist_idx[ok]
     return _Starts(
         idx=idx,
+        t_s=tr.t_s[idx],
         vehicle=LumpedVehicle(
             c_air_per_m=lumped.c_air_per_m[idx],
             cr=lumped.cr[idx],
@@ -197,8 +206,11 @@ def _starts(
                 lumped.power_per_mass_w_kg[idx],
             ),
         ),
-        driver=DriverSpeeds(
-            set_speed_mps=learned.set_speed_mps[ok], hold_speed_mps=learned.hold_speed_mps[ok]
+        driver=DriverModel(
+            set_speed_mps=learned.set_speed_mps[ok],
+            hold_speed_mps=learned.hold_speed_mps[ok],
+            controller_time_s=np.full(idx.size, settings.controller_time_s),
+            feedforward_time_s=np.full(idx.size, settings.feedforward_time_s),
         ),
     )
 
@@ -236,34 +248,99 @@ def _predict_track(
         return None
     tr = res.track
     steps = np.round(np.asarray(settings.horizons_s) / settings.step_s).astype(np.int64)
+    t_issue = starts.t_s
+    actual = np.stack([value_at(tr.t_s, tr.speed_mps, t_issue + h) for h in settings.horizons_s])
+    start = (tr.speed_mps[starts.idx], pos[starts.idx], tr.accel_mps2[starts.idx])
+    starts = _with_chosen_response(starts, start, actual, road, settings)
     variants = parameter_variants(starts.vehicle, lumped.c_air_rel_sd, settings)
-    driver = DriverSpeeds(
-        set_speed_mps=starts.driver.set_speed_mps[:, None],
-        hold_speed_mps=starts.driver.hold_speed_mps[:, None],
-    )
-    v0 = np.broadcast_to(tr.speed_mps[starts.idx][:, None], variants.c_air_per_m.shape)
-    s0 = np.broadcast_to(pos[starts.idx][:, None], v0.shape)
-    force0 = measured_force_mps2(
-        v0, s0, tr.accel_mps2[starts.idx][:, None], variants, road, settings
-    )
+    driver = _broadcast_driver(starts.driver, (slice(None), None))
+    v0, s0, a0 = (np.broadcast_to(x[:, None], variants.c_air_per_m.shape) for x in start)
+    force0 = measured_force_mps2(v0, s0, a0, variants, road, settings)
     speed, _ = integrate_speed(v0, s0, variants, driver, road, steps, settings, force0)
     nominal = speed[..., 0]
     # A variant that left the known road earlier than the nominal run adds no spread.
     dev = np.nan_to_num(speed[..., 1:] - nominal[..., None])
     low = np.sqrt(np.sum(np.clip(-dev, 0, None) ** 2, -1))
     high = np.sqrt(np.sum(np.clip(dev, 0, None) ** 2, -1))
-    t_issue = tr.t_s[starts.idx]
-    actual = np.stack([value_at(tr.t_s, tr.speed_mps, t_issue + h) for h in settings.horizons_s])
     issued = _Issued(
         target_id=tr.target_id,
         t_s=np.round(t_issue),
-        start_speed_mps=tr.speed_mps[starts.idx],
+        start_speed_mps=start[0],
         speed_mps=nominal,
         param_low_mps=low,
         param_high_mps=high,
         actual_mps=actual,
     )
     return issued, starts
+
+
+def _broadcast_driver(
+    driver: DriverModel, where: tuple[slice | IntArray | None, ...]
+) -> DriverModel:
+    """The driver's per-start arrays indexed by ``where`` (e.g. a new candidate axis)."""
+    return DriverModel(
+        set_speed_mps=driver.set_speed_mps[where],
+        hold_speed_mps=driver.hold_speed_mps[where],
+        controller_time_s=driver.controller_time_s[where],
+        feedforward_time_s=driver.feedforward_time_s[where],
+    )
+
+
+def _with_chosen_response(
+    starts: _Starts,
+    start: tuple[FloatArray, FloatArray, FloatArray],
+    actual_mps: FloatArray,
+    road: RoadAhead,
+    settings: PredictionSettings,
+) -> _Starts:
+    """The starts with the driver response their target's past predictions chose.
+
+    Every (τ, feedforward lag) pair of the settings' grids predicts from one start every
+    ``settings.response_sample_s`` (``start``: speed, position, acceleration of every start;
+    nominal parameters); at each issue time the pair whose predictions resolved by then
+    erred least against the measured speed ``actual_mps`` (horizons × starts) is taken
+    (:func:`chosen_response`).
+    """
+    grid = np.array(
+        [
+            (tau, lag)
+            for tau in settings.controller_time_grid_s
+            for lag in settings.feedforward_time_grid_s
+        ]
+    )
+    default = int(
+        np.flatnonzero(
+            (grid[:, 0] == settings.controller_time_s) & (grid[:, 1] == settings.feedforward_time_s)
+        )[0]
+    )
+    column = (slice(None), None)
+    veh, drv = starts.vehicle, starts.driver
+    # Candidates run from the first start of every response_sample_s of issue time.
+    t_bin = np.floor(starts.t_s / settings.response_sample_s)
+    sub = np.flatnonzero(np.concatenate([[True], np.diff(t_bin) > 0]))
+    shape = (sub.size, grid.shape[0])
+    v0, s0, a0 = (np.broadcast_to(x[sub][column], shape) for x in start)
+    vehicle = LumpedVehicle(
+        c_air_per_m=veh.c_air_per_m[sub][column],
+        cr=veh.cr[sub][column],
+        power_per_mass_w_kg=veh.power_per_mass_w_kg[sub][column],
+    )
+    candidates = replace(
+        _broadcast_driver(drv, (sub, None)),
+        controller_time_s=grid[None, :, 0],
+        feedforward_time_s=grid[None, :, 1],
+    )
+    force0 = measured_force_mps2(v0, s0, a0, vehicle, road, settings)
+    steps = np.round(np.asarray(settings.horizons_s) / settings.step_s).astype(np.int64)
+    speed, _ = integrate_speed(v0, s0, vehicle, candidates, road, steps, settings, force0)
+    issue_t = starts.t_s
+    resolve_t = (issue_t[sub][None, :] + np.asarray(settings.horizons_s)[:, None]).ravel()
+    error = np.abs(speed - actual_mps[:, sub, None]).reshape(resolve_t.size, grid.shape[0])
+    pick = chosen_response(issue_t, resolve_t, error, default, settings.response_min_count)
+    return replace(
+        starts,
+        driver=replace(drv, controller_time_s=grid[pick, 0], feedforward_time_s=grid[pick, 1]),
+    )
 
 
 def measured_force_mps2(
@@ -398,7 +475,8 @@ class _ClimbStart:
     accel_mps2: float
     position_m: float
     vehicle: tuple[float, float, float]
-    driver: tuple[float, float]
+    #: Set speed, hold speed [m/s], controller time and feedforward lag [s].
+    driver: tuple[float, float, float, float]
     climb_m: tuple[float, float]
 
 
@@ -449,7 +527,12 @@ def _track_climbs(
                         float(veh.cr[k]),
                         float(veh.power_per_mass_w_kg[k]),
                     ),
-                    driver=(float(drv.set_speed_mps[k]), float(drv.hold_speed_mps[k])),
+                    driver=(
+                        float(drv.set_speed_mps[k]),
+                        float(drv.hold_speed_mps[k]),
+                        float(drv.controller_time_s[k]),
+                        float(drv.feedforward_time_s[k]),
+                    ),
                     climb_m=(start_m, end_m),
                 )
             )
@@ -476,7 +559,12 @@ def _climb_predictions(
     speed, where = _integrate_past(
         (v0, s0, measured_force_mps2(v0, s0, a0, lumped, road, settings)),
         lumped,
-        DriverSpeeds(set_speed_mps=driver[:, 0], hold_speed_mps=driver[:, 1]),
+        DriverModel(
+            set_speed_mps=driver[:, 0],
+            hold_speed_mps=driver[:, 1],
+            controller_time_s=driver[:, 2],
+            feedforward_time_s=driver[:, 3],
+        ),
         np.array([c.climb_m[1] for c in todo]),
         road,
         settings,
@@ -496,7 +584,7 @@ def _climb_predictions(
 def _integrate_past(
     start: tuple[FloatArray, FloatArray, FloatArray],
     vehicle: LumpedVehicle,
-    driver: DriverSpeeds,
+    driver: DriverModel,
     end_m: FloatArray,
     road: RoadAhead,
     settings: PredictionSettings,
