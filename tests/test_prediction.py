@@ -19,6 +19,7 @@ from vahead_cli.prediction.predict import (
     CLIMB_COLUMNS,
     PREDICTION_COLUMNS,
     DrivePrediction,
+    climbing_power_w_kg,
     resolved_quantiles,
 )
 from vahead_cli.prediction.score import (
@@ -167,6 +168,15 @@ def test_driver_response_is_chosen_by_resolved_errors_only() -> None:
     # t = 30, 40: the outcome at 25 too -> 0.
     assert pick.tolist() == [0, 0, 1, 0, 0]
     assert chosen_response(issue, resolve, error, default=1, min_count=9).tolist() == [1] * 5
+
+
+def test_climbing_power_is_at_least_the_envelope_over_one_gear_step() -> None:
+    envelope = np.full(3, 8.0)
+    learned = np.array([np.nan, 4.0, 7.5])
+    power = climbing_power_w_kg(learned, envelope, PredictionSettings())
+    # None learned: the envelope; part load behind a slower vehicle (4 W/kg): p/r; a learned
+    # full-load value within the gear step (7.5): itself.
+    assert power == pytest.approx([8.0, 8.0 / 1.28, 7.5])
 
 
 def test_a_sluggish_driver_is_learned_from_its_own_history(tmp_path: Path) -> None:

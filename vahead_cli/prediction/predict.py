@@ -200,10 +200,8 @@ def _starts(
         vehicle=LumpedVehicle(
             c_air_per_m=lumped.c_air_per_m[idx],
             cr=lumped.cr[idx],
-            power_per_mass_w_kg=np.where(
-                np.isfinite(learned.climb_power_w_kg[ok]),
-                learned.climb_power_w_kg[ok],
-                lumped.power_per_mass_w_kg[idx],
+            power_per_mass_w_kg=climbing_power_w_kg(
+                learned.climb_power_w_kg[ok], lumped.power_per_mass_w_kg[idx], settings
             ),
         ),
         driver=DriverModel(
@@ -213,6 +211,24 @@ def _starts(
             feedforward_time_s=np.full(idx.size, settings.feedforward_time_s),
         ),
     )
+
+
+def climbing_power_w_kg(
+    learned_w_kg: FloatArray, envelope_w_kg: FloatArray, settings: PredictionSettings
+) -> FloatArray:
+    """The specific power a climb is predicted with [W/kg]: the learned climbing power,
+    at least the envelope's p over one gear step (the envelope's p where none is learned).
+
+    At full load the gearbox keeps the engine within one ratio step r of its rated speed,
+    and below rated speed the torque is at most constant, so the power delivered at full
+    load is ≥ p/r (0.78 p at r = 1.28). A learned value below it was not full load: a
+    driver who lost speed uphill behind a slower vehicle (ACC following), not its engine.
+    """
+    floor = envelope_w_kg / settings.gear_step_ratio
+    power: FloatArray = np.where(
+        np.isfinite(learned_w_kg), np.fmax(learned_w_kg, floor), envelope_w_kg
+    )
+    return power
 
 
 def parameter_variants(
