@@ -15,16 +15,14 @@ from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
-import numpy.typing as npt
 import pandas as pd
 
+from vahead_cli.arrays import FloatArray
 from vahead_cli.estimation.ambient import OwnSensorUse
 from vahead_cli.estimation.filters import KalmanSettings
 from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.frame.normalise import NormaliseSettings, Track
 from vahead_cli.physics import VehicleParams
-
-FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -526,6 +524,22 @@ class FullPowerInterval:
     t_start_s: float
     t_end_s: float
     max_force_n: float
+
+
+@dataclass(frozen=True, kw_only=True)
+class WarningRecord:
+    """A violated assumption or a prior-dominated answer of one target (results.json's
+    ``warnings``, DESIGN.md): what the methods' diagnostics give and the run folder reads and
+    writes."""
+
+    #: Stable identifier for scripts (``"prior_dominated"``).
+    code: str
+    #: One sentence for people.
+    message: str
+
+    def to_json(self) -> dict[str, str]:
+        """``{"code", "message"}``: the object of results.json (and of a method's summary)."""
+        return {"code": self.code, "message": self.message}
 
 
 @dataclass(frozen=True, kw_only=True)
