@@ -26,15 +26,12 @@ import bisect
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
+from vahead_cli.arrays import BoolArray, FloatArray, IntArray
 from vahead_cli.estimation.robust import Z95
 from vahead_cli.estimation.types import AnalysisSettings, TrackResult
 from vahead_cli.physics import HIGHWAY_SPEED_MPS, sin_cos_grade
 from vahead_cli.prediction.model import PredictionSettings, full_power_w_kg
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -169,7 +166,7 @@ def chosen_response(
     abs_error_mps: FloatArray,
     default: int,
     min_count: int,
-) -> npt.NDArray[np.int64]:
+) -> IntArray:
     """Per issue time, the candidate whose predictions resolved by then erred least (causal).
 
     Parameters

@@ -31,13 +31,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
+from vahead_cli.arrays import FloatArray, IntArray
 from vahead_cli.errors import VaheadError
 from vahead_cli.physics import sin_cos_grade
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
 
 
 @dataclass(frozen=True, kw_only=True)

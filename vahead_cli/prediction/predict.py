@@ -17,9 +17,9 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-import numpy.typing as npt
 import pandas as pd
 
+from vahead_cli.arrays import FloatArray, IntArray
 from vahead_cli.errors import VaheadError
 from vahead_cli.estimation.types import DriveResult, TrackResult
 from vahead_cli.frame.normalise import ego_distance_m
@@ -40,9 +40,6 @@ from vahead_cli.prediction.model import (
     road_load_mps2,
     step_state,
 )
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
 
 #: Columns of predictions.csv (DESIGN.md), in order.
 PREDICTION_COLUMNS: tuple[str, ...] = (

@@ -15,6 +15,7 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
+from vahead_cli.arrays import FloatArray
 from vahead_cli.errors import VaheadError
 from vahead_cli.estimation.types import DriveResult
 from vahead_cli.prediction.predict import (
@@ -23,8 +24,6 @@ from vahead_cli.prediction.predict import (
     target_positions_m,
     value_at,
 )
-
-FloatArray = npt.NDArray[np.float64]
 
 #: m/s to km/h, for printed tables only (the issue's targets are in km/h).
 KMH_PER_MPS = 3.6
