@@ -28,9 +28,8 @@ ROBUST = get_estimator("robust")
 SETTINGS = replace(AnalysisSettings(), robust=replace(AnalysisSettings().robust, rho_kg_m3=1.125))
 BASE = SynthTruck(inertia=0.03, set_speed_mps=76 / 3.6)
 CODES = {"in_gear_coast", "few_coasts", "small_speed_span", "light_throttle", "prior_dominated"}
-#: Written by the robust method itself (a segment without a climb it could not hold), and the
-#: posterior's interval at the plausibility limit.
-CODES |= {"no_full_power", "mass_unbounded"}
+#: Written by the robust method itself (a segment without a climb it could not hold).
+CODES |= {"no_full_power"}
 
 
 def _codes(frame: DriveFrame, settings: AnalysisSettings = SETTINGS) -> list[str]:
@@ -155,23 +154,6 @@ def test_a_residual_falling_with_speed_raises_in_gear_coast() -> None:
     settings = DiagnosticSettings()
     assert [d.code for d in diagnose(_evidence(v, geared), view, settings)] == ["in_gear_coast"]
     assert diagnose(_evidence(v, free), view, settings) == []
-
-
-def test_an_interval_at_the_plausibility_limit_raises_mass_unbounded() -> None:
-    """The posterior clips the mass at 80 t: an interval ending there has no upper bound from
-    the data; one ending below it has."""
-    rng = np.random.default_rng(4)
-    v = np.linspace(25.0, 16.7, 1200)
-    evidence = _evidence(v, -1e-4 * v**2 - 9.81 * 0.0075 + rng.normal(0.0, 0.005, v.size))
-    settings = DiagnosticSettings()
-
-    def codes(interval_kg: tuple[float, float] | None) -> list[str]:
-        view = replace(_view(1e-4, 0.0075), mass_interval_kg=interval_kg, mass_limit_kg=80e3)
-        return [d.code for d in diagnose(evidence, view, settings)]
-
-    assert codes((24_300.0, 80_000.0)) == ["mass_unbounded"]
-    assert codes((24_300.0, 75_300.0)) == []
-    assert codes(None) == []
 
 
 def test_results_json_carries_the_warnings_of_the_robust_method_only(tmp_path: Path) -> None:

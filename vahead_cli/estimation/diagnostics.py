@@ -21,9 +21,7 @@ Codes:
   against braking; the mass then comes out high), or the effective c_r lies far below its
   prior (a propulsive force in the coasts);
 - ``prior_dominated``: the fit measured C_air well, but the mass interval's width comes
-  from the C_d·A and ρ ranges: a vehicle file would narrow it;
-- ``mass_unbounded``: the 90 % mass interval reaches the plausibility limit — the coasts do
-  not bound the mass from above (a C_air near zero is within the fit's uncertainty).
+  from the C_d·A and ρ ranges: a vehicle file would narrow it.
 """
 
 from __future__ import annotations
@@ -101,13 +99,6 @@ class DiagnosticSettings:
     light_throttle_max_share: float = 0.5
     prior_share: float = 0.5
     actionable_fit_halfwidth: float = 0.25
-    #: ``mass_unbounded`` when the 90 % mass interval's upper end is within this share of
-    #: the plausible-mass limit (RobustSettings.plausible_mass_kg, 80 t) [-]: 0.999. The
-    #: posterior clips C_air at that limit, so more than 5 % of its draws lying there puts
-    #: the interval's end on it exactly: the data set no upper bound (measured on
-    #: ``vahead validate`` of ACC-following own trucks, where a retarder-braked interval
-    #: beside two coasts left the split of C_air and c_r open: 24–80 t for a 40 t truck).
-    unbounded_mass_share: float = 0.999
 
 
 #: Two-sided 90 % normal quantile.
@@ -162,10 +153,6 @@ class FitView:
         Gravity [m/s²].
     noise_correlation_s, sample_time_s
         Residual correlation time and sample time [s].
-    mass_interval_kg
-        The posterior's 90 % mass interval [kg] (None: none).
-    mass_limit_kg
-        The plausible-mass upper limit the posterior clips at [kg].
     """
 
     c_air_per_m: float
@@ -179,8 +166,6 @@ class FitView:
     g_mps2: float
     noise_correlation_s: float
     sample_time_s: float
-    mass_interval_kg: tuple[float, float] | None = None
-    mass_limit_kg: float = math.inf
 
 
 def diagnose(
@@ -192,7 +177,6 @@ def diagnose(
     out += _speed_span(evidence, fit, settings)
     out += _light_throttle(evidence, fit, settings)
     out += _prior_dominated(fit, settings)
-    out += _mass_unbounded(fit, settings)
     return out
 
 
@@ -368,25 +352,6 @@ def _prior_dominated(fit: FitView, s: DiagnosticSettings) -> list[WarningRecord]
                 "of its width): a vehicle file with the truck's C_d, front area and air "
                 "density would narrow it (an in-gear coast's engine drag would still bias "
                 "C_air, and the mass low)."
-            ),
-        )
-    ]
-
-
-def _mass_unbounded(fit: FitView, s: DiagnosticSettings) -> list[WarningRecord]:
-    if fit.mass_interval_kg is None or not math.isfinite(fit.mass_limit_kg):
-        return []
-    lo, hi = fit.mass_interval_kg
-    if not hi >= s.unbounded_mass_share * fit.mass_limit_kg:
-        return []
-    return [
-        WarningRecord(
-            code="mass_unbounded",
-            message=(
-                f"The 90 % mass interval ({lo / 1000:.1f}–{hi / 1000:.0f} t) reaches the "
-                f"{fit.mass_limit_kg / 1000:.0f} t plausibility limit: the coasts do not bound "
-                "the mass from above (a C_air near zero is within the fit's uncertainty), so "
-                "the mass estimate rests on little."
             ),
         )
     ]

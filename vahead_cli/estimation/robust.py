@@ -283,7 +283,7 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
 
     summary |= _final_summary(t, p_per_m, settings, half_rho_cda, fits, events)
     no_power = [_no_full_power_warning(rs)] if limit_from >= n else []
-    summary["warnings"] = _warnings(track, cands, fits, settings, dt, summary) + no_power
+    summary["warnings"] = _warnings(track, cands, fits, settings, dt) + no_power
     return TrackResult(
         track=track,
         samples=out,
@@ -405,10 +405,8 @@ def _warnings(
     fits: list[tuple[int, RoadLoadFit, list[int]]],
     settings: AnalysisSettings,
     dt: float,
-    summary: dict[str, object],
 ) -> list[dict[str, str]]:
-    """The diagnostics' warnings of the final fit (:mod:`~vahead_cli.estimation.diagnostics`);
-    ``summary`` holds the posterior's 90 % mass interval."""
+    """The diagnostics' warnings of the final fit (:mod:`~vahead_cli.estimation.diagnostics`)."""
     if not fits:
         return [d.to_json() for d in no_fit_diagnoses(len(cands))]
     rs = settings.robust
@@ -436,17 +434,8 @@ def _warnings(
         g_mps2=settings.vehicle.g_mps2,
         noise_correlation_s=rs.noise_correlation_s,
         sample_time_s=dt,
-        mass_interval_kg=_pair(summary.get("mass_kg_interval")),
-        mass_limit_kg=rs.plausible_mass_kg[1],
     )
     return [d.to_json() for d in diagnose(evidence, view, DIAGNOSTICS)]
-
-
-def _pair(values: object) -> tuple[float, float] | None:
-    """A two-element interval as a tuple (None if it is not one)."""
-    if not (isinstance(values, list | tuple) and len(values) == 2):
-        return None
-    return float(values[0]), float(values[1])
 
 
 def _speed_trend_mps2(t_s: FloatArray, speed_mps: FloatArray) -> float:
