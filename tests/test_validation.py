@@ -382,7 +382,7 @@ def test_coasting_precision_at_least_0_9(
 def acc_own(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     """validation.json of truck A itself following with ACC (``truck-a-acc``, seed 0) with the
     default method and nominal parameters (no vehicle file), as issue 18 asks. Seeds 0–3 give
-    mass −6.9 / −12.4 / −4.1 / −3.1 %, each 90 % interval holding the truth; seed 1 misses the
+    mass −9.4 / −12.8 / −1.3 / +0.8 %, each 90 % interval holding the truth; seed 1 misses the
     goal without a warning (docs/validation.md, "ACC-following own truck")."""
     from vahead_cli.simulate import load_scenario, simulate, write_drive
 
