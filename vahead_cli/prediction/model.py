@@ -125,9 +125,10 @@ class PredictionSettings:
         ρC_dA/(2m) with ρ 1.225, C_dA 7 m², m 30 t (1.4e-4 1/m); c_r 0.0075 (the robust
         method's prior).
     power_rel_sd
-        Relative standard deviation of p for the band: 0.023. p is the median of the samples
-        within 8 % below the sustained maximum (RobustSettings.full_power_rel_tol); a value
-        uniform over that 8 % has σ = 0.08/√12.
+        Relative standard deviation of p for the band: 0.023. Each climb's p is the median of
+        its samples within 8 % below its own highest sustained p
+        (RobustSettings.full_power_rel_tol), and p their weighted mean; a value uniform over
+        that 8 % has σ = 0.08/√12 (one climb; more climbs only narrow it).
     c_air_rel_sd_default
         Relative standard deviation of C_air when the estimate gives no interval: 0.15.
     band_z
