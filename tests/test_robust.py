@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from synth import SynthTruck, make_frame
@@ -229,6 +229,9 @@ def _envelope(
     start_share=st.floats(0.0, 0.9),
     enabled_share=st.floats(0.0, 1.0),
 )
+# Found by hypothesis: a run of enabled samples ended between two evaluations, without a new
+# record or a sample near one, and the incremental form kept the earlier NaN.
+@example(seed=600, n=597, start_share=0.0, enabled_share=0.9375)
 def test_envelope_power_equals_evaluating_every_point(
     seed: int, n: int, start_share: float, enabled_share: float
 ) -> None:

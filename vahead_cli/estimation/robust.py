@@ -600,9 +600,10 @@ def _envelope_power(
     At time s, :func:`_full_power_weights` of the enabled samples up to s (``lost``: of
     :func:`speed_lost`; ``span`` = (start, stop)). Evaluated every second and held in
     between; recomputed only where the result can change: when the running maximum of the
-    sustained p moves, a climb first shows its speed loss, or an enabled sample is added
-    whose p could count (within ``full_power_rel_tol`` of a climb whose plateau is within
-    the climbs' tolerance of the best one, :func:`_climb_tolerance_w_kg`).
+    sustained p moves, a climb first shows its speed loss, a run of enabled or speed-lost
+    samples starts or ends, or an enabled sample is added whose p could count (within
+    ``full_power_rel_tol`` of a climb whose plateau is within the climbs' tolerance of the
+    best one, :func:`_climb_tolerance_w_kg`).
     """
     start, stop = span
     out = np.full(stop - start, np.nan)
@@ -617,7 +618,10 @@ def _envelope_power(
     with np.errstate(invalid="ignore"):
         near_now = enabled[:stop] & (p[:stop] >= (1 - tol) * ((1 - tol) * top - band))
     first_loss = lost[:stop] & ~np.concatenate([[False], lost[: stop - 1]])
-    near_count = np.concatenate([[0], np.cumsum(near_now | first_loss)])
+    # A climb also changes where a run of enabled samples, or of speed loss, starts or ends.
+    edge = np.concatenate([[False], (enabled[1:stop] != enabled[: stop - 1])])
+    edge |= np.concatenate([[False], (lost[1:stop] != lost[: stop - 1])])
+    near_count = np.concatenate([[0], np.cumsum(near_now | first_loss | edge)])
     weights = np.zeros(p.size)
     value = float("nan")
     cache: dict[tuple[int, int], _Plateau | None] = {}
