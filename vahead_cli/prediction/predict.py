@@ -14,7 +14,8 @@ parameters do not: driver and traffic.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
+from typing import TypeVar
 
 import numpy as np
 import pandas as pd
@@ -260,15 +261,15 @@ def _predict_track(
     if starts is None:
         return None
     tr = res.track
-    steps = np.round(np.asarray(settings.horizons_s) / settings.step_s).astype(np.int64)
     t_issue = starts.t_s
     actual = np.stack([value_at(tr.t_s, tr.speed_mps, t_issue + h) for h in settings.horizons_s])
     start = (tr.speed_mps[starts.idx], pos[starts.idx], tr.accel_mps2[starts.idx])
     starts = _with_chosen_response(starts, start, actual, road, settings)
     variants = parameter_variants(starts.vehicle, lumped.c_air_rel_sd, settings)
-    driver = _broadcast_driver(starts.driver, (slice(None), None))
+    driver = _indexed(starts.driver, (slice(None), None))
     v0, s0, a0 = (np.broadcast_to(x[:, None], variants.c_air_per_m.shape) for x in start)
     force0 = measured_force_mps2(v0, s0, a0, variants, road, settings)
+    steps = _horizon_steps(settings)
     speed, _ = integrate_speed(v0, s0, variants, driver, road, steps, settings, force0)
     nominal = speed[..., 0]
     # A variant that left the known road earlier than the nominal run adds no spread.
@@ -287,16 +288,19 @@ def _predict_track(
     return issued, starts
 
 
-def _broadcast_driver(
-    driver: DriverModel, where: tuple[slice | IntArray | None, ...]
-) -> DriverModel:
-    """The driver's per-start arrays indexed by ``where`` (e.g. a new candidate axis)."""
-    return DriverModel(
-        set_speed_mps=driver.set_speed_mps[where],
-        hold_speed_mps=driver.hold_speed_mps[where],
-        controller_time_s=driver.controller_time_s[where],
-        feedforward_time_s=driver.feedforward_time_s[where],
-    )
+#: The per-start parameter records, all of whose fields are arrays.
+_PerStart = TypeVar("_PerStart", LumpedVehicle, DriverModel)
+
+
+def _indexed(values: _PerStart, where: tuple[slice | IntArray | None, ...]) -> _PerStart:
+    """Every array of a per-start record indexed by ``where`` (a subset, a new axis)."""
+    return replace(values, **{f.name: getattr(values, f.name)[where] for f in fields(values)})
+
+
+def _horizon_steps(settings: PredictionSettings) -> IntArray:
+    """The integration steps of the horizons of predictions.csv."""
+    steps: IntArray = np.round(np.asarray(settings.horizons_s) / settings.step_s).astype(np.int64)
+    return steps
 
 
 def _with_chosen_response(
@@ -326,26 +330,22 @@ def _with_chosen_response(
             (grid[:, 0] == settings.controller_time_s) & (grid[:, 1] == settings.feedforward_time_s)
         )[0]
     )
-    column = (slice(None), None)
     veh, drv = starts.vehicle, starts.driver
     # Candidates run from the first start of every response_sample_s of issue time.
     t_bin = np.floor(starts.t_s / settings.response_sample_s)
     sub = np.flatnonzero(np.concatenate([[True], np.diff(t_bin) > 0]))
     shape = (sub.size, grid.shape[0])
-    v0, s0, a0 = (np.broadcast_to(x[sub][column], shape) for x in start)
-    vehicle = LumpedVehicle(
-        c_air_per_m=veh.c_air_per_m[sub][column],
-        cr=veh.cr[sub][column],
-        power_per_mass_w_kg=veh.power_per_mass_w_kg[sub][column],
-    )
+    v0, s0, a0 = (np.broadcast_to(x[sub, None], shape) for x in start)
+    vehicle = _indexed(veh, (sub, None))
     candidates = replace(
-        _broadcast_driver(drv, (sub, None)),
+        _indexed(drv, (sub, None)),
         controller_time_s=grid[None, :, 0],
         feedforward_time_s=grid[None, :, 1],
     )
     force0 = measured_force_mps2(v0, s0, a0, vehicle, road, settings)
-    steps = np.round(np.asarray(settings.horizons_s) / settings.step_s).astype(np.int64)
-    speed, _ = integrate_speed(v0, s0, vehicle, candidates, road, steps, settings, force0)
+    speed, _ = integrate_speed(
+        v0, s0, vehicle, candidates, road, _horizon_steps(settings), settings, force0
+    )
     issue_t = starts.t_s
     resolve_t = (issue_t[sub][None, :] + np.asarray(settings.horizons_s)[:, None]).ravel()
     error = np.abs(speed - actual_mps[:, sub, None]).reshape(resolve_t.size, grid.shape[0])
