@@ -15,11 +15,12 @@ from vahead_cli.estimation.pipeline import analyze_frame, analyze_own
 from vahead_cli.estimation.types import DriveResult
 from vahead_cli.prediction import PredictionSettings, predict_drive
 from vahead_cli.prediction.learn import chosen_response, learn_driver
+from vahead_cli.prediction.model import typical_power_w_kg
 from vahead_cli.prediction.predict import (
     CLIMB_COLUMNS,
     PREDICTION_COLUMNS,
     DrivePrediction,
-    climbing_power_w_kg,
+    climbing_power,
     resolved_quantiles,
 )
 from vahead_cli.prediction.score import (
@@ -171,12 +172,35 @@ def test_driver_response_is_chosen_by_resolved_errors_only() -> None:
 
 
 def test_climbing_power_is_at_least_the_envelope_over_one_gear_step() -> None:
+    settings = PredictionSettings()
     envelope = np.full(3, 8.0)
     learned = np.array([np.nan, 4.0, 7.5])
-    power = climbing_power_w_kg(learned, envelope, PredictionSettings())
+    power = climbing_power(learned, envelope, np.full(3, 6.0), settings)
     # None learned: the envelope; part load behind a slower vehicle (4 W/kg): p/r; a learned
     # full-load value within the gear step (7.5): itself.
-    assert power == pytest.approx([8.0, 8.0 / 1.28, 7.5])
+    assert power.power_w_kg == pytest.approx([8.0, 8.0 / 1.28, 7.5])
+    assert power.rel_sd == pytest.approx([settings.power_rel_sd] * 3)
+
+
+def test_before_a_full_load_climb_the_power_is_at_least_a_typical_trucks() -> None:
+    settings = PredictionSettings()
+    c_air, cr = np.array([1.2e-4]), np.array([0.007])
+    typical = typical_power_w_kg(c_air, cr, settings)
+    # Holds 80 km/h on 2 %: v (C_air v² + g (c_r cos α + sin α)).
+    v = 80 / 3.6
+    alpha = np.arctan(0.02)
+    expected = v * (1.2e-4 * v * v + 9.82 * (0.007 * np.cos(alpha) + np.sin(alpha)))
+    assert typical == pytest.approx([expected])
+    # An envelope that has seen only part load (2 W/kg) gives way to it, with its spread;
+    # a stronger envelope, or a learned climbing power, does not.
+    low = climbing_power(np.array([np.nan]), np.array([2.0]), typical, settings)
+    assert low.power_w_kg == pytest.approx(typical)
+    assert low.rel_sd == pytest.approx([settings.typical_power_rel_sd])
+    high = climbing_power(np.array([np.nan]), typical + 1.0, typical, settings)
+    assert high.power_w_kg == pytest.approx(typical + 1.0)
+    weak = climbing_power(np.array([0.8 * typical[0]]), np.array([2.0]), typical, settings)
+    assert weak.power_w_kg == pytest.approx(0.8 * typical)
+    assert weak.rel_sd == pytest.approx([settings.power_rel_sd])
 
 
 def test_a_sluggish_driver_is_learned_from_its_own_history(tmp_path: Path) -> None:

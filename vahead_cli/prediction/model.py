@@ -34,7 +34,7 @@ import numpy as np
 
 from vahead_cli.arrays import FloatArray, IntArray
 from vahead_cli.errors import VaheadError
-from vahead_cli.physics import sin_cos_grade
+from vahead_cli.physics import HIGHWAY_SPEED_MPS, sin_cos_grade
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -129,6 +129,20 @@ class PredictionSettings:
         its samples within 8 % below its own highest sustained p
         (RobustSettings.full_power_rel_tol), and p their weighted mean; a value uniform over
         that 8 % has σ = 0.08/√12 (one climb; more climbs only narrow it).
+    typical_critical_grade_pct
+        Until the target's own history shows its climbing power, it is taken to be at least
+        a typical heavy truck's: the power that holds 80 km/h on 2 % with its own C_air and
+        c_r (thesis §5.1 after Slettengren 2006: a 420 hp truck of 40 t can accelerate at
+        80 km/h up to ≈ 2 %, of 20 t up to ≈ 4 %). The envelope's p before a climb has
+        shown the engine's limit is only what the truck has needed so far — measured on
+        the varied set, starts whose p was below 70 % of the track's final p erred by
+        11.5 km/h at 60 s on climbs (a third of the whole climb error) — and the full-power
+        evidence rule (RobustSettings.full_power_min_speed_loss_mps) passes part-load
+        pulls too (cruise-dsc dsc1: 1.1 and 4.4 W/kg for 7.4 W/kg).
+    typical_power_rel_sd
+        Relative standard deviation of p for the band where p is the typical truck's: 0.3.
+        The same engine spans ≈ 2–4 % of critical grade from 40 t to 20 t (thesis §5.1), a
+        factor ≈ 1.6 in p: ± 0.3 about its middle.
     c_air_rel_sd_default
         Relative standard deviation of C_air when the estimate gives no interval: 0.15.
     band_z
@@ -211,6 +225,8 @@ class PredictionSettings:
     nominal_c_air_per_m: float = 1.4e-4
     nominal_cr: float = 0.0075
     power_rel_sd: float = 0.023
+    typical_critical_grade_pct: float = 2.0
+    typical_power_rel_sd: float = 0.3
     c_air_rel_sd_default: float = 0.15
     band_z: float = 1.645
     cr_tradeoff_speed_mps: float = 80.0 / 3.6
@@ -401,6 +417,20 @@ def acceleration_mps2(
     share = np.minimum(share, 0.5 * inertia)
     out: FloatArray = (f - load_mps2) / (inertia + np.sign(f - load_mps2) * share)
     return out
+
+
+def typical_power_w_kg(
+    c_air_per_m: FloatArray, cr: FloatArray, settings: PredictionSettings
+) -> FloatArray:
+    """p [W/kg] of a typical heavy truck with these lumped values: the specific power that
+    holds 80 km/h on ``settings.typical_critical_grade_pct`` (:class:`PredictionSettings`)."""
+    sin_a, cos_a = sin_cos_grade(np.asarray(settings.typical_critical_grade_pct))
+    vehicle = LumpedVehicle(
+        c_air_per_m=c_air_per_m, cr=cr, power_per_mass_w_kg=np.full_like(c_air_per_m, np.nan)
+    )
+    load = road_load_mps2(np.asarray(HIGHWAY_SPEED_MPS), sin_a, cos_a, vehicle, settings.g_mps2)
+    power: FloatArray = HIGHWAY_SPEED_MPS * load
+    return power
 
 
 def full_power_w_kg(

@@ -40,6 +40,7 @@ from vahead_cli.prediction.model import (
     road_ahead,
     road_load_mps2,
     step_state,
+    typical_power_w_kg,
 )
 
 #: Columns of predictions.csv (DESIGN.md), in order.
@@ -176,6 +177,8 @@ class _Starts:
     t_s: FloatArray
     vehicle: LumpedVehicle
     driver: DriverModel
+    #: Relative standard deviation of each start's p [-] (the band's power variants).
+    power_rel_sd: FloatArray
 
 
 def _starts(
@@ -192,53 +195,83 @@ def _starts(
     if not ok.any():
         return None
     idx = hist_idx[ok]
+    c_air, cr = lumped.c_air_per_m[idx], lumped.cr[idx]
+    power = climbing_power(
+        learned.climb_power_w_kg[ok],
+        lumped.power_per_mass_w_kg[idx],
+        typical_power_w_kg(c_air, cr, settings),
+        settings,
+    )
     return _Starts(
         idx=idx,
         t_s=tr.t_s[idx],
-        vehicle=LumpedVehicle(
-            c_air_per_m=lumped.c_air_per_m[idx],
-            cr=lumped.cr[idx],
-            power_per_mass_w_kg=climbing_power_w_kg(
-                learned.climb_power_w_kg[ok], lumped.power_per_mass_w_kg[idx], settings
-            ),
-        ),
+        vehicle=LumpedVehicle(c_air_per_m=c_air, cr=cr, power_per_mass_w_kg=power.power_w_kg),
         driver=DriverModel(
             set_speed_mps=learned.set_speed_mps[ok],
             hold_speed_mps=learned.hold_speed_mps[ok],
             controller_time_s=np.full(idx.size, settings.controller_time_s),
             feedforward_time_s=np.full(idx.size, settings.feedforward_time_s),
         ),
+        power_rel_sd=power.rel_sd,
     )
 
 
-def climbing_power_w_kg(
-    learned_w_kg: FloatArray, envelope_w_kg: FloatArray, settings: PredictionSettings
-) -> FloatArray:
-    """The specific power a climb is predicted with [W/kg]: the learned climbing power,
-    at least the envelope's p over one gear step (the envelope's p where none is learned).
+@dataclass(frozen=True, kw_only=True)
+class ClimbingPower:
+    """The specific power climbs are predicted with, per start."""
+
+    #: p [W/kg].
+    power_w_kg: FloatArray
+    #: Its relative standard deviation [-].
+    rel_sd: FloatArray
+
+
+def climbing_power(
+    learned_w_kg: FloatArray,
+    envelope_w_kg: FloatArray,
+    typical_w_kg: FloatArray,
+    settings: PredictionSettings,
+) -> ClimbingPower:
+    """The specific power a climb is predicted with: the learned climbing power, at least the
+    envelope's p over one gear step; where none is learned, the envelope's p, at least a
+    typical heavy truck's (``typical_w_kg``,
+    :func:`~vahead_cli.prediction.model.typical_power_w_kg`).
 
     At full load the gearbox keeps the engine within one ratio step r of its rated speed,
     and below rated speed the torque is at most constant, so the power delivered at full
     load is ≥ p/r (0.78 p at r = 1.28). A learned value below it was not full load: a
     driver who lost speed uphill behind a slower vehicle (ACC following), not its engine.
+    Before the target has climbed at full load, the envelope is only the power it has
+    needed so far (PredictionSettings.typical_critical_grade_pct); where the typical truck's
+    power stands in, its spread is ``settings.typical_power_rel_sd``.
     """
-    floor = envelope_w_kg / settings.gear_step_ratio
+    learned = np.isfinite(learned_w_kg)
+    typical = ~learned & (typical_w_kg > envelope_w_kg)
     power: FloatArray = np.where(
-        np.isfinite(learned_w_kg), np.fmax(learned_w_kg, floor), envelope_w_kg
+        learned,
+        np.fmax(learned_w_kg, envelope_w_kg / settings.gear_step_ratio),
+        np.fmax(envelope_w_kg, typical_w_kg),
     )
-    return power
+    rel_sd = np.where(typical, settings.typical_power_rel_sd, settings.power_rel_sd)
+    return ClimbingPower(power_w_kg=power, rel_sd=rel_sd)
 
 
 def parameter_variants(
-    vehicle: LumpedVehicle, c_air_rel_sd: float, settings: PredictionSettings
+    vehicle: LumpedVehicle,
+    c_air_rel_sd: float,
+    power_rel_sd: FloatArray,
+    settings: PredictionSettings,
 ) -> LumpedVehicle:
     """Five variants per start along a new last axis: nominal, p ∓ zσ, C_air ± zσ.
+
+    ``power_rel_sd`` is p's relative standard deviation per start (broadcasting against the
+    vehicle's arrays).
 
     A C_air variant moves c_r by −ΔC_air v²/g at the trade-off speed, keeping the road load
     the coasts measured (``settings.cr_tradeoff_speed_mps``).
     """
     z = settings.band_z
-    dp = np.array([0.0, -1.0, 1.0, 0.0, 0.0]) * z * settings.power_rel_sd
+    dp = np.array([0.0, -1.0, 1.0, 0.0, 0.0]) * z * np.asarray(power_rel_sd)[..., None]
     dc = np.array([0.0, 0.0, 0.0, 1.0, -1.0]) * z * c_air_rel_sd
     c = vehicle.c_air_per_m[..., None]
     c_new = c * np.maximum(1.0 + dc, 0.05)
@@ -265,7 +298,9 @@ def _predict_track(
     actual = np.stack([value_at(tr.t_s, tr.speed_mps, t_issue + h) for h in settings.horizons_s])
     start = (tr.speed_mps[starts.idx], pos[starts.idx], tr.accel_mps2[starts.idx])
     starts = _with_chosen_response(starts, start, actual, road, settings)
-    variants = parameter_variants(starts.vehicle, lumped.c_air_rel_sd, settings)
+    variants = parameter_variants(
+        starts.vehicle, lumped.c_air_rel_sd, starts.power_rel_sd, settings
+    )
     driver = _indexed(starts.driver, (slice(None), None))
     v0, s0, a0 = (np.broadcast_to(x[:, None], variants.c_air_per_m.shape) for x in start)
     force0 = measured_force_mps2(v0, s0, a0, variants, road, settings)
