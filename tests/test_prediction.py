@@ -171,14 +171,14 @@ def test_driver_response_is_chosen_by_resolved_errors_only() -> None:
     assert chosen_response(issue, resolve, error, default=1, min_count=9).tolist() == [1] * 5
 
 
-def test_climbing_power_is_at_least_the_envelope_over_one_gear_step() -> None:
+def test_climbing_power_is_at_least_the_full_load_median_over_one_gear_step() -> None:
     settings = PredictionSettings()
     envelope = np.full(3, 8.0)
     learned = np.array([np.nan, 4.0, 7.5])
     power = climbing_power(learned, envelope, np.full(3, 6.0), settings)
-    # None learned: the envelope; part load behind a slower vehicle (4 W/kg): p/r; a learned
-    # full-load value within the gear step (7.5): itself.
-    assert power.power_w_kg == pytest.approx([8.0, 8.0 / 1.28, 7.5])
+    # None learned: the envelope; part load behind a slower vehicle (4 W/kg): the median of
+    # p … p/r, p (1 + 1/r) / 2; a learned full-load value above it (7.5): itself.
+    assert power.power_w_kg == pytest.approx([8.0, 8.0 * (1 + 1 / 1.28) / 2, 7.5])
     assert power.rel_sd == pytest.approx([settings.power_rel_sd] * 3)
 
 

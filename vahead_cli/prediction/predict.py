@@ -233,23 +233,27 @@ def climbing_power(
     settings: PredictionSettings,
 ) -> ClimbingPower:
     """The specific power a climb is predicted with: the learned climbing power, at least the
-    envelope's p over one gear step; where none is learned, the envelope's p, at least a
-    typical heavy truck's (``typical_w_kg``,
+    full-load median over one gear step; where none is learned, the envelope's p, at least
+    a typical heavy truck's (``typical_w_kg``,
     :func:`~vahead_cli.prediction.model.typical_power_w_kg`).
 
-    At full load the gearbox keeps the engine within one ratio step r of its rated speed,
-    and below rated speed the torque is at most constant, so the power delivered at full
-    load is ≥ p/r (0.78 p at r = 1.28). A learned value below it was not full load: a
-    driver who lost speed uphill behind a slower vehicle (ACC following), not its engine.
-    Before the target has climbed at full load, the envelope is only the power it has
-    needed so far (PredictionSettings.typical_critical_grade_pct); where the typical truck's
-    power stands in, its spread is ``settings.typical_power_rel_sd``.
+    At full load the gearbox keeps the engine within one ratio step r below its rated
+    speed, where the torque is at most constant: while the truck loses speed, the engine
+    speed sweeps each step from rated to rated/r at a nearly constant rate, so the power
+    delivered runs from p down to p/r and its median is p (1 + 1/r) / 2 (0.89 p at
+    r = 1.28). The learned climbing power is such a median (of the climb's samples); one
+    below it was not full load: a driver who lost speed uphill behind a slower vehicle
+    (ACC following), not its engine. Before the target has climbed at full load, the
+    envelope is only the power it has needed so far
+    (PredictionSettings.typical_critical_grade_pct); where the typical truck's power
+    stands in, its spread is ``settings.typical_power_rel_sd``.
     """
     learned = np.isfinite(learned_w_kg)
     typical = ~learned & (typical_w_kg > envelope_w_kg)
+    full_load_median = 0.5 * (1.0 + 1.0 / settings.gear_step_ratio)
     power: FloatArray = np.where(
         learned,
-        np.fmax(learned_w_kg, envelope_w_kg / settings.gear_step_ratio),
+        np.fmax(learned_w_kg, envelope_w_kg * full_load_median),
         np.fmax(envelope_w_kg, typical_w_kg),
     )
     rel_sd = np.where(typical, settings.typical_power_rel_sd, settings.power_rel_sd)
