@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -12,9 +13,9 @@ import pytest
 from vahead_cli.errors import VaheadError
 from vahead_cli.estimation.methods import get_estimator
 from vahead_cli.estimation.pipeline import analyze_frame, analyze_own
-from vahead_cli.estimation.types import DriveResult
+from vahead_cli.estimation.types import DriveResult, TrackResult
 from vahead_cli.prediction import PredictionSettings, predict_drive
-from vahead_cli.prediction.learn import chosen_response, learn_driver
+from vahead_cli.prediction.learn import TrackLumped, chosen_response, learn_driver, track_lumped
 from vahead_cli.prediction.model import typical_power_w_kg
 from vahead_cli.prediction.predict import (
     CLIMB_COLUMNS,
@@ -129,6 +130,38 @@ def test_prediction_beats_constant_speed_on_climbs(
     # Band calibration is measured, not exact: it must hold most samples at every horizon.
     for h in (10.0, 30.0, 60.0, 120.0):
         assert 0.7 <= at.loc[("vahead", h, "all"), "band_coverage"] <= 1.0
+
+
+def test_known_lumped_values_replace_the_estimates(
+    drive: tuple[DriveResult, pd.DataFrame], prediction: DrivePrediction
+) -> None:
+    result, truth = drive
+    # The simulator's P/m at the wheels (rated power × driveline efficiency / mass), and
+    # 1.5 times it, on the same starts as the estimates.
+    target = SCENARIO.target
+    true_w_kg = target.rated_power_w * target.driveline_efficiency / target.mass_kg
+
+    def with_power(w_kg: float) -> Callable[[TrackResult], TrackLumped]:
+        def lumped_of(res: TrackResult) -> TrackLumped:
+            est = track_lumped(res, result.settings, PredictionSettings())
+            known = np.isfinite(est.power_per_mass_w_kg)
+            return replace(est, power_per_mass_w_kg=np.where(known, w_kg, np.nan))
+
+        return lumped_of
+
+    def climb_error_mps(pred: DrivePrediction) -> pd.Series:
+        samples = hindsight_samples(pred.predictions, prediction.climbs, result, truth)
+        at60 = samples[(samples["horizon_s"] == 60.0) & samples["on_climb"]]
+        return (at60["predicted_speed_mps"] - at60["true_speed_mps"]).dropna()
+
+    known = climb_error_mps(predict_drive(result, lumped_of=with_power(true_w_kg)))
+    strong = climb_error_mps(predict_drive(result, lumped_of=with_power(1.5 * true_w_kg)))
+    assert len(known) == len(climb_error_mps(prediction)) > 50
+    # With the true power the climbs are predicted within 1.5 km/h (measured 0.96; the
+    # estimates 1.19); with 1.5 times it the truck is predicted to keep far more speed than
+    # it does (measured +5.9 km/h).
+    assert known.abs().mean() * 3.6 < 1.5
+    assert strong.mean() * 3.6 > 3.0
 
 
 def test_climbs_are_predicted_before_they_start(prediction: DrivePrediction) -> None:

@@ -14,6 +14,7 @@ parameters do not: driver and traffic.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
 from typing import TypeVar
 
@@ -106,9 +107,15 @@ def drive_road(result: DriveResult, settings: PredictionSettings) -> RoadAhead |
 
 
 def predict_drive(
-    result: DriveResult, settings: PredictionSettings | None = None
+    result: DriveResult,
+    settings: PredictionSettings | None = None,
+    lumped_of: Callable[[TrackResult], TrackLumped] | None = None,
 ) -> DrivePrediction:
     """Predictions of every estimated target of an analysed drive (``vahead analyze``).
+
+    ``lumped_of`` gives a track's per-sample lumped values; default: its estimates
+    (:func:`~vahead_cli.prediction.learn.track_lumped`). Studies pass known values to see
+    what the estimates cost (scripts/prediction_study.py).
 
     Raises
     ------
@@ -128,7 +135,11 @@ def predict_drive(
             if not res.track.estimated:
                 continue
             pos = positions[res.track.start : res.track.stop]
-            lumped = track_lumped(res, result.settings, settings)
+            lumped = (
+                track_lumped(res, result.settings, settings)
+                if lumped_of is None
+                else lumped_of(res)
+            )
             track_issue = _predict_track(res, lumped, pos, road, settings)
             if track_issue is not None:
                 issued.append(track_issue[0])
