@@ -116,6 +116,25 @@ def test_learned_set_speed_is_the_simulators(drive: tuple[DriveResult, pd.DataFr
     assert SET_SPEED_MPS <= hold <= SET_SPEED_MPS + 6.0 / 3.6
 
 
+def test_a_speed_held_behind_traffic_is_not_the_set_speed() -> None:
+    # 1 Hz: 200 s held at 70 km/h behind a slower vehicle on the flat, then free: it
+    # accelerates at 0.2 m/s² up a 2 % climb to 82 km/h and holds that for 60 s.
+    slow, fast = 70.0 / 3.6, 82.0 / 3.6
+    ramp = np.arange(slow, fast, 0.2)
+    speed = np.concatenate([np.full(200, slow), ramp, np.full(60, fast)])
+    accel = np.concatenate([np.zeros(200), np.full(ramp.size, 0.2), np.zeros(60)])
+    grade = np.concatenate([np.zeros(200), np.full(ramp.size, 2.0), np.zeros(60)])
+    learned = learn_driver(speed, accel, grade, None, PredictionSettings())
+    # The held speeds' median is still 70 km/h; a truck under power uphill was below what
+    # it wanted, so the set speed is at least the speed it accelerated at there.
+    assert learned.set_speed_mps[199] == pytest.approx(slow)
+    assert learned.set_speed_mps[-1] >= ramp[-1] - 1e-9
+    # Without the climb (accelerating on the flat, e.g. after a descent's speed loss) the
+    # median stands.
+    flat = learn_driver(speed, accel, np.zeros_like(grade), None, PredictionSettings())
+    assert flat.set_speed_mps[-1] == pytest.approx(slow)
+
+
 def test_prediction_beats_constant_speed_on_climbs(
     drive: tuple[DriveResult, pd.DataFrame], prediction: DrivePrediction
 ) -> None:

@@ -8,7 +8,8 @@ nominal-C_dA equivalents, so one conversion serves both.
 
 Driver speeds are running medians over the target's 1 Hz history up to t (causal):
 
-- set speed: speeds held (|a| small) on grades where a truck cruises under power;
+- set speed: speeds held (|a| small) on grades where a truck cruises under power, at least
+  every speed at which it accelerated uphill (under power below what it wanted);
 - hold speed: speeds held where coasting would accelerate it — only brakes hold those;
 - climbing power: the specific power where it loses speed uphill below its set speed — what
   "full power" means for this driver and gearbox on a climb (shift gaps, the torque curve
@@ -125,8 +126,16 @@ def learn_driver(
         held = finite & (np.abs(a) < settings.held_max_accel_mps2)
         lo, hi = settings.cruise_grade_pct
         cruise = held & (grade >= lo) & (grade <= hi)
+        pushed = (
+            finite
+            & (a > settings.set_speed_push_accel_mps2)
+            & (grade > settings.climb_power_min_grade_pct)
+        )
     nan = np.full(v.shape, np.nan)
-    set_speed = running_median(v, cruise, nan)
+    # At least every speed it accelerated at uphill: under power below what it wanted.
+    pushed_speed = np.fmax.accumulate(np.where(pushed, v, nan))
+    median = running_median(v, cruise, nan)
+    set_speed = np.where(np.isfinite(median), np.fmax(median, pushed_speed), nan)
     c_air = np.full(v.shape, settings.nominal_c_air_per_m)
     cr = np.full(v.shape, settings.nominal_cr)
     if lumped is not None:

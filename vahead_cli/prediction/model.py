@@ -164,6 +164,15 @@ class PredictionSettings:
     climb_power_min_count
         The climbing power replaces the envelope's p from this many samples on: 20 (20 s of
         climbing at full power; the median's error is then ≈ σ/4).
+    set_speed_push_accel_mps2
+        The set speed is at least every speed at which the target accelerated by more than
+        this [m/s²] uphill (grade > ``climb_power_min_grade_pct``): 0.1, five times the
+        acceleration noise. Gravity does not push a truck up a climb, so it was under power
+        below the speed its driver or cruise control wanted. The held speeds' median alone
+        keeps a speed held behind slower traffic early in a track (the bundled sample's
+        target 29: 70.7 km/h learned while it cruised at 82–85, predicted −11 km/h at 30 s);
+        measured, the sample's 30 s MAE 5.0 → 3.9 km/h, the varied set's 60 s all / climb /
+        minimum speed 1.76 / 1.99 / 2.31 → 1.73 / 2.00 / 2.30.
     residual_change_mps
         The band's past errors are scaled by (this + |predicted change|) [m/s] before their
         quantiles are taken, and the quantiles scaled back by the new prediction's own
@@ -234,6 +243,7 @@ class PredictionSettings:
     climb_power_min_decel_mps2: float = 0.05
     climb_power_speed_deficit_mps: float = 2.0
     climb_power_min_count: int = 20
+    set_speed_push_accel_mps2: float = 0.1
     residual_change_mps: float = 1.0
     residual_prior_sd: float = 0.5
     residual_min_count: int = 30
