@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import warnings
 from pathlib import Path
 
 import cantools
@@ -58,6 +59,24 @@ def test_decode_equals_cantools(case: tuple[Message, Signal], seed: int) -> None
         [float(message.decode(bytes(row), decode_choices=False)["S"]) for row in data]
     )
     np.testing.assert_array_equal(got, want)
+
+
+def test_a_scaled_float_signal_decodes_a_signalling_nan_quietly() -> None:
+    # A little-endian IEEE double at bit 0, scale 2: the payload 0x7FF0000000000001 is a
+    # signalling NaN, which numpy's multiply flags as an invalid operation.
+    signal = Signal(
+        name="S",
+        start=0,
+        length=64,
+        byte_order="little_endian",
+        conversion=BaseConversion.factory(scale=2.0, offset=1.0, is_float=True),
+    )
+    message = Message(frame_id=0x123, name="M", length=8, signals=[signal])
+    data = np.array([list((0x7FF0000000000001).to_bytes(8, "little"))], dtype=np.uint8)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        got = decode_signal(message, signal, data, np.array([8]))
+    assert np.isnan(got).all()
 
 
 def test_short_frames_and_multiplexed_signals_are_nan(tmp_path: Path) -> None:

@@ -324,12 +324,13 @@ def decode_signal(
     length = int(signal.length)
     values: FloatArray
     if signal.is_float:
-        with np.errstate(invalid="ignore"):  # signalling NaN patterns stay NaN
+        with np.errstate(invalid="ignore"):  # signalling NaN patterns stay NaN, scaled too
             if length == 32:
                 values = raw.astype(np.uint32).view(np.float32).astype(np.float64)
             else:
                 values = raw.view(np.float64).copy()
-        values = values * float(signal.scale) + float(signal.offset) if _scaled(signal) else values
+            if _scaled(signal):
+                values = values * float(signal.scale) + float(signal.offset)
     elif length > _EXACT_BITS and _integral(signal):
         values = _scaled_exactly(signal, raw)
     else:
