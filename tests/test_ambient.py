@@ -113,7 +113,7 @@ def test_air_speed_carries_a_known_head_wind(tmp_path: Path) -> None:
     assert air is not None
     assert np.nanmedian(air - track.speed_mps) == pytest.approx(4.0, abs=1.0)
     rho = float(air_density_kg_m3(-5.0, scenario.environment.pressure_pa))
-    assert narrowing(ambient).wind_sd_mps < 2.5  # below the wind prior's 1σ
+    assert narrowing(ambient, use).wind_sd_mps < 2.5  # below the wind prior's 1σ
     measured_rho = rho_for_track(track, ambient)
     assert measured_rho is not None and measured_rho[0] == pytest.approx(rho, rel=1e-9)
     posterior = narrowed_posterior(settings.posterior, ambient, use, measured_rho)

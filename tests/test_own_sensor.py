@@ -17,6 +17,7 @@ from vahead_cli.estimation.own_sensor import (
     OwnSignals,
     OwnVehicleModel,
     air_density_kg_m3,
+    map_window_sd_pct,
     observe_own,
     own_balance,
     own_model_from_params,
@@ -103,6 +104,31 @@ def test_grade_correction_matches_a_map_bias_along_the_road(tmp_path: Path) -> N
     assert prior_rms < 0.5 * bias_rms
     # braking samples never count
     assert not np.any(offline.known & (signals.brake_active > 0.5))
+
+
+@pytest.mark.parametrize(("sensors", "max_share"), [({"map_bias_pct": 0.3}, 0.45), ({}, 0.9)])
+def test_blended_correction_errs_less_than_map_and_observer_alone(
+    tmp_path: Path, sensors: dict[str, float], max_share: float
+) -> None:
+    # A navigation map's 0.3 % bias along the road, and the default survey map (0.08 % over
+    # 400 m), where the observer's correction is about as uncertain as the map itself.
+    drive, frame = _drive(tmp_path, {"sensors": sensors}, seed=3)
+    signals = own_signals_from_frame(frame)
+    grade = observe_own(signals, _true_model(drive)).grade
+    x, truth = _map_error_truth(drive, signals)
+    true_smooth = _smoothed(x, truth, grade.distance_m, 1000.0)
+    ok = np.isfinite(grade.correction_pct) & np.isfinite(true_smooth)
+    true_c = true_smooth[ok] - np.mean(true_smooth[ok])
+    blended, left_sd = grade.blended_at(grade.distance_m, map_window_sd_pct(OwnSensorSettings()))
+
+    def rms(x: np.ndarray) -> float:
+        return float(np.sqrt(np.mean(x**2)))
+
+    # Measured: bias 0.195 % rms, observer 0.047, blended 0.046; survey map 0.063, observer
+    # 0.033, blended 0.027.
+    assert rms(blended[ok] - true_c) < max_share * rms(true_c)
+    assert rms(blended[ok] - true_c) <= rms(grade.correction_pct[ok] - true_c) + 1e-3
+    assert np.all(left_sd[ok] < grade.sd_pct[ok])
 
 
 def test_force_filtered_like_the_acceleration_in_shifts_and_at_full_power(

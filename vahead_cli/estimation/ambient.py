@@ -34,6 +34,7 @@ from vahead_cli.estimation.own_sensor import (
     OwnSensorResult,
     OwnSensorSettings,
     OwnVehicleModel,
+    map_window_sd_pct,
     observe_own,
     own_signals_available,
     own_signals_from_frame,
@@ -156,7 +157,7 @@ def track_with_ambient(
     lo, hi = track.start, track.stop
     if grade_used(use):
         at_m = ambient.distance_m[lo:hi] + frame.column("target_range_m")[lo:hi]
-        correction, _ = ambient.observed.grade.at(at_m)
+        correction, _ = ambient.observed.grade.blended_at(at_m, map_window_sd_pct(use.observer))
         # Outside the observed road (the own truck never got there) the map grade stands.
         changes["grade_pct"] = track.grade_pct + np.nan_to_num(correction, nan=0.0)
     if wind_used(ambient, use):
@@ -206,10 +207,11 @@ def rho_range_kg_m3(
     return rho_kg_m3 - half, rho_kg_m3 + half
 
 
-def narrowing(ambient: DriveAmbient) -> OwnSensorNarrowing:
+def narrowing(ambient: DriveAmbient, use: OwnSensorUse) -> OwnSensorNarrowing:
     """The posterior's narrowed wind and grade-bias uncertainties from the observer (ρ comes
-    per track from :func:`rho_for_track`)."""
-    grade_sd = ambient.observed.grade.sd_pct
+    per track from :func:`rho_for_track`): the grade's, what the map and the correction
+    leave together (:meth:`GradeCorrection.blended_at`)."""
+    grade_sd = ambient.observed.grade.blended_sd_pct(map_window_sd_pct(use.observer))
     finite_sd = grade_sd[np.isfinite(grade_sd)]
     return OwnSensorNarrowing(
         wind_sd_mps=ambient.mean_wind_sd_mps,
@@ -238,7 +240,7 @@ def narrowed_posterior(
             rho_kg_m3=value,
             rho_sd_kg_m3=max(sd, use.rho_min_rel_halfwidth * value / Z95),
         )
-    measured = narrowing(ambient)
+    measured = narrowing(ambient, use)
     if wind_used(ambient, use) and np.isfinite(measured.wind_sd_mps):
         posterior = replace(posterior, wind_sd_mps=min(measured.wind_sd_mps, posterior.wind_sd_mps))
     if grade_used(use) and np.isfinite(measured.grade_bias_sd_pct):

@@ -236,6 +236,43 @@ class GradeCorrection:
         target_range_m``, where the target is); NaN outside the observed road."""
         return _interp_nan(distance_m, self.distance_m, self.correction_pct, self.sd_pct)
 
+    def blended_at(
+        self, distance_m: npt.ArrayLike, map_sd_pct: float
+    ) -> tuple[FloatArray, FloatArray]:
+        """The correction to add to the map grade and the 1σ [%] left, where the map's own
+        error has 1σ ``map_sd_pct``: the inverse-variance combination of the map (correction
+        0) and the observer (``correction_pct`` ± ``sd_pct``). Where the observer is sure the
+        whole correction applies, where it is not (few own samples in its window, the
+        constant it cannot observe) it shrinks towards the map; NaN outside the observed
+        road."""
+        correction, sd = self.at(distance_m)
+        return _blended(correction, sd, map_sd_pct)
+
+    def blended_sd_pct(self, map_sd_pct: float) -> FloatArray:
+        """The 1σ [%] left after :meth:`blended_at` in every bin."""
+        return _blended(self.correction_pct, self.sd_pct, map_sd_pct)[1]
+
+
+def _blended(
+    correction_pct: FloatArray, sd_pct: FloatArray, map_sd_pct: float
+) -> tuple[FloatArray, FloatArray]:
+    """Inverse-variance combination of the map (0 ± ``map_sd_pct``) and a correction."""
+    weight = map_sd_pct**2 / (map_sd_pct**2 + sd_pct**2)
+    left: FloatArray = map_sd_pct * sd_pct / np.hypot(map_sd_pct, sd_pct)
+    blended: FloatArray = weight * correction_pct
+    return blended, left
+
+
+def map_window_sd_pct(settings: OwnSensorSettings) -> float:
+    """1σ [%] of the map grade's error averaged over the correction's window: its short
+    errors and its bias along the road (``map_error_prior_pct``, ``map_bias_prior_pct``)
+    over ``grade_smoothing_m``."""
+    window = settings.grade_smoothing_m
+    return math.hypot(
+        _mean_sd_pct(window, settings.map_error_prior_pct, settings.map_error_length_m),
+        _mean_sd_pct(window, settings.map_bias_prior_pct, settings.map_bias_length_m),
+    )
+
 
 @dataclass(frozen=True, kw_only=True)
 class AirEstimate:
