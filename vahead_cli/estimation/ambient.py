@@ -28,8 +28,8 @@ from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
-import numpy.typing as npt
 
+from vahead_cli.arrays import FloatArray
 from vahead_cli.estimation.own_sensor import (
     OwnSensorResult,
     OwnSensorSettings,
@@ -45,7 +45,6 @@ from vahead_cli.frame.normalise import Track
 if TYPE_CHECKING:  # types.py imports OwnSensorUse from here
     from vahead_cli.estimation.types import PosteriorSettings
 
-FloatArray = npt.NDArray[np.float64]
 
 #: Warning code of a drive without the own CAN signals.
 OWN_SENSOR_UNAVAILABLE = "own_sensor_unavailable"

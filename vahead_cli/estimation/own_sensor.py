@@ -28,6 +28,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.ndimage import binary_erosion
 
+from vahead_cli.arrays import BoolArray, FloatArray
 from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.frame.normalise import (
     NormaliseSettings,
@@ -40,9 +41,6 @@ from vahead_cli.physics import (
     own_net_wheel_power_w,
     specific_road_load_mps2,
 )
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 #: Specific gas constant of dry air [J/(kg·K)] (ISO 2533).
 R_DRY_AIR_J_PER_KG_K = 287.05

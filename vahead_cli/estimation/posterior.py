@@ -34,14 +34,12 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-import numpy.typing as npt
 from scipy.special import ndtri
 from scipy.stats import qmc
 
+from vahead_cli.arrays import FloatArray
 from vahead_cli.estimation.types import PosteriorSettings
 from vahead_cli.physics import HIGHWAY_SPEED_MPS
-
-FloatArray = npt.NDArray[np.float64]
 
 #: Quantities the posterior reports, in the order of results.json's ``intervals``.
 QUANTITIES: tuple[str, ...] = ("mass_kg", "max_power_w", "c_air", "c_r", "critical_grade_pct")
