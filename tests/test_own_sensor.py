@@ -106,9 +106,11 @@ def test_grade_correction_matches_a_map_bias_along_the_road(tmp_path: Path) -> N
     assert not np.any(offline.known & (signals.brake_active > 0.5))
 
 
-@pytest.mark.parametrize(("sensors", "max_share"), [({"map_bias_pct": 0.3}, 0.45), ({}, 0.9)])
+@pytest.mark.parametrize(
+    ("sensors", "max_share", "vs_observer"), [({"map_bias_pct": 0.3}, 0.45, 1.0), ({}, 0.9, 0.9)]
+)
 def test_blended_correction_errs_less_than_map_and_observer_alone(
-    tmp_path: Path, sensors: dict[str, float], max_share: float
+    tmp_path: Path, sensors: dict[str, float], max_share: float, vs_observer: float
 ) -> None:
     # A navigation map's 0.3 % bias along the road, and the default survey map (0.08 % over
     # 400 m), where the observer's correction is about as uncertain as the map itself.
@@ -127,7 +129,8 @@ def test_blended_correction_errs_less_than_map_and_observer_alone(
     # Measured: bias 0.195 % rms, observer 0.047, blended 0.046; survey map 0.063, observer
     # 0.033, blended 0.027.
     assert rms(blended[ok] - true_c) < max_share * rms(true_c)
-    assert rms(blended[ok] - true_c) <= rms(grade.correction_pct[ok] - true_c) + 1e-3
+    # On the survey map the blend is clearly better than the whole correction.
+    assert rms(blended[ok] - true_c) <= vs_observer * rms(grade.correction_pct[ok] - true_c) + 1e-3
     assert np.all(left_sd[ok] < grade.sd_pct[ok])
 
 
