@@ -41,7 +41,7 @@ import numpy as np
 import pandas as pd
 
 from vahead_cli.estimation.methods import get_estimator
-from vahead_cli.estimation.own_sensor import OwnVehicleModel
+from vahead_cli.estimation.own_sensor import OwnVehicleModel, air_density_kg_m3
 from vahead_cli.estimation.pipeline import analyze_frame
 from vahead_cli.estimation.types import AnalysisSettings, DriveResult
 from vahead_cli.frame import DriveFrame
@@ -226,15 +226,23 @@ def given_variant(
     if "freewheel" in givens:
         sc = replace(sc, target=replace(target, coast_mode="freewheel"))
     if "true-cr" in givens:
-        # c_r(v) at 80 km/h, the speed the simulator's cr is quoted at; sd of a measured tyre
-        cr_80 = target.cr0 * (1 + target.cr_speed_slope_spm * 80 / 3.6)
-        robust = replace(robust, cr_prior=cr_80, cr_prior_sd=robust.known_cr_prior_sd)
+        # the sd of a measured tyre
+        robust = replace(robust, cr_prior=true_cr_80(target), cr_prior_sd=robust.known_cr_prior_sd)
     if "true-cda" in givens:
-        env = sc.environment
-        rho = env.pressure_pa / (R_AIR * (env.temperature_c + 273.15))
         vehicle = replace(vehicle, cd=target.cd, front_area_m2=target.front_area_m2)
-        robust = replace(robust, rho_kg_m3=rho)
+        robust = replace(robust, rho_kg_m3=true_rho_kg_m3(sc))
     return sc, replace(settings, robust=robust, vehicle=vehicle)
+
+
+def true_cr_80(target: VehicleParams) -> float:
+    """The simulated truck's c_r(v) at 80 km/h, the speed the methods' c_r is quoted at."""
+    return target.cr0 * (1 + target.cr_speed_slope_spm * 80 / 3.6)
+
+
+def true_rho_kg_m3(sc: Scenario) -> float:
+    """The scenario's air density [kg/m³] from its temperature and pressure."""
+    env = sc.environment
+    return float(air_density_kg_m3(env.temperature_c, env.pressure_pa))
 
 
 def _err_pct(est: Any, true: float) -> float:

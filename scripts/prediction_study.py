@@ -28,12 +28,11 @@ import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from accuracy import R_AIR, varied_set
+from accuracy import true_cr_80, true_rho_kg_m3, varied_set
 
 from vahead_cli.estimation.methods import get_estimator
 from vahead_cli.estimation.pipeline import analyze_frame
 from vahead_cli.estimation.types import AnalysisSettings, TrackResult
-from vahead_cli.physics import HIGHWAY_SPEED_MPS
 from vahead_cli.prediction import PredictionSettings, predict_drive
 from vahead_cli.prediction.learn import TrackLumped, track_lumped
 from vahead_cli.prediction.score import (
@@ -63,11 +62,10 @@ def known_lumped(
 ) -> Callable[[TrackResult], TrackLumped]:
     """The robust estimates' lumped values with ``which`` replaced by the scenario's truth,
     where the estimates exist (the same starts)."""
-    target, env = sc.target, sc.environment
-    rho_kg_m3 = env.pressure_pa / (R_AIR * (env.temperature_c + 273.15))
+    target = sc.target
     true = {
-        "c_air_per_m": rho_kg_m3 * target.cd * target.front_area_m2 / (2 * target.mass_kg),
-        "cr": target.cr0 * (1 + target.cr_speed_slope_spm * HIGHWAY_SPEED_MPS),
+        "c_air_per_m": true_rho_kg_m3(sc) * target.cd * target.front_area_m2 / (2 * target.mass_kg),
+        "cr": true_cr_80(target),
         "power_per_mass_w_kg": target.rated_power_w * target.driveline_efficiency / target.mass_kg,
     }
 
