@@ -232,6 +232,12 @@ def _envelope(
 # Found by hypothesis: a run of enabled samples ended between two evaluations, without a new
 # record or a sample near one, and the incremental form kept the earlier NaN.
 @example(seed=600, n=597, start_share=0.0, enabled_share=0.9375)
+# Found by hypothesis in a fresh clone: the climb with the highest sustained p had not lost
+# speed (no plateau), so a threshold from it missed samples that changed the plateaus that did
+# count (P/m 10.37 kept where 9.97 was due, and a NaN kept).
+@example(seed=1, n=550, start_share=0.0, enabled_share=1.0)
+@example(seed=10408661, n=592, start_share=0.0, enabled_share=1.0)
+@example(seed=85, n=599, start_share=0.0, enabled_share=1.0)
 def test_envelope_power_equals_evaluating_every_point(
     seed: int, n: int, start_share: float, enabled_share: float
 ) -> None:

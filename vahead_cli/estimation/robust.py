@@ -599,44 +599,53 @@ def _envelope_power(
 
     At time s, :func:`_full_power_weights` of the enabled samples up to s (``lost``: of
     :func:`speed_lost`; ``span`` = (start, stop)). Evaluated every second and held in
-    between; recomputed only where the result can change: when the running maximum of the
-    sustained p moves, a climb first shows its speed loss, a run of enabled or speed-lost
-    samples starts or ends, or an enabled sample is added whose p could count (within
-    ``full_power_rel_tol`` of a climb whose plateau is within the climbs' tolerance of the
-    best one, :func:`_climb_tolerance_w_kg`).
+    between; recomputed only where the result can change (:func:`_plateau_changes`).
     """
     start, stop = span
     out = np.full(stop - start, np.nan)
     step = max(round(1.0 / dt), 1)
     min_run = int(np.ceil(rs.full_power_min_duration_s / dt))
     tol = rs.full_power_rel_tol
-    band = _climb_tolerance_w_kg(rs, g_mps2)[1]
     held = sustained_power(p[:stop], enabled[:stop], min_run)
-    top = np.maximum.accumulate(held)
-    # The best climb's plateau is at least (1 − tol) top; a climb below it by more than the
-    # band has no weight, and a sample below (1 − tol) times that is on no plateau that counts.
-    with np.errstate(invalid="ignore"):
-        near_now = enabled[:stop] & (p[:stop] >= (1 - tol) * ((1 - tol) * top - band))
-    first_loss = lost[:stop] & ~np.concatenate([[False], lost[: stop - 1]])
-    # A climb also changes where a run of enabled samples, or of speed loss, starts or ends.
-    edge = np.concatenate([[False], (enabled[1:stop] != enabled[: stop - 1])])
-    edge |= np.concatenate([[False], (lost[1:stop] != lost[: stop - 1])])
-    near_count = np.concatenate([[0], np.cumsum(near_now | first_loss | edge)])
+    # What can change P/m: a climb that first loses speed (it starts to count), a run of
+    # enabled or speed-lost samples that starts or ends, and, in a climb that counts, a sample
+    # within ``tol`` of the climb's highest sustained p so far (it joins the plateau, or
+    # raises that highest p and so moves the plateau).
+    changes = _plateau_changes(p[:stop], held, enabled[:stop], lost[:stop], tol)
+    counted = np.maximum.accumulate(lost[:stop])
+    change_count = np.concatenate([[0], np.cumsum(changes)])
     weights = np.zeros(p.size)
     value = float("nan")
     cache: dict[tuple[int, int], _Plateau | None] = {}
     last = -1
     points = np.unique(np.append(np.arange(start, stop, step), stop - 1))
     for s_idx in points:
-        moved = last < 0 or top[s_idx] != top[last]
-        added = last >= 0 and near_count[s_idx + 1] > near_count[last + 1]
-        if moved or added:
+        changed = change_count[s_idx + 1] > change_count[last + 1]
+        # Before any climb counts there is no P/m to find.
+        if counted[s_idx] and changed:
             weights, value = _full_power_weights(
                 p, (enabled, lost), held, s_idx + 1, min_run, rs, g_mps2, cache
             )
         out[s_idx - start :] = value
         last = s_idx
     return out, weights
+
+
+def _plateau_changes(
+    p: FloatArray, held: FloatArray, enabled: BoolArray, lost: BoolArray, rel_tol: float
+) -> BoolArray:
+    """Per sample: whether adding it can change a climb's plateau or which climbs count
+    (:func:`_climb_plateau`, :func:`_envelope_power`)."""
+    first_loss = lost & ~np.concatenate([[False], lost[:-1]])
+    edge = np.concatenate([[False], enabled[1:] != enabled[:-1]])
+    edge |= np.concatenate([[False], lost[1:] != lost[:-1]])
+    close = np.zeros(p.size, dtype=bool)
+    for lo, hi in intervals(enabled, 1):
+        top = np.fmax.accumulate(held[lo:hi])
+        with np.errstate(invalid="ignore"):
+            close[lo:hi] = lost[lo:hi] & (p[lo:hi] >= (1 - rel_tol) * top)
+    changes: BoolArray = first_loss | edge | close
+    return changes
 
 
 def _climb_tolerance_w_kg(rs: RobustSettings, g_mps2: float) -> tuple[float, float]:
