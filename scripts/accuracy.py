@@ -613,8 +613,8 @@ KNOWN_STATES: dict[str, tuple[str, Any]] = {
                          lambda r: math.isfinite(r["mass_kg_err"]) and r["mass_kg_err"] > 30),
     "light_throttle": ("≥ 20 % of the accepted coasting time on the throttle",
                        lambda r: r["throttle_share"] >= 0.2),
-    "prior_dominated": ("C_air within ±25 % of the truth (what the warning claims)",
-                        lambda r: math.isfinite(r["c_air_err"]) and abs(r["c_air_err"]) <= 25),
+    "prior_dominated": ("mass error > 25 % (the trusted width the warning says is missed)",
+                        lambda r: math.isfinite(r["mass_kg_err"]) and abs(r["mass_kg_err"]) > 25),
 }  # fmt: skip
 #: Mass error beyond which the issue asks for a warning or the truth in the 90 % interval [%].
 BIG_ERROR_PCT = 30.0

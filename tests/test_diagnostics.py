@@ -16,11 +16,12 @@ from vahead_cli.estimation.diagnostics import (
     DiagnosticSettings,
     FitView,
     diagnose,
+    prior_dominated,
     residual_speed_slope,
 )
 from vahead_cli.estimation.methods import get_estimator
 from vahead_cli.estimation.pipeline import analyze_frame
-from vahead_cli.estimation.types import AnalysisSettings, TrackResult, known_priors
+from vahead_cli.estimation.types import AnalysisSettings, TrackResult
 from vahead_cli.frame import DriveFrame
 
 ROBUST = get_estimator("robust")
@@ -63,32 +64,30 @@ def test_a_short_coast_raises_few_coasts() -> None:
 
 
 def test_the_prior_dominates_with_table_7_2s_range() -> None:
-    """With Table 7.2's C_d·A range (×2.3) and ρ's (×1.18) the mass interval of a well
-    measured C_air is the prior's: the warning says a vehicle file would narrow it."""
-    codes = _codes(make_frame(BASE, duration_s=1800.0)[0])
-    assert "prior_dominated" in codes
+    """Table 7.2's C_d·A range (×2.3 at 90 %) and ρ's alone make the mass interval of a well
+    measured C_air wider than ±25 %: flagged, and the sentence names C_d·A first."""
+    res = analyze_frame(make_frame(BASE, duration_s=1800.0)[0], SETTINGS, estimator=ROBUST)
+    warnings = res.tracks[0].summary["warnings"]
+    flagged = [w for w in warnings if w["code"] == "prior_dominated"]  # type: ignore[attr-defined]
+    assert len(flagged) == 1
+    assert "Known alone, each would narrow it: C_d·A" in flagged[0]["message"]
 
 
-def test_a_known_vehicle_leaves_the_interval_to_the_fit() -> None:
-    """A vehicle file's C_d·A ± 10 % and ρ ± 3.5 % (×1.31) against a C_air interval of ×1.5:
-    the fit sets the width; Table 7.2's ×2.69 against the same fit: the prior does. A fit
-    whose own C_air interval is wider than ±25 % is not the prior's fault: no warning."""
-    rs = AnalysisSettings().robust
-    known = known_priors(rs, AnalysisSettings().vehicle, {"cd", "front_area_m2", "rho_kg_m3"})
-    ratio = (known.rho_range_kg_m3[1] * known.cda_range_m2[1]) / (
-        known.rho_range_kg_m3[0] * known.cda_range_m2[0]
-    )
-    v = np.linspace(25.0, 16.7, 400)
-    evidence = _evidence(v, -1e-4 * v**2 - 9.81 * 0.0075)
-    fit = replace(_view(1e-4, 0.0075), c_air_interval_per_m=(0.8e-4, 1.2e-4))
-    settings = DiagnosticSettings()
-    assert diagnose(evidence, replace(fit, prior_ratio=ratio), settings) == []
-    wide = 2.69
-    assert [d.code for d in diagnose(evidence, replace(fit, prior_ratio=wide), settings)] == [
-        "prior_dominated"
-    ]
-    loose = replace(fit, prior_ratio=wide, c_air_interval_per_m=(0.6e-4, 1.6e-4))
-    assert diagnose(evidence, loose, settings) == []
+def test_prior_dominated_fires_beyond_the_trusted_width_and_names_the_largest_shares() -> None:
+    """Within ±25 % of the estimate: no warning; beyond: the shares of at least 10 % are
+    named, largest first, at most three; none that large: said so."""
+    s = DiagnosticSettings()
+    shares = {"fit": 0.12, "cda": 0.4, "rho": 0.05, "wind": 0.2, "coast_type": 0.15}
+    assert prior_dominated(30e3, (23e3, 37e3), shares, 0.25, s) == []
+    (warning,) = prior_dominated(30e3, (20e3, 60e3), shares, 0.25, s)
+    assert warning.code == "prior_dominated"
+    assert "20.0–60.0 t (-33…+100 %)" in warning.message
+    named = warning.message.split("narrow it: ")[1]
+    assert named.index("C_d·A") < named.index("wind") < named.index("in-gear or freewheel")
+    assert "vehicle file: cr" not in named and "ρ" not in named
+    (none,) = prior_dominated(30e3, (20e3, 60e3), {"cda": 0.05}, 0.25, s)
+    assert "No single unknown decides it" in none.message
+    assert prior_dominated(float("nan"), (20e3, 60e3), shares, 0.25, s) == []
 
 
 def test_the_c_r_prior_deciding_the_split_raises_small_speed_span() -> None:
@@ -131,7 +130,6 @@ def _view(c_air_per_m: float, cr: float) -> FitView:
         c_air_interval_per_m=(0.9 * c_air_per_m, 1.1 * c_air_per_m),
         cr_prior=0.0075,
         cr_prior_sd=0.0015,
-        prior_ratio=1.2,
         g_mps2=9.81,
         noise_correlation_s=2.0,
         sample_time_s=0.05,

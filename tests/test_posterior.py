@@ -20,6 +20,7 @@ from vahead_cli.estimation.posterior import (
     PowerMoments,
     central_intervals,
     friction_force_coefficients_n,
+    mass_interval_narrowing,
     posterior_draws,
 )
 from vahead_cli.estimation.types import AnalysisSettings, PosteriorSettings
@@ -78,6 +79,27 @@ def test_mass_quantiles_of_the_cda_prior_alone_are_lognormal() -> None:
     assert lo == pytest.approx(hi) == pytest.approx(fit.theta[0])
     cg = 100 * (12.0 / (HIGHWAY_SPEED_MPS * G) - 0.0075 - 1.2e-4 * HIGHWAY_SPEED_MPS**2 / G)
     assert iv["critical_grade_pct"]["90"] == pytest.approx([cg, cg])
+
+
+def test_knowing_an_unknown_removes_its_share_of_the_mass_interval() -> None:
+    """With only the C_dA prior, knowing C_dA leaves a point: it holds the whole interval; with
+    only C_dA and ρ (log sd 0.15 and 0.045), knowing C_dA leaves ρ's width, 1 − 0.045/√(0.15² +
+    0.045²) = 71 % narrower, knowing ρ 4 %; the coast type and wind, switched off, hold none."""
+    shares = mass_interval_narrowing(_fit(), CDA_ONLY, G, MASS_RANGE)
+    assert shares["cda"] == pytest.approx(1.0, abs=1e-6)
+    assert shares["coast_type"] == pytest.approx(0.0, abs=1e-6)
+    assert "full_power" not in shares
+    rho_rel = 0.045
+    both = replace(CDA_ONLY, rho_sd_kg_m3=rho_rel * CDA_ONLY.rho_kg_m3)
+    shares = mass_interval_narrowing(_fit(), both, G, MASS_RANGE)
+    total = np.hypot(CDA_ONLY.cda_log_sd, rho_rel)
+    assert shares["cda"] == pytest.approx(1 - rho_rel / total, abs=0.02)
+    assert shares["rho"] == pytest.approx(1 - CDA_ONLY.cda_log_sd / total, abs=0.02)
+    assert shares["wind"] == shares["coast_type"] == pytest.approx(0.0, abs=1e-6)
+    # the coast-type mixture on: knowing it narrows the interval, and the shares stay in [0, 1]
+    mixed = mass_interval_narrowing(_fit(), replace(both, in_gear_probability=0.5), G, MASS_RANGE)
+    assert 0.05 < mixed["coast_type"] < 1.0
+    assert all(0.0 <= x <= 1.0 for x in mixed.values())
 
 
 def test_in_gear_friction_lowers_the_true_c_air_by_its_share() -> None:

@@ -20,8 +20,10 @@ Codes:
   more negative cluster holds more (a light throttle makes κ less negative, as a free coast
   against braking; the mass then comes out high), or the effective c_r lies far below its
   prior (a propulsive force in the coasts);
-- ``prior_dominated``: the fit measured C_air well, but the mass interval's width comes
-  from the C_d·A and ρ ranges: a vehicle file would narrow it.
+- ``prior_dominated``: the final 90 % mass interval is wider than the trusted ±25 %
+  (``PosteriorSettings.trusted_rel_halfwidth``): the log does not fix the mass, and the
+  sentence names the unknowns whose knowledge would narrow the interval most
+  (:func:`~vahead_cli.estimation.posterior.mass_interval_narrowing`) and what gives each.
 """
 
 from __future__ import annotations
@@ -82,14 +84,11 @@ class DiagnosticSettings:
         plausible candidates' vote while a more negative cluster holds more: 0.5 (the
         consensus accepts from ``RobustSettings.consensus_min_share`` = 0.35 on; below a
         majority its choice rests on the assumption that no interval is throttled).
-    prior_share
-        ``prior_dominated`` when the prior's share of the mass interval's log-width exceeds
-        this: 0.5 — the C_d·A and ρ ranges widen the interval more than the fit does …
-    actionable_fit_halfwidth
-        … and the fit's own 95 % C_air interval is within ± this share of C_air: 0.25. Only
-        then can the user act on it (a vehicle file's C_d, A and ρ, ×1.31 instead of
-        Table 7.2's ×2.69, would bring the mass interval near the issue's ±35 %); a fit
-        wider than that is not the prior's fault and the other warnings say why.
+    named_min_share
+        ``prior_dominated`` names an unknown when knowing it alone narrows the 90 % mass
+        interval's log-width by at least this share: 0.1 — less would not bring an
+        untrusted interval near ±25 %, so it is not worth a vehicle-file entry; at most
+        ``named_max`` = 3 are named, the largest first.
     """
 
     residual_slope_z: float = 3.0
@@ -97,8 +96,8 @@ class DiagnosticSettings:
     min_coast_time_s: float = 15.0
     split_halfwidth: float = 0.5
     light_throttle_max_share: float = 0.5
-    prior_share: float = 0.5
-    actionable_fit_halfwidth: float = 0.25
+    named_min_share: float = 0.1
+    named_max: int = 3
 
 
 #: Two-sided 90 % normal quantile.
@@ -146,9 +145,6 @@ class FitView:
         The C_air interval behind the mass interval [1/m].
     cr_prior, cr_prior_sd
         The c_r prior [-].
-    prior_ratio
-        Ratio of the upper to the lower end of the prior's central 90 % interval of ρ C_d·A
-        [-] (:func:`~vahead_cli.estimation.posterior.prior_ratio_90`).
     g_mps2
         Gravity [m/s²].
     noise_correlation_s, sample_time_s
@@ -162,7 +158,6 @@ class FitView:
     c_air_interval_per_m: tuple[float, float]
     cr_prior: float
     cr_prior_sd: float
-    prior_ratio: float
     g_mps2: float
     noise_correlation_s: float
     sample_time_s: float
@@ -176,7 +171,6 @@ def diagnose(
     out += _few_coasts(evidence, settings)
     out += _speed_span(evidence, fit, settings)
     out += _light_throttle(evidence, fit, settings)
-    out += _prior_dominated(fit, settings)
     return out
 
 
@@ -334,24 +328,52 @@ def _light_throttle(
     ]
 
 
-def _prior_dominated(fit: FitView, s: DiagnosticSettings) -> list[WarningRecord]:
-    c_lo, c_hi = fit.c_air_interval_per_m
-    if not (c_lo > 0 and c_hi > c_lo and fit.prior_ratio > 1 and fit.c_air_per_m > 0):
+#: What tells the method each unknown of the mass interval (keys of
+#: :data:`~vahead_cli.estimation.posterior.SOURCES`), for ``prior_dominated``'s sentence.
+SOURCE_REMEDIES: dict[str, str] = {
+    "fit": "the coasts' road load and its air/tyre split (vehicle file: cr)",
+    "cda": "C_d·A (vehicle file: cd, front_area_m2)",
+    "rho": "ρ (vehicle file: rho_kg_m3, or the own truck's AMB)",
+    "wind": "the wind (the own truck's CAN as a sensor)",
+    "grade_bias": "the map grade's bias (the own truck's CAN as a sensor)",
+    "coast_type": "in-gear or freewheel coasting",
+}
+
+
+def prior_dominated(
+    mass_kg: float,
+    mass_90_kg: tuple[float, float],
+    narrowing: dict[str, float],
+    trusted_rel_halfwidth: float,
+    s: DiagnosticSettings,
+) -> list[WarningRecord]:
+    """``prior_dominated`` when the final 90 % mass interval ``mass_90_kg`` [kg] is not within
+    ``mass_kg`` (1 ± ``trusted_rel_halfwidth``); ``narrowing`` = each unknown's share of
+    the interval's log-width
+    (:func:`~vahead_cli.estimation.posterior.mass_interval_narrowing`)."""
+    lo, hi = mass_90_kg
+    if not (mass_kg > 0 and hi >= lo > 0):
         return []
-    log_prior, log_fit = math.log(fit.prior_ratio), math.log(c_hi / c_lo)
-    share = log_prior / (log_prior + log_fit)
-    halfwidth = 0.5 * (c_hi - c_lo) / fit.c_air_per_m
-    if share <= s.prior_share or halfwidth > s.actionable_fit_halfwidth:
+    if mass_kg * (1 - trusted_rel_halfwidth) <= lo and hi <= mass_kg * (1 + trusted_rel_halfwidth):
         return []
+    named = sorted(
+        ((share, name) for name, share in narrowing.items() if share >= s.named_min_share),
+        reverse=True,
+    )[: s.named_max]
+    if named:
+        what = "Known alone, each would narrow it: " + ", ".join(
+            f"{SOURCE_REMEDIES[name]} {100 * share:.0f} %" for share, name in named
+        )
+    else:
+        what = "No single unknown decides it"
     return [
         WarningRecord(
             code="prior_dominated",
             message=(
-                f"The fit's C_air interval is ±{100 * halfwidth:.0f} %, but the mass interval "
-                f"is set by the C_d·A and ρ prior (×{fit.prior_ratio:.2f}, {100 * share:.0f} % "
-                "of its width): a vehicle file with the truck's C_d, front area and air "
-                "density would narrow it (an in-gear coast's engine drag would still bias "
-                "C_air, and the mass low)."
+                f"The 90 % mass interval {lo / 1000:.1f}–{hi / 1000:.1f} t "
+                f"({100 * (lo / mass_kg - 1):+.0f}…{100 * (hi / mass_kg - 1):+.0f} %) is wider "
+                f"than ±{100 * trusted_rel_halfwidth:.0f} %: the log does not fix the mass. "
+                f"{what}."
             ),
         )
     ]

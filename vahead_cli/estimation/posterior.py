@@ -46,6 +46,17 @@ QUANTITIES: tuple[str, ...] = ("mass_kg", "max_power_w", "c_air", "c_r", "critic
 #: Dimensions of one draw: fit noise (3), P/m noise, C_dA, ρ, wind, grade bias, in gear,
 #: friction size.
 _DIMENSIONS = 10
+#: The unknowns behind a draw by name, with the dimensions of the unit draws each holds (for
+#: ``known`` of :func:`posterior_draws` and :func:`mass_interval_narrowing`).
+SOURCES: dict[str, tuple[int, ...]] = {
+    "fit": (0, 1, 2),
+    "full_power": (3,),
+    "cda": (4,),
+    "rho": (5,),
+    "wind": (6,),
+    "grade_bias": (7,),
+    "coast_type": (8, 9),
+}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -137,13 +148,20 @@ def posterior_draws(
     settings: PosteriorSettings,
     g_mps2: float,
     mass_range_kg: tuple[float, float],
+    known: frozenset[str] = frozenset(),
 ) -> dict[str, FloatArray]:
     """Equally weighted draws of :data:`QUANTITIES` given the fit (and the full power).
 
     Without ``power`` the power and critical-grade draws are NaN. Masses are kept within
-    ``mass_range_kg`` (the masses the method considers at all).
+    ``mass_range_kg`` (the masses the method considers at all). The unknowns named in
+    ``known`` (keys of :data:`SOURCES`) are held at their centre: their normal draws at 0,
+    the in-gear friction at its mean over the coast-type mixture.
     """
     u, z = _unit_draws(settings.draws_log2, settings.sobol_seed)
+    if known:
+        dims = [d for name in known for d in SOURCES[name]]
+        z = z.copy()
+        z[:, dims] = 0.0
     cov = settings.fit_covariance_scale * np.asarray(fit.covariance, dtype=np.float64)
     noise = z[:, :3] @ _sqrt_covariance(cov).T
     cda = settings.cda_median_m2 * np.exp(settings.cda_log_sd * z[:, 4])
@@ -151,7 +169,10 @@ def posterior_draws(
     wind = settings.wind_sd_mps * z[:, 6]
     bias = settings.grade_bias_sd_pct / 100.0 * z[:, 7]
     lo, hi = settings.friction_scale_range
-    friction = np.where(u[:, 8] < settings.in_gear_probability, lo + (hi - lo) * u[:, 9], 0.0)
+    if "coast_type" in known:
+        friction = np.full(u.shape[0], settings.in_gear_probability * 0.5 * (lo + hi))
+    else:
+        friction = np.where(u[:, 8] < settings.in_gear_probability, lo + (hi - lo) * u[:, 9], 0.0)
     f0, f1 = friction_force_coefficients_n(settings)
     v = fit.coast_speed_mps
     half_rho_cda = 0.5 * rho * cda
@@ -207,12 +228,30 @@ def central_intervals(
     return out
 
 
-def prior_ratio_90(settings: PosteriorSettings) -> float:
-    """Ratio of the upper to the lower end of the central 90 % interval of ρ C_d·A [-] under
-    the posterior's priors (lognormal C_d·A, ρ as a lognormal of the same relative sd): the
-    factor by which the prior alone spreads the mass."""
-    log_sd = math.hypot(settings.cda_log_sd, settings.rho_sd_kg_m3 / settings.rho_kg_m3)
-    return math.exp(2.0 * float(ndtri(0.95)) * log_sd)
+def mass_interval_narrowing(
+    fit: FitMoments,
+    settings: PosteriorSettings,
+    g_mps2: float,
+    mass_range_kg: tuple[float, float],
+) -> dict[str, float]:
+    """By how much each unknown of :data:`SOURCES` widens the central 90 % mass interval: the
+    share [0…1] of its log-width that goes when that unknown alone is known (held at its
+    centre, :func:`posterior_draws`), per source that bears on the mass (not the full-power
+    noise). Shares need not add up to 1: the unknowns interact through 1/C_air."""
+
+    def log_width(known: frozenset[str]) -> float:
+        mass = posterior_draws(fit, None, settings, g_mps2, mass_range_kg, known)["mass_kg"]
+        lo, hi = np.quantile(mass, [0.05, 0.95])
+        return float(np.log(hi / lo))
+
+    full = log_width(frozenset())
+    if not full > 0:
+        return {}
+    return {
+        name: max(0.0, 1.0 - log_width(frozenset({name})) / full)
+        for name in SOURCES
+        if name != "full_power"
+    }
 
 
 def within_rel(interval: Sequence[float], centre: float, rel: float) -> bool:

@@ -55,14 +55,15 @@ from vahead_cli.estimation.diagnostics import (
     FitView,
     diagnose,
     no_fit_diagnoses,
+    prior_dominated,
 )
 from vahead_cli.estimation.filters import initial_states, kalman_filter_batch, kalman_with_step
 from vahead_cli.estimation.posterior import (
     FitMoments,
     PowerMoments,
     central_intervals,
+    mass_interval_narrowing,
     posterior_draws,
-    prior_ratio_90,
     within_rel,
 )
 from vahead_cli.estimation.types import (
@@ -283,7 +284,11 @@ def estimate_track_robust(track: Track, settings: AnalysisSettings) -> TrackResu
 
     summary |= _final_summary(t, p_per_m, settings, half_rho_cda, fits, events)
     no_power = [_no_full_power_warning(rs)] if limit_from >= n else []
-    summary["warnings"] = _warnings(track, cands, fits, settings, dt) + no_power
+    summary["warnings"] = (
+        _warnings(track, cands, fits, settings, dt)
+        + _prior_dominated_warnings(settings, events, half_rho_cda, summary["mass_kg_interval"])
+        + no_power
+    )
     return TrackResult(
         track=track,
         samples=out,
@@ -430,12 +435,36 @@ def _warnings(
         c_air_interval_per_m=_c_air_interval(fit),
         cr_prior=rs.cr_prior,
         cr_prior_sd=rs.cr_prior_sd,
-        prior_ratio=prior_ratio_90(settings.posterior),
         g_mps2=settings.vehicle.g_mps2,
         noise_correlation_s=rs.noise_correlation_s,
         sample_time_s=dt,
     )
     return [d.to_json() for d in diagnose(evidence, view, DIAGNOSTICS)]
+
+
+def _prior_dominated_warnings(
+    settings: AnalysisSettings,
+    events: list[_PosteriorEvent],
+    half_rho_cda_kg_m: float,
+    mass_90_kg: object,
+) -> list[dict[str, str]]:
+    """``prior_dominated`` of the final posterior (:func:`~vahead_cli.estimation.diagnostics.
+    prior_dominated`), with what would narrow its 90 % mass interval."""
+    if not events or not isinstance(mass_90_kg, list):
+        return []
+    ps, fit = settings.posterior, events[-1].fit
+    narrowing = mass_interval_narrowing(
+        fit, ps, settings.vehicle.g_mps2, settings.robust.plausible_mass_kg
+    )
+    lo, hi = mass_90_kg
+    records = prior_dominated(
+        half_rho_cda_kg_m / float(fit.theta[0]),
+        (float(lo), float(hi)),
+        narrowing,
+        ps.trusted_rel_halfwidth,
+        DIAGNOSTICS,
+    )
+    return [r.to_json() for r in records]
 
 
 def _speed_trend_mps2(t_s: FloatArray, speed_mps: FloatArray) -> float:
