@@ -396,6 +396,35 @@ def errors_text(tables: ErrorTables) -> str:
     return "\n".join(parts) + "\n"
 
 
+#: errors.csv's mass metrics, the same in a target row and in a coasting-interval row:
+#: attribute of :class:`TargetError` / :class:`IntervalError` (= metric name) -> unit.
+_MASS_METRIC_UNITS: Final = {"mass_kg_estimated": "kg", "mass_kg_true": "kg", "mass_error_pct": "%"}
+#: The metrics of a ``target`` row of errors.csv, in order: :class:`TargetError` attribute
+#: (= metric name) -> unit.
+_TARGET_METRIC_UNITS: Final = {
+    **_MASS_METRIC_UNITS,
+    "max_power_w_estimated": "W",
+    "max_power_w_true": "W",
+    "max_power_error_pct": "%",
+    "critical_grade_pct_estimated": "%",
+    "critical_grade_pct_measured": "%",
+    "critical_grade_pct_true": "%",
+    "critical_grade_error_pp": "pp",
+    "time_to_first_mass_s": "s",
+    "time_to_first_power_s": "s",
+}
+#: The metrics of an ``interval`` row, in order: :class:`IntervalError` attribute -> unit
+#: (``accepted`` is written as 0/1).
+_INTERVAL_METRIC_UNITS: Final = {"accepted": "0/1", "kappa_mean": "1/m", **_MASS_METRIC_UNITS}
+
+
+def _record_metrics(
+    record: TargetError | IntervalError, units: Mapping[str, str]
+) -> Iterable[tuple[str, float | None, str]]:
+    """(metric, value, unit) of each attribute of ``record`` named in ``units``."""
+    return ((name, getattr(record, name), unit) for name, unit in units.items())
+
+
 def errors_csv(tables: ErrorTables) -> str:
     """errors.csv: one tidy row per number (see the module docstring)."""
     buffer = io.StringIO()
@@ -414,35 +443,10 @@ def errors_csv(tables: ErrorTables) -> str:
 
     for t in tables.targets:
         where = ["target", t.target_id, "", num(t.t_start_s), num(t.t_end_s)]
-        rows(
-            where,
-            (
-                ("mass_kg_estimated", t.mass_kg_estimated, "kg"),
-                ("mass_kg_true", t.mass_kg_true, "kg"),
-                ("mass_error_pct", t.mass_error_pct, "%"),
-                ("max_power_w_estimated", t.max_power_w_estimated, "W"),
-                ("max_power_w_true", t.max_power_w_true, "W"),
-                ("max_power_error_pct", t.max_power_error_pct, "%"),
-                ("critical_grade_pct_estimated", t.critical_grade_pct_estimated, "%"),
-                ("critical_grade_pct_measured", t.critical_grade_pct_measured, "%"),
-                ("critical_grade_pct_true", t.critical_grade_pct_true, "%"),
-                ("critical_grade_error_pp", t.critical_grade_error_pp, "pp"),
-                ("time_to_first_mass_s", t.time_to_first_mass_s, "s"),
-                ("time_to_first_power_s", t.time_to_first_power_s, "s"),
-            ),
-        )
+        rows(where, _record_metrics(t, _TARGET_METRIC_UNITS))
     for iv in tables.intervals:
         where = ["interval", iv.target_id, str(iv.index), num(iv.t_start_s), num(iv.t_end_s)]
-        rows(
-            where,
-            (
-                ("accepted", float(iv.accepted), "0/1"),
-                ("kappa_mean", iv.kappa_mean, "1/m"),
-                ("mass_kg_estimated", iv.mass_kg_estimated, "kg"),
-                ("mass_kg_true", iv.mass_kg_true, "kg"),
-                ("mass_error_pct", iv.mass_error_pct, "%"),
-            ),
-        )
+        rows(where, _record_metrics(iv, _INTERVAL_METRIC_UNITS))
     for d in tables.detectors:
         c = d.confusion
         confusion = (
