@@ -32,7 +32,7 @@ from vahead_cli.arrays import BoolArray, FloatArray, IntArray
 from vahead_cli.estimation.robust import Z95
 from vahead_cli.estimation.types import AnalysisSettings, TrackResult
 from vahead_cli.physics import HIGHWAY_SPEED_MPS, sin_cos_grade
-from vahead_cli.prediction.model import PredictionSettings, full_power_w_kg
+from vahead_cli.prediction.model import PredictionSettings, full_power_w_kg, road_load_mps2
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -143,14 +143,14 @@ def learn_driver(
         cr = np.where(np.isfinite(lumped.cr), lumped.cr, cr)
     sin_a, cos_a = sin_cos_grade(grade)
     with np.errstate(invalid="ignore"):
-        coast_accel = -c_air * v * v - settings.g_mps2 * (cr * cos_a + sin_a)
+        coast_accel = -road_load_mps2(v, sin_a, cos_a, c_air, cr, settings.g_mps2)
         descent = held & (coast_accel > settings.descent_push_mps2)
     hold = running_median(v, descent, set_speed + settings.hold_offset_default_mps)
     climb_power = np.full(v.shape, np.nan)
     if lumped is not None:
         # p from (1 + δ) a = p/v (1 − k|a|) − load (shifts included) where the target loses
         # speed uphill below its set speed: it wants the speed back, so it gives what it has.
-        load = lumped.c_air_per_m * v * v + settings.g_mps2 * (sin_a + lumped.cr * cos_a)
+        load = road_load_mps2(v, sin_a, cos_a, lumped.c_air_per_m, lumped.cr, settings.g_mps2)
         p = full_power_w_kg(v, a, load, settings)
         with np.errstate(invalid="ignore"):
             climbing = (

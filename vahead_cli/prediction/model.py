@@ -391,12 +391,13 @@ def road_load_mps2(
     speed_mps: FloatArray,
     sin_a: FloatArray,
     cos_a: FloatArray,
-    vehicle: LumpedVehicle,
+    c_air_per_m: FloatArray,
+    cr: FloatArray,
     g_mps2: float,
 ) -> FloatArray:
     """C_air v² + g (c_r cos α + sin α) [m/s²]: the specific force that holds the speed."""
     v = speed_mps
-    load: FloatArray = vehicle.c_air_per_m * v * v + g_mps2 * (vehicle.cr * cos_a + sin_a)
+    load: FloatArray = c_air_per_m * v * v + g_mps2 * (cr * cos_a + sin_a)
     return load
 
 
@@ -435,10 +436,9 @@ def typical_power_w_kg(
     """p [W/kg] of a typical heavy truck with these lumped values: the specific power that
     holds 80 km/h on ``settings.typical_critical_grade_pct`` (:class:`PredictionSettings`)."""
     sin_a, cos_a = sin_cos_grade(np.asarray(settings.typical_critical_grade_pct))
-    vehicle = LumpedVehicle(
-        c_air_per_m=c_air_per_m, cr=cr, power_per_mass_w_kg=np.full_like(c_air_per_m, np.nan)
+    load = road_load_mps2(
+        np.asarray(HIGHWAY_SPEED_MPS), sin_a, cos_a, c_air_per_m, cr, settings.g_mps2
     )
-    load = road_load_mps2(np.asarray(HIGHWAY_SPEED_MPS), sin_a, cos_a, vehicle, settings.g_mps2)
     power: FloatArray = HIGHWAY_SPEED_MPS * load
     return power
 
@@ -546,7 +546,9 @@ def step_state(
     known = cell >= 0
     c = np.maximum(cell, 0)
     v = speed_mps
-    load = road_load_mps2(v, road.sin_a[c], road.cos_a[c], vehicle, settings.g_mps2)
+    load = road_load_mps2(
+        v, road.sin_a[c], road.cos_a[c], vehicle.c_air_per_m, vehicle.cr, settings.g_mps2
+    )
     ff = load if force_mps2 is None else force_mps2
     a = acceleration_mps2(v, load, ff, vehicle, driver, settings)
     lag_s = np.asarray(driver.feedforward_time_s, dtype=np.float64)

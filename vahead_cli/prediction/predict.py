@@ -416,7 +416,8 @@ def measured_force_mps2(
 ) -> FloatArray:
     """The specific wheel force at the start [m/s²]: road load + (1 + δ) a, at least 0."""
     cell = np.maximum(road.cell(position_m), 0)
-    load = road_load_mps2(speed_mps, road.sin_a[cell], road.cos_a[cell], vehicle, settings.g_mps2)
+    sin_a, cos_a = road.sin_a[cell], road.cos_a[cell]
+    load = road_load_mps2(speed_mps, sin_a, cos_a, vehicle.c_air_per_m, vehicle.cr, settings.g_mps2)
     force: FloatArray = np.maximum(
         load + (1 + settings.inertia_factor) * np.nan_to_num(accel_mps2), 0.0
     )
