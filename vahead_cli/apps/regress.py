@@ -808,28 +808,21 @@ def compare_run(run: LogRun, entry: Mapping[str, MetricBaseline] | None) -> list
         if spec.name not in run.metrics and stored is None:
             continue
         now = run.metrics.get(spec.name)
-        if stored is None:
-            rows.append(
-                MetricRow(
-                    log=run.key,
-                    metric=spec.name,
-                    baseline=None,
-                    now=now,
-                    tolerance=None,
-                    direction=spec.direction,
-                    verdict="new",
-                )
-            )
-            continue
+        judged: Verdict = "new"
+        baseline: float | None = None
+        tolerance: float | None = None
+        if stored is not None:
+            baseline, tolerance = stored.value, stored.tolerance
+            judged = verdict(stored.value, now, stored.tolerance, spec.direction)
         rows.append(
             MetricRow(
                 log=run.key,
                 metric=spec.name,
-                baseline=stored.value,
+                baseline=baseline,
                 now=now,
-                tolerance=stored.tolerance,
+                tolerance=tolerance,
                 direction=spec.direction,
-                verdict=verdict(stored.value, now, stored.tolerance, spec.direction),
+                verdict=judged,
             )
         )
     return rows
