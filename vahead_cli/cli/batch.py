@@ -95,8 +95,10 @@ class BatchProgress:
     def __init__(
         self, *, enabled: bool, stream: TextIO | None = None, interval_s: float = REDRAW_S
     ) -> None:
+        from vahead_cli.readers.progress import is_terminal
+
         self.stream = stream if stream is not None else sys.stderr
-        self.enabled = enabled and _is_terminal(self.stream)
+        self.enabled = enabled and is_terminal(self.stream)
         self.total = 0
         self.interval_s = interval_s
         self.counts = {"ok": 0, "failed": 0, "skipped": 0}
@@ -154,11 +156,3 @@ class BatchProgress:
 def _duration(seconds: float) -> str:
     s = round(seconds)
     return f"{s // 3600:d}:{s // 60 % 60:02d}:{s % 60:02d}"
-
-
-def _is_terminal(stream: TextIO) -> bool:
-    isatty = getattr(stream, "isatty", None)
-    try:
-        return bool(isatty()) if isatty is not None else False
-    except ValueError:
-        return False

@@ -62,7 +62,7 @@ class Progress:
         self.count = 0
         self._pending = 0
         self._bar: Any = None
-        if enabled and _is_terminal(out):
+        if enabled and is_terminal(out):
             from tqdm import tqdm
 
             self._bar = tqdm(
@@ -111,7 +111,8 @@ class Progress:
         self.close()
 
 
-def _is_terminal(stream: TextIO) -> bool:
+def is_terminal(stream: TextIO) -> bool:
+    """Whether ``stream`` is an open terminal (False for files, pipes and closed streams)."""
     isatty = getattr(stream, "isatty", None)
     try:
         return bool(isatty()) if isatty is not None else False
