@@ -416,8 +416,8 @@ def run_one(args: list[str], cwd: Path, timeout_s: float) -> tuple[int, float, i
     """(exit code or -signal, seconds, peak resident memory added [bytes], stdout, stderr)
     of ``vahead ARGS`` in a forked child; exit code 124 = killed after ``timeout_s``."""
     out_path, err_path = cwd / ".stdout", cwd / ".stderr"
-    base_rss = _rss_bytes()
-    limit = _address_space() + ADDRESS_LIMIT_B
+    base_rss = _status_bytes("VmRSS")
+    limit = _status_bytes("VmSize") + ADDRESS_LIMIT_B
     started = time.monotonic()
     pid = os.fork()
     if pid == 0:  # the child: never returns
@@ -484,16 +484,10 @@ def _wait(pid: int, timeout_s: float) -> tuple[int, Any, bool]:
         delay = min(0.05, delay * 1.5)
 
 
-def _rss_bytes() -> int:
+def _status_bytes(key: str) -> int:
+    """A size of this process in /proc/self/status (``VmRSS``, ``VmSize``) [B]; 0 if absent."""
     for line in Path("/proc/self/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) * 1024
-    return 0
-
-
-def _address_space() -> int:
-    for line in Path("/proc/self/status").read_text().splitlines():
-        if line.startswith("VmSize:"):
+        if line.startswith(f"{key}:"):
             return int(line.split()[1]) * 1024
     return 0
 
