@@ -332,18 +332,14 @@ def _truth_lines(
     return bool(values)
 
 
-def _true_mass(run: RunData) -> Callable[[str], float | None]:
+def _true_of(run: RunData, quantity: str) -> Callable[[str], float | None]:
+    """Target id -> its truth's ``quantity`` (``mass_kg``, ``max_power_w``: a field of
+    :class:`~vahead_cli.runfolder.truth.TargetTruth`); None without truth for the target."""
+
     def value(target_id: str) -> float | None:
         truth = truth_for(run.truth, target_id)
-        return None if truth is None else truth.mass_kg
-
-    return value
-
-
-def _true_power(run: RunData) -> Callable[[str], float | None]:
-    def value(target_id: str) -> float | None:
-        truth = truth_for(run.truth, target_id)
-        return None if truth is None else truth.max_power_w
+        known: float | None = None if truth is None else getattr(truth, quantity)
+        return known
 
     return value
 
@@ -641,7 +637,7 @@ def _mass_axes(ax: Axes, run: RunData, extras: RunExtras) -> None:
     color = PALETTE["mass"]
     drawn = _plot_segments(ax, run, "mass_kg", scale=1e-3, label="estimated mass", color=color)
     if not _own_truth_line(ax, run, "true_mass_kg", "true mass (CAN)"):
-        _truth_lines(ax, run, _true_mass(run), scale=1e-3, label="true mass")
+        _truth_lines(ax, run, _true_of(run, "mass_kg"), scale=1e-3, label="true mass")
     _interval_marks(ax, run)
     if not drawn:
         _note(ax, "no mass estimate in this run")
@@ -665,7 +661,7 @@ def _power_axes(ax: Axes, run: RunData, extras: RunExtras) -> None:
         after_full_power=True,
     )
     if not _own_truth_line(ax, run, "true_max_power_w", "true max power (CAN)"):
-        _truth_lines(ax, run, _true_power(run), scale=1e-3, label="true max power")
+        _truth_lines(ax, run, _true_of(run, "max_power_w"), scale=1e-3, label="true max power")
     if not drawn:
         _note(ax, "no max-power estimate in this run")
     ax.set_ylabel("max power [kW]")
@@ -1055,7 +1051,7 @@ def sensitivity_figure(run: RunData, *, fig: Figure | None = None) -> Figure:
                 label=f"{text} (nominal)" if nominal and label != "nominal" else text,
             )
         if not _own_truth_line(ax, run, "true_mass_kg", "true mass (CAN)"):
-            _truth_lines(ax, run, _true_mass(run), scale=1e-3, label="true mass")
+            _truth_lines(ax, run, _true_of(run, "mass_kg"), scale=1e-3, label="true mass")
         if not labels:
             _note(ax, "no run varies only this parameter")
         ax.set_title(title)
