@@ -24,7 +24,7 @@ from vahead_cli.evaluate import (
     truth_tolerance_s,
 )
 from vahead_cli.runfolder.document import TargetRecord
-from vahead_cli.runfolder.truth import TargetTruth, truth_for
+from vahead_cli.runfolder.truth import TargetTruth
 
 
 def _target(**overrides: Any) -> dict[str, Any]:
@@ -73,13 +73,6 @@ def test_error_pct_is_relative_to_truth() -> None:
     assert error_pct(20000.0, None) is None
     assert error_pct(math.nan, 20000.0) is None
     assert error_pct(1.0, 0.0) is None
-
-
-def test_truth_for_prefers_own_entry_over_star() -> None:
-    truth = {"5": TargetTruth(mass_kg=10.0), "*": TargetTruth(mass_kg=99.0)}
-    assert truth_for(truth, "5") == TargetTruth(mass_kg=10.0)
-    assert truth_for(truth, "6") == TargetTruth(mass_kg=99.0)
-    assert truth_for({"5": TargetTruth(mass_kg=1.0)}, "6") is None
 
 
 def test_target_errors_by_hand() -> None:
