@@ -362,7 +362,8 @@ def test_load_run_reads_every_file(full_run: Path) -> None:
     assert run.validation is None and not run.has_own_truth
 
 
-def _break_results(run_dir: Path, change: Any) -> None:
+def edit_results(run_dir: Path, change: Any) -> None:
+    """Rewrite the run folder's results.json with ``change`` applied to its document."""
     path = run_dir / "results.json"
     doc = json.loads(path.read_text())
     change(doc)
@@ -386,24 +387,24 @@ BROKEN = {
     "no estimates.csv": (lambda d: (d / "estimates.csv").unlink(), "estimates.csv: not found"),
     "not JSON": (lambda d: (d / "results.json").write_text("{oops"), "not valid JSON at line 1"),
     "wrong schema": (
-        lambda d: _break_results(d, lambda doc: doc.update(schema="vahead.results/0")),
+        lambda d: edit_results(d, lambda doc: doc.update(schema="vahead.results/0")),
         "schema is 'vahead.results/0', expected 'vahead.results/1'",
     ),
     "no targets": (
-        lambda d: _break_results(d, lambda doc: doc.pop("targets")),
+        lambda d: edit_results(d, lambda doc: doc.pop("targets")),
         "key 'targets' missing",
     ),
     "mass is text": (
-        lambda d: _break_results(d, lambda doc: doc["targets"][1].update(mass_kg="40 t")),
+        lambda d: edit_results(d, lambda doc: doc["targets"][1].update(mass_kg="40 t")),
         "targets[1].mass_kg is '40 t', expected a number or null",
     ),
     "negative mass": (
-        lambda d: _break_results(d, lambda doc: doc["targets"][1].update(mass_kg=-5)),
+        lambda d: edit_results(d, lambda doc: doc["targets"][1].update(mass_kg=-5)),
         "results.json: targets[1].mass_kg is -5, expected a positive number or null",
     ),
     "NaN in JSON": (
         # json.dumps writes NaN for a float NaN; vahead writes null
-        lambda d: _break_results(d, lambda doc: doc["targets"][1].update(mass_kg=float("nan"))),
+        lambda d: edit_results(d, lambda doc: doc["targets"][1].update(mass_kg=float("nan"))),
         "NaN is not JSON",
     ),
     "truncated estimates": (
@@ -697,7 +698,7 @@ def test_warnings_name_what_is_unknown(tmp_path: Path) -> None:
         doc["targets"][1].update(mass_kg=None, max_power_w=None, coasting_intervals=[])
         doc["warnings"] = []
 
-    _break_results(run_dir, strip)
+    edit_results(run_dir, strip)
     run = load_run(run_dir)
     warnings = run_warnings(run, error_tables(run))
     assert "no coasting interval found: mass unknown for target 23" in warnings
@@ -740,7 +741,7 @@ def test_html_summary_shows_power_in_kw_and_hp(full_run: Path) -> None:
 
 def test_html_escapes_text_from_files(tmp_path: Path) -> None:
     run_dir = write_run(tmp_path / "run")
-    _break_results(run_dir, lambda doc: doc["warnings"].append("<script>alert(1)</script> & more"))
+    edit_results(run_dir, lambda doc: doc["warnings"].append("<script>alert(1)</script> & more"))
     render_run(run_dir)
     text = (run_dir / "report.html").read_text()
     page = _parse(run_dir / "report.html")
@@ -767,7 +768,7 @@ def test_rerender_removes_stale_outputs(tmp_path: Path) -> None:
     render_run(run_dir, svg=True)
     assert (run_dir / "figures" / "sensitivity.svg").exists()
     (run_dir / "sensitivity.json").unlink()
-    _break_results(run_dir, lambda doc: doc.pop("truth"))
+    edit_results(run_dir, lambda doc: doc.pop("truth"))
     result = render_run(run_dir)
     assert not (run_dir / "figures" / "sensitivity.png").exists()
     assert not list((run_dir / "figures").glob("*.svg"))

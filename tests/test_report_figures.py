@@ -3,7 +3,6 @@ the axes, interval bands clipped, legends apart, one colour per quantity (issue 
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +25,7 @@ from test_report import (
     SEGMENTS,
     TRUE_MASS_KG,
     default_truth,
+    edit_results,
     write_run,
 )
 from vahead_cli.report import figures as figs
@@ -56,24 +56,17 @@ def _with_intervals(doc: dict[str, Any]) -> None:
         doc["truth"]["targets"][tid]["max_force_n"] = 14000.0
 
 
-def _edit(run_dir: Path, change: Any) -> None:
-    path = run_dir / "results.json"
-    doc = json.loads(path.read_text())
-    change(doc)
-    path.write_text(json.dumps(doc))
-
-
 @pytest.fixture(scope="module")
 def trust_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     run_dir = write_run(tmp_path_factory.mktemp("trust") / "run", truth=default_truth())
-    _edit(run_dir, _with_intervals)
+    edit_results(run_dir, _with_intervals)
     return run_dir
 
 
 @pytest.fixture(scope="module")
 def own_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     run_dir = write_run(tmp_path_factory.mktemp("own") / "run", validation=True)
-    _edit(run_dir, lambda doc: _with_intervals({**doc, "truth": default_truth()}))
+    edit_results(run_dir, lambda doc: _with_intervals({**doc, "truth": default_truth()}))
     return run_dir
 
 

@@ -14,8 +14,8 @@ from typing import Any
 
 import pytest
 
-from test_report import NA, default_truth, write_run
-from test_report_figures import _edit, _with_intervals
+from test_report import NA, default_truth, edit_results, write_run
+from test_report_figures import _with_intervals
 from vahead_cli.report import render_run
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -57,7 +57,7 @@ def _card(text: str, tid: str) -> str:
 @pytest.fixture(scope="module")
 def trust_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     run_dir = write_run(tmp_path_factory.mktemp("html") / "run", truth=default_truth())
-    _edit(run_dir, _with_intervals)
+    edit_results(run_dir, _with_intervals)
     render_run(run_dir)
     return run_dir
 
@@ -113,7 +113,7 @@ def test_the_truth_file_is_named(tmp_path: Path) -> None:
     def name_it(doc: dict[str, Any]) -> None:
         doc["truth_file"] = "drive.truth.json"
 
-    _edit(run_dir, name_it)
+    edit_results(run_dir, name_it)
     render_run(run_dir)
     assert "Truth: drive.truth.json." in _text(run_dir)
 
@@ -124,7 +124,7 @@ def test_not_heavy_targets_are_one_line(tmp_path: Path) -> None:
     def make_23_a_car(doc: dict[str, Any]) -> None:
         doc["targets"][1].update(vehicle_class="car", estimated=False)
 
-    _edit(run_dir, make_23_a_car)
+    edit_results(run_dir, make_23_a_car)
     render_run(run_dir)
     text = _text(run_dir)
     assert 'id="card-23"' not in text
