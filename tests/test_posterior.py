@@ -102,6 +102,23 @@ def test_knowing_an_unknown_removes_its_share_of_the_mass_interval() -> None:
     assert all(0.0 <= x <= 1.0 for x in mixed.values())
 
 
+def test_the_critical_grade_is_in_the_head_wind_the_estimate_carries() -> None:
+    """With the own sensor's mean head wind (+3 m/s) in the estimate, the critical grade's
+    interval is centred on (P/m)/(g v₈₀) − c_r − C_air (v₈₀ + 3)²/g, the point estimate's
+    formula, not on the calm-air value (0.17 pp higher at C_air 1.2e-4), and the
+    posterior's wind is what is left around it."""
+    fit, ps = _fit(), replace(CDA_ONLY, wind_sd_mps=0.5)
+    v80 = HIGHWAY_SPEED_MPS
+    calm = _intervals(fit, ps, _power())["critical_grade_pct"]
+    windy_power = replace(_power(), highway_air_speed_mps=v80 + 3.0)
+    windy = _intervals(fit, ps, windy_power)["critical_grade_pct"]
+    base = 100 * (12.0 / (v80 * G) - 0.0075)
+    expect = base - 100 * 1.2e-4 * (v80 + 3.0) ** 2 / G
+    assert np.mean(windy["50"]) == pytest.approx(expect, abs=0.005)
+    assert np.mean(calm["50"]) == pytest.approx(base - 100 * 1.2e-4 * v80**2 / G, abs=0.005)
+    assert np.mean(calm["50"]) - np.mean(windy["50"]) == pytest.approx(0.174, abs=0.01)
+
+
 def test_in_gear_friction_lowers_the_true_c_air_by_its_share() -> None:
     """Every coast in gear (no other nuisance, no c_r leak): the true C_air is the fitted one
     minus the friction's v² share F1/(2 v̄ m), solved for m."""

@@ -98,6 +98,10 @@ class PowerMoments:
         [m²/s³]).
     speed_mps
         Mean speed of the full-power samples [m/s].
+    highway_air_speed_mps
+        The air speed at 80 km/h of the critical grade [m/s]: 80 km/h plus the head wind the
+        estimate already carries (the own sensor's mean wind; none: 80 km/h). The posterior's
+        wind is what is left around it.
     """
 
     power_per_mass_w_kg: float
@@ -105,6 +109,7 @@ class PowerMoments:
     theta: FloatArray
     sensitivity: FloatArray
     speed_mps: float
+    highway_air_speed_mps: float = HIGHWAY_SPEED_MPS
 
 
 @lru_cache(maxsize=4)
@@ -202,10 +207,10 @@ def posterior_draws(
             + c_true * (2.0 * wind * vp**2 + wind**2 * vp)
             + power.sd_w_kg * z[:, 3]
         )
-        v80 = HIGHWAY_SPEED_MPS
+        v80, air80 = HIGHWAY_SPEED_MPS, power.highway_air_speed_mps + wind
         out["max_power_w"] = mass * p
         out["critical_grade_pct"] = 100.0 * (
-            p / (v80 * g_mps2) - true[:, 1] - c_true * (v80 + wind) ** 2 / g_mps2
+            p / (v80 * g_mps2) - true[:, 1] - c_true * air80 * np.abs(air80) / g_mps2
         )
     return out
 

@@ -550,14 +550,19 @@ def _air_speed_squared(speed_mps: FloatArray, air_speed_mps: FloatArray | None) 
     return np.asarray(air * np.abs(air), dtype=np.float64)
 
 
-def _highway_air2(track: Track) -> float:
-    """v_air|v_air| [m²/s²] at 80 km/h: with the track's mean head wind where it has an air
+def _highway_air_speed_mps(track: Track) -> float:
+    """The air speed [m/s] at 80 km/h: with the track's mean head wind where it has an air
     speed (the critical grade in the wind the target drives in)."""
     if track.air_speed_mps is None:
-        return HIGHWAY_SPEED_MPS**2
+        return HIGHWAY_SPEED_MPS
     wind = track.air_speed_mps - track.speed_mps
     finite = wind[np.isfinite(wind)]
-    air = HIGHWAY_SPEED_MPS + (float(np.mean(finite)) if finite.size else 0.0)
+    return HIGHWAY_SPEED_MPS + (float(np.mean(finite)) if finite.size else 0.0)
+
+
+def _highway_air2(track: Track) -> float:
+    """v_air|v_air| [m²/s²] at 80 km/h (:func:`_highway_air_speed_mps`)."""
+    air = _highway_air_speed_mps(track)
     return air * abs(air)
 
 
@@ -881,6 +886,7 @@ def _power_moments(
             dtype=np.float64,
         ),
         speed_mps=float(np.average(v, weights=w)),
+        highway_air_speed_mps=_highway_air_speed_mps(track),
     )
 
 
