@@ -557,14 +557,44 @@ def table(rows: list[dict[str, Any]], by_class: bool) -> str:
     return "\n".join(lines)
 
 
+def mass_err_given_true_cda(c_air_err_pct: float) -> float:
+    """The mass error [%] had C_air been turned into mass with the truck's true ρ C_dA:
+    m = ρ C_dA / (2 C_air), so C_air_true / C_air_est − 1 (the C_dA prior's own error, which
+    the own sensor does not touch, set aside)."""
+    return 100.0 * (1.0 / (1.0 + c_air_err_pct / 100.0) - 1.0)
+
+
+def paired_change(without: list[float], with_own: list[float]) -> tuple[float, float, float]:
+    """Relative change of the MAE [%] from ``without`` to ``with_own`` (the same segments'
+    errors, paired) and its 90 % bootstrap interval (4000 resamples of the segments, seed 0)."""
+    a, b = np.abs(np.asarray(without)), np.abs(np.asarray(with_own))
+    ok = np.isfinite(a) & np.isfinite(b)
+    a, b = a[ok], b[ok]
+    if not a.size or not a.sum():
+        return math.nan, math.nan, math.nan
+    idx = np.random.default_rng(0).integers(0, a.size, (4000, a.size))
+    rel = 100.0 * (b[idx].mean(axis=1) / a[idx].mean(axis=1) - 1.0)
+    lo, hi = np.percentile(rel, [5.0, 95.0])
+    return 100.0 * (b.mean() / a.mean() - 1.0), float(lo), float(hi)
+
+
 def own_sensor_table(rows: list[dict[str, Any]]) -> str:
-    """Mass and C_air MAE without and with the own sensor on windy and calm drives (issue 22):
-    the segments both variants score."""
+    """Mass and C_air MAE without and with the own sensor on windy and calm drives (issue 22),
+    the segments both variants score, each change with its 90 % bootstrap interval; and the
+    mass MAE had C_air been turned into mass with the true ρ C_dA
+    (:func:`mass_err_given_true_cda`), which separates what the own sensor changes from the
+    C_dA prior's error that it cannot."""
     scored = [r for r in rows if r["has_downhill"]]
-    head = ["method", "wind", "segments", "mass MAE % without / with", "change",
-            "C_air MAE % without / with", "change"]  # fmt: skip
+    head = ["method", "wind", "segments", "mass MAE % without / with", "change [90 % CI]",
+            "mass MAE % with the true ρ·C_dA", "change [90 % CI]",
+            "C_air MAE % without / with", "change [90 % CI]"]  # fmt: skip
     lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     off_suffix = OWN_VARIANTS["off"][0]
+    quantities = {
+        "mass_kg_err": lambda r: r["mass_kg_err"],
+        "true_cda": lambda r: mass_err_given_true_cda(r["c_air_err"]),
+        "c_air_err": lambda r: r["c_air_err"],
+    }
     for method in ("thesis", "robust"):
         off = method + off_suffix
         key = {(r["drive"], r["target"]): r for r in scored if r["method"] == off}
@@ -575,11 +605,13 @@ def own_sensor_table(rows: list[dict[str, Any]]) -> str:
             if not pairs:
                 continue
             cells = [method, label, str(len(pairs))]
-            for q in ("mass_kg_err", "c_air_err"):
-                without = _mae([p[0][q] for p in pairs])
-                with_own = _mae([p[1][q] for p in pairs])
-                cells.append(f"{_fmt(without)} / {_fmt(with_own)}")
-                cells.append(f"{100 * (with_own / without - 1):+.0f} %" if without else "—")
+            for err in quantities.values():
+                without = [err(p[0]) for p in pairs]
+                with_own = [err(p[1]) for p in pairs]
+                change, lo, hi = paired_change(without, with_own)
+                cells.append(f"{_fmt(_mae(without))} / {_fmt(_mae(with_own))}")
+                cells.append(f"{change:+.0f} % [{lo:+.0f}, {hi:+.0f}]" if math.isfinite(change)
+                             else "—")  # fmt: skip
             lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
