@@ -396,6 +396,7 @@ def evaluate(
                 continue
             row: dict[str, Any] = {
                 "drive": sc.name,
+                "seed": seed,
                 "class": drive_class,
                 "method": method + suffix,
                 "windy": is_windy(sc),
@@ -564,18 +565,39 @@ def mass_err_given_true_cda(c_air_err_pct: float) -> float:
     return 100.0 * (1.0 / (1.0 + c_air_err_pct / 100.0) - 1.0)
 
 
-def paired_change(without: list[float], with_own: list[float]) -> tuple[float, float, float]:
-    """Relative change of the MAE [%] from ``without`` to ``with_own`` (the same segments'
-    errors, paired) and its 90 % bootstrap interval (4000 resamples of the segments, seed 0)."""
+@dataclass(frozen=True, kw_only=True)
+class PairedChange:
+    """MAE [%] of the same segments without and with, the relative change [%] and its 90 %
+    bootstrap interval [%]."""
+
+    without: float
+    with_own: float
+    change: float
+    low: float
+    high: float
+
+
+def paired_change(without: list[float], with_own: list[float]) -> PairedChange:
+    """The change of the MAE from ``without`` to ``with_own`` (the same segments' errors,
+    paired; a segment without an error in either is left out) with its 90 % bootstrap
+    interval (4000 resamples of the segments, seed 0)."""
     a, b = np.abs(np.asarray(without)), np.abs(np.asarray(with_own))
     ok = np.isfinite(a) & np.isfinite(b)
     a, b = a[ok], b[ok]
     if not a.size or not a.sum():
-        return math.nan, math.nan, math.nan
+        return PairedChange(
+            without=math.nan, with_own=math.nan, change=math.nan, low=math.nan, high=math.nan
+        )
     idx = np.random.default_rng(0).integers(0, a.size, (4000, a.size))
     rel = 100.0 * (b[idx].mean(axis=1) / a[idx].mean(axis=1) - 1.0)
     lo, hi = np.percentile(rel, [5.0, 95.0])
-    return 100.0 * (b.mean() / a.mean() - 1.0), float(lo), float(hi)
+    return PairedChange(
+        without=float(a.mean()),
+        with_own=float(b.mean()),
+        change=100.0 * float(b.mean() / a.mean() - 1.0),
+        low=float(lo),
+        high=float(hi),
+    )
 
 
 def own_sensor_table(rows: list[dict[str, Any]]) -> str:
@@ -597,21 +619,19 @@ def own_sensor_table(rows: list[dict[str, Any]]) -> str:
     }
     for method in ("thesis", "robust"):
         off = method + off_suffix
-        key = {(r["drive"], r["target"]): r for r in scored if r["method"] == off}
+        key = {(r["seed"], r["drive"], r["target"]): r for r in scored if r["method"] == off}
         for windy, label in ((True, "windy"), (False, "calm")):
-            pairs = [(key[(r["drive"], r["target"])], r) for r in scored
+            pairs = [(key[(r["seed"], r["drive"], r["target"])], r) for r in scored
                      if r["method"] == method and r["windy"] == windy
-                     and (r["drive"], r["target"]) in key]  # fmt: skip
+                     and (r["seed"], r["drive"], r["target"]) in key]  # fmt: skip
             if not pairs:
                 continue
             cells = [method, label, str(len(pairs))]
             for err in quantities.values():
-                without = [err(p[0]) for p in pairs]
-                with_own = [err(p[1]) for p in pairs]
-                change, lo, hi = paired_change(without, with_own)
-                cells.append(f"{_fmt(_mae(without))} / {_fmt(_mae(with_own))}")
-                cells.append(f"{change:+.0f} % [{lo:+.0f}, {hi:+.0f}]" if math.isfinite(change)
-                             else "—")  # fmt: skip
+                c = paired_change([err(p[0]) for p in pairs], [err(p[1]) for p in pairs])
+                cells.append(f"{_fmt(c.without)} / {_fmt(c.with_own)}")
+                cells.append(f"{c.change:+.0f} % [{c.low:+.0f}, {c.high:+.0f}]"
+                             if math.isfinite(c.change) else "—")  # fmt: skip
             lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -758,7 +778,13 @@ def _arguments() -> argparse.Namespace:
     ap.add_argument("--old", type=int, default=10, help="number of old (classic) drives")
     ap.add_argument("--drives", default=None, metavar="NAME,...", help="only these drives")
     ap.add_argument("--classes", default=None, metavar="CLASS,...", help=", ".join(CLASSES))
-    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument(
+        "--seed",
+        default="1",
+        metavar="N[,N...]",
+        help="simulator seed; several (comma-separated) run every drive with each and pool the "
+        "segments (for the own-sensor comparison's resolution)",
+    )
     ap.add_argument("--write", action="store_true", help="update docs/accuracy.md")
     ap.add_argument(
         "--reliability",
@@ -829,13 +855,14 @@ def _arguments() -> argparse.Namespace:
     if not {r.partition("=")[0] for r in args.rate} <= set(SENSOR_COLUMNS):
         ap.error(f"--rate: sensors are {', '.join(SENSOR_COLUMNS)}")
     studies = args.given or args.sensor or args.rate or args.cruise
-    if args.write and (studies or args.drives or args.classes):
-        ap.error("--write records the whole varied set as simulated: no study, no subset")
+    if args.write and (studies or args.drives or args.classes or "," in args.seed):
+        ap.error("--write records the whole varied set as simulated: no study, no subset, one seed")
     return args
 
 
 def main() -> None:
     args = _arguments()
+    seeds = [int(x) for x in args.seed.split(",")]
     settings = _settings(args.set)
     if args.reliability is not None:
         posterior = replace(settings.posterior, levels_pct=RELIABILITY_LEVELS)
@@ -863,9 +890,10 @@ def main() -> None:
                     own_driver=replace(base.own_driver, set_speed_mps=v + 6.0 / 3.6),
                 )
             sc, drive_settings = given_variant(base, settings, givens)
-            rows.extend(
-                evaluate(Path(tmp), sc, args.seed, drive_settings, rates_hz, drive_class, own)
-            )
+            for seed in seeds:
+                rows.extend(
+                    evaluate(Path(tmp), sc, seed, drive_settings, rates_hz, drive_class, own)
+                )
             print(f"  {sc.name} ({drive_class}) done ({time.perf_counter() - t0:.0f} s)",
                   flush=True)  # fmt: skip
     overall, classes, detail = table(rows, False), table(rows, True), per_drive(rows)

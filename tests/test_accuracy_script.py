@@ -31,8 +31,11 @@ def test_paired_change_and_its_interval() -> None:
     with the same MAE: 0 % on the whole set, an interval around it; NaN pairs left out."""
     acc = _accuracy_script()
     errors = list(np.random.default_rng(3).normal(0.0, 20.0, 40))
-    change, lo, hi = acc.paired_change(errors, [0.5 * e for e in errors])
-    assert change == pytest.approx(-50.0) and lo == pytest.approx(-50.0) == hi
-    change, lo, hi = acc.paired_change([*errors, float("nan")], [*errors[::-1], 1.0])
-    assert change == pytest.approx(0.0, abs=1e-9)
-    assert lo < 0.0 < hi
+    halved = acc.paired_change(errors, [0.5 * e for e in errors])
+    assert halved.change == pytest.approx(-50.0)
+    assert halved.low == pytest.approx(-50.0) == halved.high
+    assert halved.with_own == pytest.approx(0.5 * halved.without)
+    shuffled = acc.paired_change([*errors, float("nan")], [*errors[::-1], 1.0])
+    assert shuffled.change == pytest.approx(0.0, abs=1e-9)
+    assert shuffled.without == pytest.approx(np.mean(np.abs(errors)))
+    assert shuffled.low < 0.0 < shuffled.high
