@@ -95,6 +95,7 @@ class BatchProgress:
     def __init__(
         self, *, enabled: bool, stream: TextIO | None = None, interval_s: float = REDRAW_S
     ) -> None:
+        # Imported here: the readers package costs 1.5 s, which `vahead batch --help` skips.
         from vahead_cli.readers.progress import is_terminal
 
         self.stream = stream if stream is not None else sys.stderr

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vahead_cli.arrays import BoolArray, FloatArray
+from vahead_cli.estimation.posterior import within_rel
 from vahead_cli.estimation.types import WarningRecord
 from vahead_cli.physics import sin_cos_grade
 
@@ -354,7 +355,7 @@ def prior_dominated(
     lo, hi = mass_90_kg
     if not (mass_kg > 0 and hi >= lo > 0):
         return []
-    if mass_kg * (1 - trusted_rel_halfwidth) <= lo and hi <= mass_kg * (1 + trusted_rel_halfwidth):
+    if within_rel(mass_90_kg, mass_kg, trusted_rel_halfwidth):
         return []
     named = sorted(
         ((share, name) for name, share in narrowing.items() if share >= s.named_min_share),
