@@ -314,12 +314,14 @@ AMB_TEMPERATURE_C = 0.03125
 AMB_PRESSURE_PA = 500.0
 
 
-def own_vehicle_model(sc: Scenario) -> OwnVehicleModel:
+def own_vehicle_model(sc: Scenario, base: OwnVehicleModel | None = None) -> OwnVehicleModel:
     """The own truck as its vehicle file gives it (C_dA, c_r at 80 km/h, η; 3 % / 0.0003 /
-    1 % 1σ, :func:`~vahead_cli.estimation.own_sensor.own_model_from_params`'s spreads)."""
+    1 % 1σ, :func:`~vahead_cli.estimation.own_sensor.own_model_from_params`'s spreads); the
+    rest as in ``base`` (default: the observer's defaults)."""
     own = sc.own
     cda = own.cd * own.front_area_m2
-    return OwnVehicleModel(
+    return replace(
+        base or OwnVehicleModel(),
         drag_area_m2=cda,
         drag_area_sd_m2=0.03 * cda,
         drag_area_known=True,
@@ -382,7 +384,7 @@ def evaluate(
         frame = held_at_rates(frame, rates_hz)
     modes = truth_frame(sim)[["t_s", "target_mode"]]
     base = settings or AnalysisSettings()
-    model = own_vehicle_model(sc) if own.own_known else base.own_sensor.model
+    model = own_vehicle_model(sc, base.own_sensor.model) if own.own_known else base.own_sensor.model
     rows = []
     for method, variant in [(m, v) for m in ("thesis", "robust") for v in own.variants]:
         suffix, enabled = OWN_VARIANTS[variant]
@@ -736,14 +738,20 @@ def warnings_table(rows: list[dict[str, Any]]) -> str:
 
 
 def _settings(overrides: list[str]) -> AnalysisSettings:
+    """``AnalysisSettings`` with ``PATH.NAME=VALUE`` overrides of scalar fields, where PATH
+    names nested settings (``robust``, ``own_sensor.observer``, ``own_sensor.model``)."""
     settings = AnalysisSettings()
     for item in overrides:
         key, _, value = item.partition("=")
-        section, _, name = key.partition(".")
-        part = getattr(settings, section)
-        part = replace(part, **{name: type(getattr(part, name))(float(value))})
-        settings = replace(settings, **{section: part})
+        settings = _replaced(settings, key.split("."), float(value))
     return settings
+
+
+def _replaced(part: Any, path: list[str], value: float) -> Any:
+    name, rest = path[0], path[1:]
+    current = getattr(part, name)
+    new = _replaced(current, rest, value) if rest else type(current)(value)
+    return replace(part, **{name: new})
 
 
 def _with_sensors(sensors: SensorParams, overrides: list[str]) -> SensorParams:
@@ -794,6 +802,13 @@ def _arguments() -> argparse.Namespace:
         help="write the reliability figure of the robust method's intervals (levels 10-90 %%)",
     )
     ap.add_argument("--detail", action="store_true", help="print the per-segment table too")
+    ap.add_argument(
+        "--rows",
+        type=Path,
+        default=None,
+        metavar="PATH.csv",
+        help="write every scored row (method, segment, errors, coverage) for further study",
+    )
     ap.add_argument(
         "--warnings", action="store_true", help="print the warnings table (docs/accuracy.md)"
     )
@@ -896,6 +911,8 @@ def main() -> None:
                 )
             print(f"  {sc.name} ({drive_class}) done ({time.perf_counter() - t0:.0f} s)",
                   flush=True)  # fmt: skip
+    if args.rows is not None:
+        pd.DataFrame(rows).to_csv(args.rows, index=False)
     overall, classes, detail = table(rows, False), table(rows, True), per_drive(rows)
     print(overall, classes, sep="\n\n")
     if len(own.variants) == 2:

@@ -28,7 +28,7 @@ from vahead_cli.estimation.ambient import (
     track_with_ambient,
     wind_used,
 )
-from vahead_cli.estimation.own_sensor import air_density_kg_m3, map_window_sd_pct
+from vahead_cli.estimation.own_sensor import air_density_kg_m3
 from vahead_cli.estimation.pipeline import analyze_frame
 from vahead_cli.estimation.robust import estimate_track_robust
 from vahead_cli.estimation.types import AnalysisSettings
@@ -156,7 +156,7 @@ def test_a_calm_drive_reads_calm_air(tmp_path: Path) -> None:
         ambient.distance_m[track.start : track.stop]
         + frame.column("target_range_m")[track.start : track.stop]
     )
-    blended, _ = ambient.observed.grade.blended_at(at_m, map_window_sd_pct(use.observer))
+    blended, _ = ambient.observed.grade.blended_at(at_m)
     np.testing.assert_allclose(corrected.grade_pct, track.grade_pct + np.nan_to_num(blended))
     whole, _ = ambient.observed.grade.at(at_m)
     assert np.nanmax(np.abs(np.nan_to_num(whole) - np.nan_to_num(blended))) > 1e-4

@@ -12,6 +12,7 @@ import pytest
 
 from _helpers import quiet_thesis_drive, write_quiet_drive
 from vahead_cli.estimation.own_sensor import (
+    AirEstimate,
     OwnSensorResult,
     OwnSensorSettings,
     OwnSignals,
@@ -23,6 +24,7 @@ from vahead_cli.estimation.own_sensor import (
     own_model_from_params,
     own_signals_available,
     own_signals_from_frame,
+    wind_level_mps,
 )
 from vahead_cli.frame.drive import DriveFrame
 from vahead_cli.physics import VehicleParams
@@ -121,17 +123,68 @@ def test_blended_correction_errs_less_than_map_and_observer_alone(
     true_smooth = _smoothed(x, truth, grade.distance_m, 1000.0)
     ok = np.isfinite(grade.correction_pct) & np.isfinite(true_smooth)
     true_c = true_smooth[ok] - np.mean(true_smooth[ok])
-    blended, left_sd = grade.blended_at(grade.distance_m, map_window_sd_pct(OwnSensorSettings()))
+    blended, left_sd = grade.blended_at(grade.distance_m)
 
     def rms(x: np.ndarray) -> float:
         return float(np.sqrt(np.mean(x**2)))
 
-    # Measured: bias 0.195 % rms, observer 0.047, blended 0.046; survey map 0.063, observer
-    # 0.033, blended 0.027.
+    # Measured: bias 0.195 % rms, observer 0.046, blended 0.043; survey map 0.063, observer
+    # 0.032, blended 0.024.
     assert rms(blended[ok] - true_c) < max_share * rms(true_c)
     # On the survey map the blend is clearly better than the whole correction.
     assert rms(blended[ok] - true_c) <= vs_observer * rms(grade.correction_pct[ok] - true_c) + 1e-3
     assert np.all(left_sd[ok] < grade.sd_pct[ok])
+
+
+def test_the_map_errors_size_comes_from_the_drive(tmp_path: Path) -> None:
+    """The map's window-mean error 1σ the blend weighs against (empirical Bayes) is the
+    truth's on a survey map and on a navigation map's bias, without being told which map it
+    is (measured: 0.070 against 0.063 %, 0.205 against 0.195 %)."""
+    sizes = {}
+    for name, sensors in (("survey", {}), ("navigation", {"map_bias_pct": 0.3})):
+        drive, frame = _drive(tmp_path, {"sensors": sensors}, seed=3)
+        signals = own_signals_from_frame(frame)
+        grade = observe_own(signals, _true_model(drive)).grade
+        x, truth = _map_error_truth(drive, signals)
+        true_smooth = _smoothed(x, truth, grade.distance_m, 1000.0)
+        ok = np.isfinite(grade.correction_pct) & np.isfinite(true_smooth)
+        true_sd = float(np.std(true_smooth[ok]))
+        assert grade.map_sd_pct == pytest.approx(true_sd, rel=0.35)
+        sizes[name] = grade.map_sd_pct
+    assert sizes["navigation"] > 2.0 * sizes["survey"]
+    # The prior the size replaces assumes a navigation map's bias everywhere.
+    assert map_window_sd_pct(OwnSensorSettings()) > sizes["navigation"]
+    # On a drive too short to tell, the prior.
+    short = observe_own(signals, _true_model(drive), OwnSensorSettings(min_map_windows=1e6))
+    assert short.grade.map_sd_pct == map_window_sd_pct(OwnSensorSettings())
+
+
+def test_rotating_parts_in_the_own_balance(tmp_path: Path) -> None:
+    """F/m − (m_eff/m) a against the simulator's road load per mass in the own truck's coasts
+    and at full power, where it accelerates: with the rotating parts' equivalent mass the
+    balance holds, without it full power reads as a steeper grade and the coasts as a
+    flatter one (measured: full power +0.0034 → −0.0003 m/s², freewheel −0.0010 →
+    +0.0004 m/s²; on the varied set's descents −0.02 … −0.03 % of grade)."""
+    drive, frame = _drive(tmp_path, {}, seed=3)
+    signals = own_signals_from_frame(frame)
+    step = np.minimum(np.round(frame.t_s / drive.dt_s).astype(np.int64), drive.t_s.size - 1)
+    own, mass = drive.own, drive.scenario.own.mass_kg
+    load = (own.grade_force_n + own.roll_force_n + own.air_force_n)[step] / mass
+    mode = own.mode[step]
+
+    def mean_error_mps2(model: OwnVehicleModel, name: str) -> float:
+        balance = own_balance(signals, model, OwnSensorSettings())
+        k = balance.known & (mode == MODES.index(name))
+        assert k.sum() > 100
+        inertia = 1.0 + model.rotating_mass_kg / signals.mass_kg[k]
+        return float(np.mean(balance.force_mps2[k] - inertia * signals.accel_mps2[k] - load[k]))
+
+    with_parts = _true_model(drive)
+    without = replace(with_parts, rotating_mass_kg=0.0)
+    for name in ("coast_freewheel", "full_power"):
+        assert abs(mean_error_mps2(with_parts, name)) < 0.001
+    full_power = mean_error_mps2(without, "full_power")
+    assert abs(mean_error_mps2(with_parts, "full_power")) < 0.3 * full_power
 
 
 def test_force_filtered_like_the_acceleration_in_shifts_and_at_full_power(
@@ -140,8 +193,8 @@ def test_force_filtered_like_the_acceleration_in_shifts_and_at_full_power(
     """F/m − a against the simulator's F_wheel/m − a_true (the road load per mass, smooth)
     where the force steps: the same filter on both sides of the balance, not the force per
     sample against a smoothed acceleration (measured: shifts −0.46 → +0.011 m/s², full power
-    +0.068 → −0.002 m/s², the cruise scatter 28 → 3 mm/s²; the rest is the rotating inertia
-    the observer leaves out)."""
+    +0.068 → −0.002 m/s², the cruise scatter 28 → 3 mm/s²; the rest is the rotating inertia,
+    :func:`test_rotating_parts_in_the_own_balance`)."""
     drive, frame = _drive(tmp_path, {}, seed=3)
     signals = own_signals_from_frame(frame)
     assert signals.accel_smoothing is not None  # the log has no ego_accel_mps2
@@ -260,3 +313,35 @@ def test_model_from_the_vehicle_file() -> None:
     assert known.driveline_efficiency_sd == OwnVehicleModel().driveline_efficiency_sd
     prior = own_model_from_params(VehicleParams(), frozenset())
     assert not prior.drag_area_known and prior.drag_area_sd_m2 == pytest.approx(1.4)
+
+
+def _air(wind_mps: np.ndarray, sd_mps: float, source: str) -> AirEstimate:
+    t = np.arange(wind_mps.size, dtype=np.float64)
+    nan = np.full(t.size, np.nan)
+    return AirEstimate(
+        t_s=t,
+        wind_mps=wind_mps,
+        wind_sd_mps=np.full(t.size, sd_mps),
+        air_speed_mps=22.0 + wind_mps,
+        rho_kg_m3=np.full(t.size, 1.2),
+        rho_sd_kg_m3=np.zeros(t.size),
+        rho_air_term_kg_m3=nan,
+        rho_air_term_sd_kg_m3=nan,
+        rho_source=source,
+    )
+
+
+def test_the_grade_residual_takes_the_measured_mean_wind_only() -> None:
+    wind = np.where(np.arange(100) < 50, 2.0, 4.0)
+    t = np.arange(100, dtype=np.float64)
+    settings = OwnSensorSettings()
+    measured = _air(wind, 1.0, "ambient")
+    np.testing.assert_allclose(wind_level_mps(t, measured, settings, causal=False), 3.0)
+    causal = wind_level_mps(t, measured, settings, causal=True)
+    # The mean so far: 2 m/s over the first half, rising towards 3 after the change.
+    np.testing.assert_allclose(causal[:50], 2.0)
+    assert causal[-1] == pytest.approx(3.0) and np.all(np.diff(causal) >= -1e-12)
+    # ρ at its prior, or a wind too uncertain: the residual keeps the still-air term.
+    assert not np.any(wind_level_mps(t, _air(wind, 1.0, "prior"), settings, causal=False))
+    uncertain = _air(wind, settings.wind_prior_sd_mps, "ambient")
+    assert not np.any(wind_level_mps(t, uncertain, settings, causal=False))

@@ -34,7 +34,6 @@ from vahead_cli.estimation.own_sensor import (
     OwnSensorResult,
     OwnSensorSettings,
     OwnVehicleModel,
-    map_window_sd_pct,
     observe_own,
     own_signals_available,
     own_signals_from_frame,
@@ -156,7 +155,7 @@ def track_with_ambient(
     lo, hi = track.start, track.stop
     if grade_used(use):
         at_m = ambient.distance_m[lo:hi] + frame.column("target_range_m")[lo:hi]
-        correction, _ = ambient.observed.grade.blended_at(at_m, map_window_sd_pct(use.observer))
+        correction, _ = ambient.observed.grade.blended_at(at_m)
         # Outside the observed road (the own truck never got there) the map grade stands.
         changes["grade_pct"] = track.grade_pct + np.nan_to_num(correction, nan=0.0)
     if wind_used(ambient, use):
@@ -210,7 +209,7 @@ def narrowing(ambient: DriveAmbient, use: OwnSensorUse) -> OwnSensorNarrowing:
     """The posterior's narrowed wind and grade-bias uncertainties from the observer (ρ comes
     per track from :func:`rho_for_track`): the grade's, what the map and the correction
     leave together (:meth:`GradeCorrection.blended_at`)."""
-    grade_sd = ambient.observed.grade.blended_sd_pct(map_window_sd_pct(use.observer))
+    grade_sd = ambient.observed.grade.blended_sd_pct()
     finite_sd = grade_sd[np.isfinite(grade_sd)]
     return OwnSensorNarrowing(
         wind_sd_mps=ambient.mean_wind_sd_mps,

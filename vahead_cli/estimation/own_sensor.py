@@ -3,15 +3,17 @@
 With its wheel force known from CAN (eq. 3.6: P = (M_engine − M_friction)·ω·η, F = P/v), the
 own vehicle's longitudinal balance (3.7) leaves the specific residual
 
-    r = F/m − a − g sin α_map − g c_r cos α − ρC_dA v²/(2m)   [m/s²],
+    r = F/m − (m_eff/m) a − g sin α_map − g c_r cos α − ρC_dA (v + w̄)|v + w̄|/(2m)   [m/s²],
 
-which is g·(sin α_true − sin α_map) plus the air force of the wind, the own parameters' errors
-and noise. Indexed by travelled distance and averaged over a length that is long against the
-noise and the short map errors, 100·r/g is the **grade correction** [%] (true ≈ map +
-correction) along the road. Averaged over time, the air force per mass
-D = F/m − a − g(sin α_map + c_r cos α) = ρC_dA(v + w)|v + w|/(2m) gives the **air speed** and
-the **head wind** w; with the own C_dA known and the wind at its prior, **ρ**. ρ from the log's
-ambient temperature and pressure (ideal gas, dry air) is exact when they exist.
+(m_eff: the mass with its rotating parts; w̄: the drive's mean head wind where it is measured),
+which is g·(sin α_true − sin α_map) plus the air force of the wind's changes, the own
+parameters' errors and noise. Indexed by travelled distance and averaged over a length that
+is long against the noise and the short map errors, 100·r/g is the **grade correction** [%]
+(true ≈ map + correction) along the road. Averaged over time, the air force per mass
+D = F/m − (m_eff/m) a − g(sin α_map + c_r cos α) = ρC_dA(v + w)|v + w|/(2m) gives the **air
+speed** and the **head wind** w; with the own C_dA known and the wind at its prior, **ρ**.
+ρ from the log's ambient temperature and pressure (ideal gas, dry air) is exact when they
+exist.
 
 Only samples where the own force is known count: not braking, engine torque, engine speed and
 mass valid, speed above :attr:`OwnSensorSettings.min_speed_mps`. Every function here is a pure
@@ -72,6 +74,13 @@ class OwnVehicleModel:
     rho_sd_kg_m3: float = 0.08
     #: Gravitational acceleration [m/s²]; Table 4.1: 9.82.
     g_mps2: float = 9.82
+    #: Equivalent mass of the rotating parts [kg]: m_eff = m + this in the balance
+    #: (m_eff a = F − road load). 12 wheels with tyres and drums ≈ 15 kg·m² each at a 0.5 m
+    #: rolling radius reflect ≈ 0.7 t, the engine through the top gear < 0.1 t (the target's
+    #: δ prior, ``RobustSettings.inertia_prior``, from the same parts). Left out, the own
+    #: truck's coasts down the descents where the targets coast read as a 0.02–0.03 % lower
+    #: grade (simulator, own truck known).
+    rotating_mass_kg: float = 800.0
     #: Vehicle length [m]: the grade force acts on the mean slope under the truck, centred
     #: half a length behind the map's position (its front); 16.5 m, the EU limit of a
     #: tractor with semitrailer (Directive 96/53/EC).
@@ -132,6 +141,10 @@ class OwnSensorSettings:
     #: Averaging length of the grade correction [m]: long against the residual noise and the
     #: survey map's 400 m errors, short against navigation-map biases over whole hills (km).
     grade_smoothing_m: float = 1000.0
+    #: Fewest grade windows along a drive for the map error's size to be taken from the
+    #: drive (:func:`map_signal_sd_pct`) [-]: the variance of n independent windows is known
+    #: to √(2/n), ±60 % at 5; shorter drives take the map prior's.
+    min_map_windows: float = 5.0
     #: Length over which the residual's noise is correlated [m]: 5 s gusts at 80 km/h.
     noise_correlation_m: float = 110.0
     #: Time bin of wind and ρ [s].
@@ -228,37 +241,71 @@ class GradeCorrection:
     correction_pct: FloatArray
     #: 1σ [%] (noise of the window and the unobservable or own-parameter constant).
     sd_pct: FloatArray
+    #: 1σ [%] of the window's noise alone (the scatter of the own residual in it).
+    noise_sd_pct: FloatArray
+    #: 1σ [%] of the map's error averaged over the window, from this drive: the spread of the
+    #: correction along the road less its noise (:func:`map_signal_sd_pct`), or the map
+    #: prior's (:func:`map_window_sd_pct`) on a drive too short to tell.
+    map_sd_pct: float
 
     def at(self, distance_m: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Correction and its 1σ [%] at travelled distances [m] (e.g. ``ego_distance_m +
         target_range_m``, where the target is); NaN outside the observed road."""
         return _interp_nan(distance_m, self.distance_m, self.correction_pct, self.sd_pct)
 
-    def blended_at(
-        self, distance_m: npt.ArrayLike, map_sd_pct: float
-    ) -> tuple[FloatArray, FloatArray]:
-        """The correction to add to the map grade and the 1σ [%] left, where the map's own
-        error has 1σ ``map_sd_pct``: the inverse-variance combination of the map (correction
-        0) and the observer (``correction_pct`` ± ``sd_pct``). Where the observer is sure the
-        whole correction applies, where it is not (few own samples in its window, the
-        constant it cannot observe) it shrinks towards the map; NaN outside the observed
-        road."""
-        correction, sd = self.at(distance_m)
-        return _blended(correction, sd, map_sd_pct)
+    def blended_at(self, distance_m: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """The correction to add to the map grade and the 1σ [%] left: the inverse-variance
+        combination of the map (correction 0 ± ``map_sd_pct``) and the observer (the
+        correction ± its window noise). On a survey map whose errors are as small as the
+        observer's noise about half the correction applies, on a navigation map's bias
+        nearly all of it; where few own samples fill the window it shrinks towards the map.
+        The constant the observer cannot see (the drive mean) is the map's and the
+        correction's alike: it changes no weight and stays in the 1σ left. NaN outside the
+        observed road."""
+        correction, sd = _interp_nan(
+            distance_m, self.distance_m, self.correction_pct, self.noise_sd_pct
+        )
+        total, _ = _interp_nan(distance_m, self.distance_m, self.sd_pct, self.noise_sd_pct)
+        return _blended(correction, sd, total, self.map_sd_pct)
 
-    def blended_sd_pct(self, map_sd_pct: float) -> FloatArray:
+    def blended_sd_pct(self) -> FloatArray:
         """The 1σ [%] left after :meth:`blended_at` in every bin."""
-        return _blended(self.correction_pct, self.sd_pct, map_sd_pct)[1]
+        return _blended(self.correction_pct, self.noise_sd_pct, self.sd_pct, self.map_sd_pct)[1]
 
 
 def _blended(
-    correction_pct: FloatArray, sd_pct: FloatArray, map_sd_pct: float
+    correction_pct: FloatArray, noise_sd_pct: FloatArray, sd_pct: FloatArray, map_sd_pct: float
 ) -> tuple[FloatArray, FloatArray]:
-    """Inverse-variance combination of the map (0 ± ``map_sd_pct``) and a correction."""
-    weight = map_sd_pct**2 / (map_sd_pct**2 + sd_pct**2)
-    left: FloatArray = map_sd_pct * sd_pct / np.hypot(map_sd_pct, sd_pct)
+    """Inverse-variance combination of the map (0 ± ``map_sd_pct``) and a correction with
+    window noise ``noise_sd_pct``; the 1σ left adds the constant in ``sd_pct``."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        weight = map_sd_pct**2 / (map_sd_pct**2 + noise_sd_pct**2)
+        constant_sq = np.maximum(sd_pct**2 - noise_sd_pct**2, 0.0)
+    window_sd = map_sd_pct * noise_sd_pct / np.hypot(map_sd_pct, noise_sd_pct)
+    left: FloatArray = np.sqrt(window_sd**2 + constant_sq)
     blended: FloatArray = weight * correction_pct
     return blended, left
+
+
+def map_signal_sd_pct(
+    correction_pct: FloatArray,
+    noise_sd_pct: FloatArray,
+    span_m: float,
+    settings: OwnSensorSettings,
+) -> float:
+    """1σ [%] of the map's window-mean error on this drive (empirical Bayes).
+
+    Along the road the correction is the map's error over the window plus the window's
+    noise, independent of it, so the spread of the correction over the drive less the
+    noise's mean square is the map error's own variance. NaN on a drive shorter than
+    ``settings.min_map_windows`` windows, where that spread says too little.
+    """
+    ok = np.isfinite(correction_pct) & np.isfinite(noise_sd_pct)
+    if span_m < settings.min_map_windows * settings.grade_smoothing_m or ok.sum() < 2:
+        return float("nan")
+    spread = float(np.var(correction_pct[ok]))
+    noise = float(np.mean(noise_sd_pct[ok] ** 2))
+    return math.sqrt(max(spread - noise, 0.0))
 
 
 def map_window_sd_pct(settings: OwnSensorSettings) -> float:
@@ -360,7 +407,8 @@ class OwnBalance:
 
     #: Wheel force per mass F/m [m/s²].
     force_mps2: FloatArray
-    #: D = F/m − a − g(sin α_map + c_r cos α) [m/s²]: the air term plus grade error and noise.
+    #: D = F/m − (m_eff/m) a − g(sin α_map + c_r cos α) [m/s²]: the air term plus grade
+    #: error and noise.
     air_mps2: FloatArray
     #: Travelled distance of the mass centre [m] (``ego_distance_m`` − L/2).
     centre_m: FloatArray
@@ -402,7 +450,9 @@ def own_balance(
         force, known = filtered_like_speed(signals.t_s, force, known, signals.accel_smoothing)
     centre, grade = _grade_behind_pct(signals, model)
     known = known & np.isfinite(grade)
-    load = specific_road_load_mps2(signals.accel_mps2, grade, model.cr, model.g_mps2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        accel = signals.accel_mps2 * (1.0 + model.rotating_mass_kg / signals.mass_kg)
+    load = specific_road_load_mps2(accel, grade, model.cr, model.g_mps2)
     return OwnBalance(
         force_mps2=np.where(known, force, np.nan),
         air_mps2=np.where(known, force - load, np.nan),
@@ -523,11 +573,15 @@ def grade_correction(
     else:
         constant = 100.0 * model.cr_sd
     keep = w.filled >= settings.min_window_fraction
-    sd = np.sqrt(w.sd**2 + constant**2)
+    correction = np.where(keep, w.mean, np.nan)
+    noise = np.where(keep, w.sd, np.nan)
+    signal = map_signal_sd_pct(correction, noise, span, settings)
     return GradeCorrection(
         distance_m=w.centre,
-        correction_pct=np.where(keep, w.mean, np.nan),
-        sd_pct=np.where(keep, sd, np.nan),
+        correction_pct=correction,
+        sd_pct=np.where(keep, np.sqrt(w.sd**2 + constant**2), np.nan),
+        noise_sd_pct=noise,
+        map_sd_pct=signal if math.isfinite(signal) else map_window_sd_pct(settings),
     )
 
 
@@ -640,15 +694,42 @@ def observe_own(
     settings = settings or OwnSensorSettings()
     balance = own_balance(signals, model, settings)
     known = balance.known
+    air = air_estimate(signals, balance, model, settings, causal)
     rho, _, _ = _air_density(signals, model)
-    v = signals.speed_mps
+    air_speed = signals.speed_mps + wind_level_mps(signals.t_s, air, settings, causal)
     with np.errstate(invalid="ignore"):
-        residual = balance.air_mps2 - rho * model.drag_area_m2 * v * v / (2.0 * signals.mass_kg)
+        air_term = rho * model.drag_area_m2 * air_speed * np.abs(air_speed)
+        residual = balance.air_mps2 - air_term / (2.0 * signals.mass_kg)
     residual = np.where(known, residual, np.nan)
     return OwnSensorResult(
         grade=grade_correction(residual, balance.centre_m, model, settings, causal),
-        air=air_estimate(signals, balance, model, settings, causal),
+        air=air,
         residual_mps2=residual,
         known=known,
         causal=causal,
     )
+
+
+def wind_level_mps(
+    t_s: FloatArray, air: AirEstimate, settings: OwnSensorSettings, causal: bool
+) -> FloatArray:
+    """The head wind [m/s] per sample that the grade residual's air term takes: the drive's
+    mean (causal: the mean so far) where ρ is measured and the mean's 1σ is below the wind
+    prior's, else 0.
+
+    A steady head wind w adds ρC_dA(2vw + w²)/(2m) to the residual. Its constant part goes
+    with the drive mean, but 2vw follows the speed along the road (−4 m/s on a climb is
+    −0.04 % of grade at 5 m/s and 80 km/h on a 40 t truck), and would be read as map error
+    at the climbs. The wind's changes stay in the residual: over the grade window they
+    cannot be told from a map error, and the target passes them in the same air.
+    """
+    ok = np.isfinite(air.wind_mps) & np.isfinite(air.wind_sd_mps)
+    if air.rho_source != "ambient" or not ok.any():
+        return np.zeros(t_s.size)
+    if float(np.median(air.wind_sd_mps[ok])) >= settings.wind_prior_sd_mps:
+        return np.zeros(t_s.size)
+    if not causal:
+        return np.full(t_s.size, float(np.mean(air.wind_mps[ok])))
+    running = np.cumsum(np.where(ok, air.wind_mps, 0.0)) / np.maximum(np.cumsum(ok), 1)
+    level = np.where(np.cumsum(ok) > 0, running, 0.0)
+    return np.interp(t_s, air.t_s, level, left=0.0)
