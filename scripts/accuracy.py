@@ -29,6 +29,7 @@ analyze`` runs).
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import tempfile
@@ -38,12 +39,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import pandas as pd
 
 from vahead_cli.estimation.methods import get_estimator
 from vahead_cli.estimation.own_sensor import OwnVehicleModel, air_density_kg_m3
 from vahead_cli.estimation.pipeline import analyze_frame
-from vahead_cli.estimation.types import AnalysisSettings, DriveResult
+from vahead_cli.estimation.types import AnalysisSettings, DriveResult, PosteriorSettings
 from vahead_cli.frame import DriveFrame
 from vahead_cli.readers import read_drive
 from vahead_cli.report.figures import figure_bytes, reliability_figure
@@ -567,6 +569,29 @@ def mass_err_given_true_cda(c_air_err_pct: float) -> float:
     return 100.0 * (1.0 / (1.0 + c_air_err_pct / 100.0) - 1.0)
 
 
+def mass_mae_over_prior(c_air_err_pct: float, posterior: PosteriorSettings | None = None) -> float:
+    """The mass's expected absolute error [%] had the truck's ρ·C_dA been drawn from the
+    posterior's priors (C_dA lognormal, ρ normal; 4000 draws, seed 0) instead of being the
+    varied set's: m = ρC_dA/(2 C_air) is off by the prior's error times C_air_true /
+    C_air_est. On unseen drives the target's C_dA has nothing to do with the drive's wind or
+    map; on the set's 27 trucks, fixed across seeds, the prior's error can happen to offset
+    the errors the own sensor removes. NaN without a C_air."""
+    if not math.isfinite(c_air_err_pct):
+        return math.nan
+    prior = _prior_error_factor(posterior or PosteriorSettings())
+    return 100.0 * float(np.mean(np.abs(prior / (1.0 + c_air_err_pct / 100.0) - 1.0)))
+
+
+@functools.cache
+def _prior_error_factor(ps: PosteriorSettings) -> npt.NDArray[np.float64]:
+    """Draws of (prior ρ·C_dA) / (true ρ·C_dA) under the posterior's priors."""
+    z = np.random.default_rng(0).standard_normal((2, 4000))
+    factor: npt.NDArray[np.float64] = np.exp(ps.cda_log_sd * z[0]) * (
+        1.0 + ps.rho_sd_kg_m3 / ps.rho_kg_m3 * z[1]
+    )
+    return factor
+
+
 @dataclass(frozen=True, kw_only=True)
 class PairedChange:
     """MAE [%] of the same segments without and with, the relative change [%] and its 90 %
@@ -602,33 +627,41 @@ def paired_change(without: list[float], with_own: list[float]) -> PairedChange:
     )
 
 
-def own_sensor_table(rows: list[dict[str, Any]]) -> str:
+def own_sensor_table(rows: list[dict[str, Any]], by_coast: bool = False) -> str:
     """Mass and C_air MAE without and with the own sensor on windy and calm drives (issue 22),
     the segments both variants score, each change with its 90 % bootstrap interval; and the
     mass MAE had C_air been turned into mass with the true ρ C_dA
     (:func:`mass_err_given_true_cda`), which separates what the own sensor changes from the
-    C_dA prior's error that it cannot."""
+    C_dA prior's error that it cannot; and its expectation over the ρ·C_dA prior
+    (:func:`mass_mae_over_prior`), the mass error on a truck the set does not hold.
+    ``by_coast`` splits each by the target's true coast
+    mode (freewheel or in gear: the engine's drag the log cannot tell from c_r and C_air)."""
     scored = [r for r in rows if r["has_downhill"]]
+    groups = [(True, "windy"), (False, "calm")]
+    modes = ("freewheel", "in_gear") if by_coast else (None,)
     head = ["method", "wind", "segments", "mass MAE % without / with", "change [90 % CI]",
             "mass MAE % with the true ρ·C_dA", "change [90 % CI]",
+            "mass MAE % over the ρ·C_dA prior", "change [90 % CI]",
             "C_air MAE % without / with", "change [90 % CI]"]  # fmt: skip
     lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     off_suffix = OWN_VARIANTS["off"][0]
     quantities = {
         "mass_kg_err": lambda r: r["mass_kg_err"],
         "true_cda": lambda r: mass_err_given_true_cda(r["c_air_err"]),
+        "over_prior": lambda r: mass_mae_over_prior(r["c_air_err"]),
         "c_air_err": lambda r: r["c_air_err"],
     }
     for method in ("thesis", "robust"):
         off = method + off_suffix
         key = {(r["seed"], r["drive"], r["target"]): r for r in scored if r["method"] == off}
-        for windy, label in ((True, "windy"), (False, "calm")):
+        for (windy, label), mode in [(g, m) for g in groups for m in modes]:
             pairs = [(key[(r["seed"], r["drive"], r["target"])], r) for r in scored
                      if r["method"] == method and r["windy"] == windy
+                     and mode in (None, r["coast_mode"])
                      and (r["seed"], r["drive"], r["target"]) in key]  # fmt: skip
             if not pairs:
                 continue
-            cells = [method, label, str(len(pairs))]
+            cells = [method, label if mode is None else f"{label}, {mode}", str(len(pairs))]
             for err in quantities.values():
                 c = paired_change([err(p[0]) for p in pairs], [err(p[1]) for p in pairs])
                 cells.append(f"{_fmt(c.without)} / {_fmt(c.with_own)}")
@@ -917,6 +950,7 @@ def main() -> None:
     print(overall, classes, sep="\n\n")
     if len(own.variants) == 2:
         print("\nOwn sensor, windy and calm drives:\n\n" + own_sensor_table(rows))
+        print("\nBy the target's coast mode:\n\n" + own_sensor_table(rows, by_coast=True))
     if args.detail:
         print(detail)
     if args.warnings:
