@@ -13,6 +13,7 @@ import pytest
 from _helpers import quiet_thesis_drive, write_quiet_drive
 from vahead_cli.estimation.own_sensor import (
     AirEstimate,
+    GradeCorrection,
     OwnSensorResult,
     OwnSensorSettings,
     OwnSignals,
@@ -74,15 +75,23 @@ def _smoothed(x: np.ndarray, values: np.ndarray, at: np.ndarray, length_m: float
         return np.where(hi > lo, (cum[hi] - cum[lo]) / np.maximum(hi - lo, 1), np.nan)
 
 
+def _true_correction(
+    drive: SimulatedDrive, signals: OwnSignals, grade: GradeCorrection
+) -> tuple[np.ndarray, np.ndarray]:
+    """The map error the correction estimates — true − map grade over the same 1000 m, its
+    drive mean removed — in the bins where both exist, and those bins."""
+    x, truth = _map_error_truth(drive, signals)
+    true_smooth = _smoothed(x, truth, grade.distance_m, 1000.0)
+    ok = np.isfinite(grade.correction_pct) & np.isfinite(true_smooth)
+    return true_smooth[ok] - np.mean(true_smooth[ok]), ok
+
+
 def _grade_errors(
     drive: SimulatedDrive, signals: OwnSignals, result: OwnSensorResult
 ) -> tuple[float, float, float]:
     """RMS of the true (drive-mean free) correction, RMS error, fraction within 1σ."""
-    x, truth = _map_error_truth(drive, signals)
     g = result.grade
-    true_smooth = _smoothed(x, truth, g.distance_m, 1000.0)
-    ok = np.isfinite(g.correction_pct) & np.isfinite(true_smooth)
-    true_c = true_smooth[ok] - np.mean(true_smooth[ok])
+    true_c, ok = _true_correction(drive, signals, g)
     err = g.correction_pct[ok] - true_c
     within = float(np.mean(np.abs(err) <= g.sd_pct[ok]))
     return float(np.sqrt(np.mean(true_c**2))), float(np.sqrt(np.mean(err**2))), within
@@ -119,10 +128,7 @@ def test_blended_correction_errs_less_than_map_and_observer_alone(
     drive, frame = _drive(tmp_path, {"sensors": sensors}, seed=3)
     signals = own_signals_from_frame(frame)
     grade = observe_own(signals, _true_model(drive)).grade
-    x, truth = _map_error_truth(drive, signals)
-    true_smooth = _smoothed(x, truth, grade.distance_m, 1000.0)
-    ok = np.isfinite(grade.correction_pct) & np.isfinite(true_smooth)
-    true_c = true_smooth[ok] - np.mean(true_smooth[ok])
+    true_c, ok = _true_correction(drive, signals, grade)
     blended, left_sd = grade.blended_at(grade.distance_m)
 
     def rms(x: np.ndarray) -> float:
@@ -145,11 +151,8 @@ def test_the_map_errors_size_comes_from_the_drive(tmp_path: Path) -> None:
         drive, frame = _drive(tmp_path, {"sensors": sensors}, seed=3)
         signals = own_signals_from_frame(frame)
         grade = observe_own(signals, _true_model(drive)).grade
-        x, truth = _map_error_truth(drive, signals)
-        true_smooth = _smoothed(x, truth, grade.distance_m, 1000.0)
-        ok = np.isfinite(grade.correction_pct) & np.isfinite(true_smooth)
-        true_sd = float(np.std(true_smooth[ok]))
-        assert grade.map_sd_pct == pytest.approx(true_sd, rel=0.35)
+        true_c, _ = _true_correction(drive, signals, grade)
+        assert grade.map_sd_pct == pytest.approx(float(np.std(true_c)), rel=0.35)
         sizes[name] = grade.map_sd_pct
     assert sizes["navigation"] > 2.0 * sizes["survey"]
     # The prior the size replaces assumes a navigation map's bias everywhere.
@@ -181,6 +184,12 @@ def test_rotating_parts_in_the_own_balance(tmp_path: Path) -> None:
 
     with_parts = _true_model(drive)
     without = replace(with_parts, rotating_mass_kg=0.0)
+    # The balance's air term D takes m_eff: D without − D with = (800 kg / m) a.
+    d_with = own_balance(signals, with_parts, OwnSensorSettings()).air_mps2
+    d_without = own_balance(signals, without, OwnSensorSettings()).air_mps2
+    k = np.isfinite(d_with)
+    rotating = with_parts.rotating_mass_kg / signals.mass_kg * signals.accel_mps2
+    np.testing.assert_allclose((d_without - d_with)[k], rotating[k])
     for name in ("coast_freewheel", "full_power"):
         assert abs(mean_error_mps2(with_parts, name)) < 0.001
     full_power = mean_error_mps2(without, "full_power")
@@ -329,6 +338,27 @@ def _air(wind_mps: np.ndarray, sd_mps: float, source: str) -> AirEstimate:
         rho_air_term_sd_kg_m3=nan,
         rho_source=source,
     )
+
+
+def test_a_measured_head_wind_leaves_the_grade_correction(tmp_path: Path) -> None:
+    """A steady 5 m/s head wind: with ρ from temperature and pressure the residual takes the
+    measured mean wind, and the grade correction's error against the map's true error falls
+    (measured 0.037 → 0.032 %); with ρ the same value but a prior, the still-air term stays."""
+    drive, frame = _drive(tmp_path, {"environment": {"wind_mean_mps": 5.0}}, seed=3)
+    signals = own_signals_from_frame(frame)
+    env, n = drive.scenario.environment, signals.t_s.size
+    measured = replace(
+        signals,
+        ambient_temperature_c=np.full(n, env.temperature_c),
+        ambient_pressure_pa=np.full(n, env.pressure_pa),
+    )
+    model = _true_model(drive)  # its prior ρ is the drive's
+    errors = {}
+    for name, sig in (("prior", signals), ("measured", measured)):
+        result = observe_own(sig, model)
+        true_c, ok = _true_correction(drive, sig, result.grade)
+        errors[name] = float(np.sqrt(np.mean((result.grade.correction_pct[ok] - true_c) ** 2)))
+    assert errors["measured"] < 0.95 * errors["prior"]
 
 
 def test_the_grade_residual_takes_the_measured_mean_wind_only() -> None:

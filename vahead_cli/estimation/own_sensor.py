@@ -239,14 +239,20 @@ class GradeCorrection:
     #: Bin centres of travelled distance [m] (the ``ego_distance_m`` axis).
     distance_m: FloatArray
     correction_pct: FloatArray
-    #: 1σ [%] (noise of the window and the unobservable or own-parameter constant).
-    sd_pct: FloatArray
-    #: 1σ [%] of the window's noise alone (the scatter of the own residual in it).
+    #: 1σ [%] of the window's noise (the scatter of the own residual in it).
     noise_sd_pct: FloatArray
+    #: 1σ [%] of the constant the observer cannot see: the drive mean of a map bias (removed
+    #: with the drive mean) or, with the mean kept, the own c_r's.
+    constant_sd_pct: float
     #: 1σ [%] of the map's error averaged over the window, from this drive: the spread of the
     #: correction along the road less its noise (:func:`map_signal_sd_pct`), or the map
     #: prior's (:func:`map_window_sd_pct`) on a drive too short to tell.
     map_sd_pct: float
+
+    @property
+    def sd_pct(self) -> FloatArray:
+        """1σ [%] of the correction: the window's noise and the constant."""
+        return np.hypot(self.noise_sd_pct, self.constant_sd_pct)
 
     def at(self, distance_m: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Correction and its 1σ [%] at travelled distances [m] (e.g. ``ego_distance_m +
@@ -262,27 +268,27 @@ class GradeCorrection:
         The constant the observer cannot see (the drive mean) is the map's and the
         correction's alike: it changes no weight and stays in the 1σ left. NaN outside the
         observed road."""
-        correction, sd = _interp_nan(
+        correction, noise = _interp_nan(
             distance_m, self.distance_m, self.correction_pct, self.noise_sd_pct
         )
-        total, _ = _interp_nan(distance_m, self.distance_m, self.sd_pct, self.noise_sd_pct)
-        return _blended(correction, sd, total, self.map_sd_pct)
+        return _blended(correction, noise, self.constant_sd_pct, self.map_sd_pct)
 
     def blended_sd_pct(self) -> FloatArray:
         """The 1σ [%] left after :meth:`blended_at` in every bin."""
-        return _blended(self.correction_pct, self.noise_sd_pct, self.sd_pct, self.map_sd_pct)[1]
+        return _blended(
+            self.correction_pct, self.noise_sd_pct, self.constant_sd_pct, self.map_sd_pct
+        )[1]
 
 
 def _blended(
-    correction_pct: FloatArray, noise_sd_pct: FloatArray, sd_pct: FloatArray, map_sd_pct: float
+    correction_pct: FloatArray, noise_sd_pct: FloatArray, constant_sd_pct: float, map_sd_pct: float
 ) -> tuple[FloatArray, FloatArray]:
     """Inverse-variance combination of the map (0 ± ``map_sd_pct``) and a correction with
-    window noise ``noise_sd_pct``; the 1σ left adds the constant in ``sd_pct``."""
-    with np.errstate(invalid="ignore", divide="ignore"):
+    window noise ``noise_sd_pct``; the 1σ left adds the constant."""
+    with np.errstate(invalid="ignore", divide="ignore"):  # a map error of 0 and no noise
         weight = map_sd_pct**2 / (map_sd_pct**2 + noise_sd_pct**2)
-        constant_sq = np.maximum(sd_pct**2 - noise_sd_pct**2, 0.0)
-    window_sd = map_sd_pct * noise_sd_pct / np.hypot(map_sd_pct, noise_sd_pct)
-    left: FloatArray = np.sqrt(window_sd**2 + constant_sq)
+        window_sd = map_sd_pct * noise_sd_pct / np.hypot(map_sd_pct, noise_sd_pct)
+    left: FloatArray = np.hypot(window_sd, constant_sd_pct)
     blended: FloatArray = weight * correction_pct
     return blended, left
 
@@ -579,8 +585,8 @@ def grade_correction(
     return GradeCorrection(
         distance_m=w.centre,
         correction_pct=correction,
-        sd_pct=np.where(keep, np.sqrt(w.sd**2 + constant**2), np.nan),
         noise_sd_pct=noise,
+        constant_sd_pct=constant,
         map_sd_pct=signal if math.isfinite(signal) else map_window_sd_pct(settings),
     )
 
